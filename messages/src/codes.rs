@@ -127,6 +127,93 @@ wire_enum! {
 }
 
 wire_enum! {
+    /// Why the output refused a command (`Feedback::refusal`; 0 = not refused). A refused
+    /// command moves nothing; the gate re-approaches from the feedback's reference pose.
+    OutputRefusal {
+        /// A pose value, joint or the DENSO P is NaN or infinite.
+        NotFinite = 1 => "not-finite",
+        /// The gate stamped it longer ago than `output.max_command_age_ms`.
+        TooOld = 2 => "too-old",
+        /// Stamped in the future, or not stamped (0).
+        BadStamp = 3 => "bad-stamp",
+        /// Farther from the last pose sent than the step and speed limits allow.
+        StepFromSent = 4 => "step-from-sent",
+        /// After a (re)connect: farther from the robot's actual pose than one step.
+        StepFromActual = 5 => "step-from-actual",
+        /// After a (re)connect: the robot's actual pose has not been read back yet.
+        NoActualPose = 6 => "no-actual-pose",
+    }
+}
+
+wire_enum! {
+    /// What an operator request did, typed (`ControlReply::code`); the reply's message says
+    /// it in words with the details. Codes 1-99 are acceptances, 100 and up refusals.
+    ReplyCode {
+        /// Disarmed → Tracking (or Holding until a hold reason clears).
+        Armed = 1 => "armed",
+        /// Already armed with this registration: nothing changed.
+        AlreadyArmed = 2 => "already-armed",
+        /// An operator hold (or a registration change) was released.
+        Released = 3 => "released",
+        /// Holding at the last safe pose until arm.
+        Held = 4 => "held",
+        /// Disarmed.
+        Disarmed = 5 => "disarmed",
+        /// Was not armed: nothing changed.
+        AlreadyDisarmed = 6 => "already-disarmed",
+        /// Faulted → Disarmed.
+        Reset = 7 => "reset",
+        /// Not faulted: nothing to reset.
+        NotFaulted = 8 => "not-faulted",
+        /// The gate mode was set.
+        ModeSet = 9 => "mode-set",
+        /// A query: the state, unchanged.
+        Report = 10 => "report",
+        /// A registration was captured and saved.
+        Registered = 11 => "registered",
+        /// The treatment-plan step was selected.
+        PlanStepSet = 12 => "plan-step-set",
+        /// Refused: the gate is faulted.
+        Faulted = 100 => "faulted",
+        /// Refused: no target, or none fresh.
+        NoFreshTarget = 101 => "no-fresh-target",
+        /// Refused: the newest target carries no registration.
+        NotRegistered = 102 => "not-registered",
+        /// Refused: the newest target's registration is not the one the operator named.
+        RegistrationMismatch = 103 => "registration-mismatch",
+        /// Refused: the robot's pose is unknown or too old to start from.
+        RobotPoseUnknown = 104 => "robot-pose-unknown",
+        /// Refused: the robot's pose is not a safe start (unreachable, outside the workspace).
+        UnsafeStart = 105 => "unsafe-start",
+        /// Refused: disarmed, nothing to hold.
+        NotArmed = 106 => "not-armed",
+        /// Refused: a fault's cause persists.
+        CausePersists = 107 => "cause-persists",
+        /// Refused: unknown gate mode.
+        UnknownMode = 108 => "unknown-mode",
+        /// Refused: the request belongs to the other control service.
+        WrongService = 109 => "wrong-service",
+        /// Refused: unknown request code.
+        UnknownRequest = 110 => "unknown-request",
+        /// Refused: the gate is tracking (registering now would move the target under it).
+        Tracking = 111 => "tracking",
+        /// Refused: registration cannot be captured now (no joints, no robot pose, ...).
+        CannotRegister = 112 => "cannot-register",
+        /// Refused: the plan step does not exist.
+        UnknownPlanStep = 113 => "unknown-plan-step",
+        /// Refused: the registration could not be saved.
+        StoreFailed = 114 => "store-failed",
+    }
+}
+
+impl ReplyCode {
+    /// True for the codes that mean the request was carried out.
+    pub fn is_accepted(self) -> bool {
+        self.code() < 100
+    }
+}
+
+wire_enum! {
     /// Which process a heartbeat comes from.
     Stage {
         /// `dynreg-acquisition`.
@@ -346,5 +433,14 @@ wire_bits! {
         NEW_SESSION = 0x40000 => "new-session",
         /// The target is outside the configured workspace box.
         OUTSIDE_WORKSPACE = 0x80000 => "outside-workspace",
+        /// No fresh feedback from the output within `output_timeout_ms`, or the output is
+        /// not connected: nobody confirms what reaches the robot.
+        OUTPUT_LOST = 0x100000 => "output-lost",
+        /// The output refused a command (see `Feedback::refusal`): the gate re-approaches
+        /// from the output's reference pose.
+        OUTPUT_REFUSED = 0x200000 => "output-refused",
+        /// The sample is not a fresh good reading (its quality flags: device-stale,
+        /// resynced, out-of-range), or repeats the previous reading's stamp.
+        DEGRADED_SAMPLE = 0x400000 => "degraded-sample",
     }
 }

@@ -172,6 +172,14 @@ pub struct Target {
     pub flags: u32,
     /// Index of the treatment-plan step applied (0 = the captured relation itself).
     pub plan_step: u32,
+    /// [`SampleQuality`] bits of the joint sample the target was computed from (copied by
+    /// registration): the gate holds on a sample that is not a fresh good reading.
+    /// Recordings made before this field read it as 0.
+    #[serde(default)]
+    pub quality: u32,
+    /// Reserved, zero.
+    #[serde(default)]
+    pub reserved: u32,
 }
 
 /// What the gate lets the robot do for one sample (`dynreg/command`).
@@ -234,6 +242,22 @@ pub struct Feedback {
     pub t_feedback_ns: u64,
     /// The command count this feedback answers.
     pub command_count: u64,
+    /// [`OutputRefusal`] code: why the output refused to send this command (0 = not
+    /// refused). A refused command moved nothing. Recordings made before this field read 0.
+    #[serde(default)]
+    pub refusal: u32,
+    /// Non-zero when `T_D0_D6_reference` is valid.
+    #[serde(default)]
+    pub reference_valid: u32,
+    /// The pose the output measures the next command's step from: the last pose it sent,
+    /// or, after a (re)connect, the robot's actual pose read back. After a refusal the gate
+    /// re-approaches from here.
+    #[serde(default = "pose_identity")]
+    pub T_D0_D6_reference: PoseRows,
+}
+
+fn pose_identity() -> PoseRows {
+    POSE_IDENTITY
 }
 
 /// A stage's heartbeat (`dynreg/status`), published at least every 100 ms.
@@ -287,7 +311,7 @@ pub struct StageStatus {
 
 /// An operator request (`dynreg/control/gate` and `dynreg/control/registration`).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("dynreg.ControlRequest")]
 pub struct ControlRequest {
     /// [`ControlOp`] code.
@@ -296,6 +320,17 @@ pub struct ControlRequest {
     pub arg: u32,
     /// Caller's token, echoed in the reply.
     pub token: u64,
+    /// For `Arm`: the registration the operator means to arm (the id `dynreg status` and
+    /// `dynreg register` print); the gate refuses when its newest target carries another.
+    /// 0 = whichever the newest target carries (the reply names it).
+    #[serde(default)]
+    pub registration_id: u64,
+    /// The requesting process's pid (as it reports itself; logged by the server).
+    #[serde(default)]
+    pub pid: u32,
+    /// The requesting process's uid (as it reports itself; logged by the server).
+    #[serde(default)]
+    pub uid: u32,
 }
 
 /// The answer to a [`ControlRequest`].
@@ -305,6 +340,12 @@ pub struct ControlRequest {
 pub struct ControlReply {
     /// Non-zero when the request was carried out; zero for a refusal.
     pub accepted: u32,
+    /// [`ReplyCode`]: what happened, typed (the message says it in words).
+    #[serde(default)]
+    pub code: u32,
+    /// Reserved, zero.
+    #[serde(default)]
+    pub reserved: u32,
     /// [`GateState`] code after the request (gate), 0 from registration.
     pub state: u32,
     /// Active [`Reasons`] after the request.
@@ -428,12 +469,12 @@ const _: () = {
     assert!(size_of::<Timeline>() == 72 && align_of::<Timeline>() == 8);
     assert!(size_of::<Header>() == 96 && align_of::<Header>() == 8);
     assert!(size_of::<JointSample>() == 96 + 16 + 64 + 64 + 8);
-    assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16);
+    assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
-    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16);
+    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 8 + 64);
-    assert!(size_of::<ControlRequest>() == 16);
-    assert!(size_of::<ControlReply>() == 16 + 16 + 120);
+    assert!(size_of::<ControlRequest>() == 32);
+    assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
     assert!(size_of::<DigitizerModel>() == 96 + 16 + 8 * 72 + 32 + 64);
     assert!(align_of::<DigitizerModel>() == 8);
@@ -467,6 +508,8 @@ impl Default for Target {
             registration_id: 0,
             flags: 0,
             plan_step: 0,
+            quality: 0,
+            reserved: 0,
         }
     }
 }
@@ -503,6 +546,9 @@ impl Default for Feedback {
             q_actual_rad: [0.0; 6],
             t_feedback_ns: 0,
             command_count: 0,
+            refusal: 0,
+            reference_valid: 0,
+            T_D0_D6_reference: POSE_IDENTITY,
         }
     }
 }

@@ -7,6 +7,18 @@
 /// representable (and detected by the gate) instead of failing to start.
 pub const MAX_PUBLISHERS: usize = 12;
 
+/// Publishers a topic admits: exactly one for the topics whose writer the next stage must
+/// be able to trust (target, command, feedback: a second process cannot impersonate the
+/// registration, the gate or the output; a second one fails to open its publisher), and
+/// [`MAX_PUBLISHERS`] for the others.
+pub const fn max_publishers(topic: crate::service::Topic) -> usize {
+    use crate::service::Topic;
+    match topic {
+        Topic::Target | Topic::Command | Topic::Feedback => 1,
+        Topic::Joints | Topic::Status | Topic::Digitizer => MAX_PUBLISHERS,
+    }
+}
+
 /// Subscribers per topic: the next stage, the gate (feedback), the recorder, `dynreg status`,
 /// tests.
 pub const MAX_SUBSCRIBERS: usize = 8;
@@ -50,8 +62,9 @@ pub const EVENT_SAMPLE: usize = 1;
 /// Clients per control service (each `dynreg` command is one).
 pub const MAX_CLIENTS: usize = 8;
 
-/// Servers per control service.
-pub const MAX_SERVERS: usize = 2;
+/// Servers per control service: one, the stage that owns the state (a second gate or
+/// registration fails to open its server instead of answering the same requests).
+pub const MAX_SERVERS: usize = 1;
 
 /// Requests one client may have in flight.
 pub const MAX_ACTIVE_REQUESTS: usize = 2;

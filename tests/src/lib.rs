@@ -214,6 +214,7 @@ impl Set {
             op: op.code(),
             arg,
             token: 1,
+            ..Default::default()
         };
         loop {
             let result = client.request(request, Duration::from_secs(2));

@@ -160,6 +160,7 @@ pub fn request(
             op: op.code(),
             arg,
             token,
+            ..Default::default()
         },
         Duration::from_secs(3),
     )?;

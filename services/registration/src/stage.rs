@@ -236,6 +236,8 @@ impl RegistrationStage {
         };
         target.header.timeline.t_reg_recv_ns = t_recv_ns;
         target.q_digitizer_rad = sample.q_rad;
+        // The gate judges the reading's quality; registration only carries it.
+        target.quality = sample.quality;
         let session = sample.header.session;
         let Some(model) = self.models.iter().find(|k| k.session == session) else {
             self.last_refusal = Some(Refusal::NoModel { session });

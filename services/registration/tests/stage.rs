@@ -72,6 +72,7 @@ fn register(stage: &mut RegistrationStage) -> dynreg_messages::ControlReply {
             op: ControlOp::Register.code(),
             arg: 0,
             token: 1,
+            ..Default::default()
         },
         0,
     )
@@ -192,6 +193,7 @@ fn plan_steps_are_selected_by_number_and_unknown_ones_refused() {
                 op: ControlOp::PlanStep.code(),
                 arg: step,
                 token: 1,
+                ..Default::default()
             },
             0,
         )

@@ -182,7 +182,7 @@ impl Ports {
             self.node
                 .service_builder(&sname)
                 .publish_subscribe::<T>()
-                .max_publishers(qos::MAX_PUBLISHERS)
+                .max_publishers(qos::max_publishers(topic))
                 .max_subscribers(qos::MAX_SUBSCRIBERS)
                 .max_nodes(qos::MAX_NODES)
                 .subscriber_max_buffer_size(qos::MAX_SUBSCRIBER_BUFFER)

@@ -111,6 +111,7 @@ fn control_request_is_answered_by_the_server() {
                 op: ControlOp::Arm.code(),
                 arg: 0,
                 token: 77,
+                ..Default::default()
             },
             Duration::from_secs(3),
         )
@@ -135,6 +136,7 @@ fn a_request_without_a_server_fails_with_a_clear_error() {
                 op: ControlOp::Query.code(),
                 arg: 0,
                 token: 1,
+                ..Default::default()
             },
             Duration::from_millis(200),
         )

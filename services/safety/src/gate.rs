@@ -193,6 +193,7 @@ impl ControlOutcome {
             token,
             registration_id: self.registration_id,
             message: Text::new(&self.message),
+            ..ControlReply::default()
         }
     }
 }

@@ -322,6 +322,7 @@ fn run(events: &[Event]) -> usize {
                         op: *op,
                         arg: *arg,
                         token: 1,
+                        ..Default::default()
                     },
                     rig.now,
                 );

@@ -478,6 +478,7 @@ fn requests_mode_query_and_foreign_ops() {
             op: 77,
             arg: 0,
             token: 42,
+            ..Default::default()
         },
         rig.now,
     );
@@ -488,6 +489,7 @@ fn requests_mode_query_and_foreign_ops() {
             op: ControlOp::Hold.code(),
             arg: 0,
             token: 43,
+            ..Default::default()
         },
         rig.now,
     );

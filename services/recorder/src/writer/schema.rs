@@ -7,8 +7,8 @@
 //! Foxglove's schema parser understands.
 
 use dynreg_messages::{
-    GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputStatus, Reasons,
-    SampleQuality, Source, Stage, TargetFlags,
+    GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputRefusal, OutputStatus,
+    Reasons, SampleQuality, Source, Stage, TargetFlags,
 };
 use serde_json::{Map, Value, json};
 
@@ -170,6 +170,10 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Target", "plan_step") => {
             "Treatment-plan step applied (0 = the captured relation).".into()
         }
+        ("dynreg.Target", "quality") => format!(
+            "SampleQuality bits of the joint sample it came from: {}.",
+            bit_list!(SampleQuality)
+        ),
         ("dynreg.Command", "state") => format!("GateState code: {}.", code_list!(GateState)),
         ("dynreg.Command", "mode") => format!("GateMode code: {}.", code_list!(GateMode)),
         ("dynreg.Command", "reasons") => format!("Reasons bits: {}.", bit_list!(Reasons)),
@@ -213,6 +217,16 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Feedback", "t_feedback_ns") => {
             "When the actual pose was read (monotonic ns).".into()
         }
+        ("dynreg.Feedback", "refusal") => format!(
+            "OutputRefusal code (0 = not refused; a refused command moved nothing): {}.",
+            code_list!(OutputRefusal)
+        ),
+        ("dynreg.Feedback", "reference_valid") => {
+            "Non-zero when T_D0_D6_reference is valid.".into()
+        }
+        ("dynreg.Feedback", "T_D0_D6_reference") => format!(
+            "The pose the output measures the next command's step from (last sent, or the actual pose after a reconnect). {pose}{float_note}"
+        ),
         ("dynreg.StageStatus", "stage") => format!("Stage code: {}.", code_list!(Stage)),
         ("dynreg.StageStatus", "pid") => "The process id.".into(),
         ("dynreg.StageStatus", "t_ns") => "When this heartbeat was sent (monotonic ns).".into(),

@@ -179,6 +179,7 @@ impl Stream {
             registration_id: self.registration_id,
             flags: self.flags,
             plan_step: 0,
+            ..Target::default()
         }
     }
 }
