@@ -13,6 +13,7 @@ use dynreg_kinematics::{Pose, RobotIk};
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use crate::arm::{ArmModel, JOINTS};
+use crate::motion_log::{MotionKind, MotionLog};
 
 /// Handles one session may hold at once (more is E_MAX_OBJECT).
 pub const MAX_HANDLES_PER_SESSION: usize = 256;
@@ -103,6 +104,8 @@ pub(crate) struct Controller {
     pub(crate) program_variable: Option<u32>,
     pub(crate) epoch: Instant,
     pub(crate) state: Mutex<State>,
+    /// Every accepted motion target, when asked for (`--motion-log`).
+    pub(crate) motion_log: Option<MotionLog>,
     calls: Mutex<HashMap<i32, u64>>,
     executes: Mutex<HashMap<String, u64>>,
     next_handle: AtomicU32,
@@ -209,6 +212,7 @@ impl Controller {
         robot_name: String,
         program_variable: Option<u32>,
         epoch: Instant,
+        motion_log: Option<MotionLog>,
     ) -> Self {
         let q0 = arm.q();
         let mut c = Controller {
@@ -227,6 +231,7 @@ impl Controller {
                 recv_format: 1,
                 errors: Vec::new(),
             }),
+            motion_log,
             calls: Mutex::new(HashMap::new()),
             executes: Mutex::new(HashMap::new()),
             next_handle: AtomicU32::new(1),
@@ -277,6 +282,12 @@ impl Controller {
                 rz_deg: f64::NAN,
                 fig: -1,
             },
+        }
+    }
+
+    fn log_motion(&self, kind: MotionKind, p: &DensoP) {
+        if let Some(log) = &self.motion_log {
+            log.record(kind, p);
         }
     }
 
@@ -547,7 +558,9 @@ impl Controller {
                     // on the value as stored, f32 like DENSO's P variables).
                     let as_stored: Vec<f64> = stored.iter().map(|&x| f64::from(x)).collect();
                     let near = st.arm.last_commanded();
-                    self.solve_p(&p_from(&as_stored, 7), &near)?;
+                    let accepted = p_from(&as_stored, 7);
+                    self.solve_p(&accepted, &near)?;
+                    self.log_motion(MotionKind::ProgramVariable, &accepted);
                     st.p_vars.insert(index, stored);
                     self.program_follow(&mut st);
                 } else {
@@ -753,6 +766,7 @@ impl Controller {
             }
         }
         st.arm.put_slot(q);
+        self.log_motion(MotionKind::SlaveMove, &self.current_p_of(&q));
         Ok(Some(self.slave_reply(&st)))
     }
 
@@ -814,7 +828,9 @@ impl Controller {
                 st.arm.command_path(path, now);
             }
         }
+        let target_q = st.arm.last_commanded();
         drop(st);
+        self.log_motion(MotionKind::RobotMove, &self.current_p_of(&target_q));
         if option.to_ascii_uppercase().contains("NEXT") {
             return Ok(None);
         }

@@ -53,8 +53,10 @@
 
 pub mod arm;
 mod controller;
+pub mod motion_log;
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -66,6 +68,7 @@ use dynreg_kinematics::{Chain, IkError, Pose, RobotIk};
 
 use arm::{ArmModel, ArmParams, JOINTS};
 use controller::Controller;
+use motion_log::MotionLog;
 
 /// What the simulated controller is built from.
 #[derive(Debug, Clone)]
@@ -89,6 +92,8 @@ pub struct SimConfig {
     /// The P variable index the PAC program loops `MOVE P, P<n>` on (Some(0) = P0, the
     /// paper's), or None for no program.
     pub program_variable: Option<u32>,
+    /// Where to log every accepted motion target (see [`motion_log`]), if anywhere.
+    pub motion_log: Option<PathBuf>,
 }
 
 impl SimConfig {
@@ -105,6 +110,7 @@ impl SimConfig {
             cycle_ms: s.cycle_ms,
             robot_name: cell.output.robot.clone(),
             program_variable: Some(0),
+            motion_log: None,
         }
     }
 }
@@ -115,6 +121,14 @@ pub enum SimError {
     /// The chain has no closed-form inverse.
     #[error("robot chain: {0}")]
     Ik(#[from] IkError),
+    /// The motion log cannot be created.
+    #[error("motion log {path}: {source}")]
+    MotionLog {
+        /// The path asked for.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
     /// A parameter is out of range.
     #[error("{what}: {why}")]
     Param {
@@ -196,12 +210,22 @@ impl SimController {
             config.home_rad,
             0,
         );
+        let motion_log = match &config.motion_log {
+            Some(path) => Some(
+                MotionLog::create(path).map_err(|source| SimError::MotionLog {
+                    path: path.clone(),
+                    source,
+                })?,
+            ),
+            None => None,
+        };
         let inner = Controller::new(
             ik,
             arm,
             config.robot_name,
             config.program_variable,
             Instant::now(),
+            motion_log,
         );
         Ok(SimController {
             inner: Arc::new(inner),

@@ -1,6 +1,7 @@
 //! `dynreg-sim-rc8`: a simulated DENSO RC8 speaking b-CAP.
 //!
-//! `dynreg-sim-rc8 [--listen ADDR:PORT] [--udp | --udp-only] [--config FILE] [--no-program]`
+//! `dynreg-sim-rc8 [--listen ADDR:PORT] [--udp | --udp-only] [--config FILE] [--no-program]
+//! [--motion-log FILE]`
 //! serves TCP on ADDR:PORT (default 127.0.0.1:5007); `--udp` serves UDP on the same port as
 //! well, `--udp-only` UDP instead of TCP. Prints `listening on ADDR (tcp|udp)` per socket and
 //! stops cleanly on SIGINT/SIGTERM.
@@ -35,6 +36,10 @@ struct Args {
     /// No PAC program: P0 does not move the arm (only Robot_Move and slave mode do).
     #[arg(long)]
     no_program: bool,
+    /// Log every accepted motion target to this file, one JSON line each (the robot's
+    /// side of the wire; see the library's `motion_log`).
+    #[arg(long)]
+    motion_log: Option<PathBuf>,
 }
 
 fn main() {
@@ -66,6 +71,7 @@ fn run() -> anyhow::Result<()> {
     if args.no_program {
         config.program_variable = None;
     }
+    config.motion_log = args.motion_log.clone();
     let sim = SimController::new(config).context("cannot build the simulated controller")?;
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {

@@ -615,3 +615,64 @@ fn several_clients_at_once() {
     }
     assert_eq!(sim.call_count(FunctionId::VARIABLE_GET_VALUE), 200);
 }
+
+#[test]
+fn the_motion_log_lists_every_accepted_target_and_no_refused_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("motion.jsonl");
+    let mut config = SimConfig::from_cell(&cell());
+    config.motion_log = Some(log.clone());
+    let sim = SimController::new(config).unwrap();
+    let srv = sim.serve_tcp(local()).unwrap();
+    let mut c = client(&srv, Transport::Tcp);
+    let hc = connect(&mut c);
+    let hp0 = c.controller_get_variable(hc, "P0", "").unwrap();
+    let home = p_of(&c.variable_get_value(hp0).unwrap());
+    let near = shifted(&home, 2.0, -1.0, 0.5);
+    c.variable_put_value(hp0, Variant::R8Array(p_array(&near)))
+        .unwrap();
+    let far = DensoP {
+        x_mm: 5000.0,
+        ..home
+    };
+    assert!(
+        c.variable_put_value(hp0, Variant::R8Array(p_array(&far)))
+            .is_err()
+    );
+    // Another variable is not a motion target.
+    let hp1 = c.controller_get_variable(hc, "P1", "").unwrap();
+    c.variable_put_value(hp1, Variant::R8Array(p_array(&far)))
+        .unwrap();
+    let before = dynreg_bcap::monotonic_ns();
+    c.variable_put_value(hp0, Variant::R8Array(p_array(&home)))
+        .unwrap();
+
+    let text = std::fs::read_to_string(&log).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    for (line, want) in lines.iter().zip([&near, &home]) {
+        assert_eq!(line["kind"], "p0");
+        let p: Vec<f64> = line["p"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        // Stored as f32, as DENSO's P variables.
+        let got = DensoP {
+            x_mm: p[0],
+            y_mm: p[1],
+            z_mm: p[2],
+            rx_deg: p[3],
+            ry_deg: p[4],
+            rz_deg: p[5],
+            fig: line["fig"].as_i64().unwrap() as i32,
+        };
+        assert!(dist_mm(&got, want) < 1e-3, "{got:?} vs {want:?}");
+    }
+    let t_last = lines[1]["t_ns"].as_u64().unwrap();
+    assert!(t_last >= before, "the stamp is on the monotonic clock");
+}
