@@ -359,6 +359,10 @@ wire_bits! {
         /// replaced it before the controller's next cycle (slave mode runs at 8 ms, samples
         /// arrive every 2 ms). Not a loss; lag analysis counts these apart.
         SUPERSEDED = 0x2 => "superseded",
+        /// Set by the output on its last feedback before it exits: it commanded a hold on the
+        /// wire (variable mode: P0 = its reference pose; slave mode: left slave mode; null:
+        /// mirrored). Always with SYNTHETIC (it answers no command).
+        FINAL_HOLD = 0x4 => "final-hold",
     }
 }
 
