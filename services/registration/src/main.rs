@@ -8,7 +8,8 @@ use clap::Parser;
 use dynreg_config::CellConfig;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
-    DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target, qos,
+    Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
+    qos,
 };
 use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
@@ -66,6 +67,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let feedback = ports.subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let models =
         ports.subscriber::<DigitizerModel>(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    // The gate's state (no `register` while it tracks): read on every wake-up, never waited
+    // for. 64 commands are 128 ms at 500 Hz; only the newest matters.
+    let commands = ports.polled_subscriber::<Command>(Topic::Command, 64)?;
     let targets = ports.publisher::<Target>(Topic::Target)?;
     let control = ports.control_server(ControlService::Registration)?;
     let mut heartbeat = Heartbeat::new(&ports, Stage::Registration)?;
@@ -79,6 +83,8 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         &shutdown,
         |_wake| -> Result<Flow, PortsError> {
             feedback.drain(|fb| stage.on_feedback(fb))?;
+            let t_commands = now_ns();
+            commands.drain(|c| stage.on_command(c, t_commands))?;
             // Models first: acquisition sends a session's model before its first sample.
             models.drain(|m| match stage.on_model(m) {
                 Ok(ModelUpdate::New { session, model_id }) => tracing::info!(
@@ -116,14 +122,19 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 }
             }
             control.serve(|request| {
-                let reply = stage.control(request, unix_now_s());
+                let reply = stage.control(request, now_ns(), unix_now_s());
+                // Who asked, as the client reports itself (pid, uid): every request is logged.
                 tracing::info!(
-                    accepted = reply.accepted != 0,
-                    "operator request {}: {}",
-                    request.op,
-                    reply.message
+                    pid = request.pid,
+                    uid = request.uid,
+                    code = %reply.code(),
+                    accepted = reply.is_accepted(),
+                    "operator request {} from pid {} uid {}: {reply}",
+                    ControlOp::from_code(request.op).map_or("unknown", |op| op.name()),
+                    request.pid,
+                    request.uid,
                 );
-                reply
+                reply.to_wire(stage.registration_id())
             })?;
             let now = now_ns();
             let status = heartbeat.status_mut();

@@ -6,12 +6,14 @@ use std::path::PathBuf;
 
 use dynreg_kinematics::{Chain, Pose, pose};
 use dynreg_messages::{
-    ControlOp, ControlReply, ControlRequest, DigitizerModel, Feedback, JointSample, MAX_JOINTS,
-    ModelOrigin, Target, TargetFlags, Text,
+    Command, ControlOp, ControlRequest, DigitizerModel, Feedback, JointSample, MAX_JOINTS,
+    ModelOrigin, Target, TargetFlags,
 };
 
+use crate::gate_watch::{GateView, GateWatch};
 use crate::model::{ModelError, chain_from_model};
 use crate::registration::{Cell, Registration};
+use crate::reply::{Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
 
 /// Sessions whose digitizer model is kept (two at once is already a fault at the gate).
@@ -75,6 +77,8 @@ pub struct RegistrationStage {
     registration_model_id: Option<u64>,
     /// Why the last sample got no target, for the heartbeat.
     last_refusal: Option<Refusal>,
+    /// The gate's state, from its commands: `register` is refused while it tracks.
+    gate: GateWatch,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -153,6 +157,7 @@ impl RegistrationStage {
             cell_model_id: 0,
             registration_model_id: None,
             last_refusal: None,
+            gate: GateWatch::default(),
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -307,75 +312,76 @@ impl RegistrationStage {
         }
     }
 
-    /// Answers an operator request.
-    pub fn control(&mut self, request: &ControlRequest, now_unix_s: u64) -> ControlReply {
-        let op = ControlOp::from_code(request.op);
-        let (accepted, message) = match op {
-            Some(ControlOp::Register) => self.register(request.arg, now_unix_s),
+    /// Notes the gate's newest command, received at `now_ns` (monotonic).
+    pub fn on_command(&mut self, command: &Command, now_ns: u64) {
+        self.gate.on_command(command, now_ns);
+    }
+
+    /// The gate's state at `now_ns`, as far as registration knows it.
+    pub fn gate_view(&self, now_ns: u64) -> GateView {
+        self.gate.view(now_ns)
+    }
+
+    /// Answers an operator request at `now_ns` (monotonic; judges how fresh the gate's
+    /// state is) and `now_unix_s` (saved with a capture). The wire reply is
+    /// [`Reply::to_wire`] with [`RegistrationStage::registration_id`].
+    pub fn control(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
+        match ControlOp::from_code(request.op) {
+            Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
-            Some(ControlOp::Query) => (true, self.describe()),
-            Some(other) => (
-                false,
-                format!("{other} is not a registration request (ask the gate)"),
-            ),
-            None => (false, format!("unknown request code {}", request.op)),
-        };
-        ControlReply {
-            accepted: accepted as u32,
-            registration_id: self.registration_id,
-            message: Text::new(&message),
-            ..ControlReply::default()
+            Some(ControlOp::Query) => Reply::Report(self.summary()),
+            Some(other) => Reply::WrongService(other),
+            None => Reply::UnknownRequest(request.op),
         }
     }
 
-    fn describe(&self) -> String {
-        match &self.registration {
-            None => "not registered".into(),
-            Some(r) => {
-                let t = r.T_implant_tool.translation.vector;
-                let origin = self
-                    .models
-                    .iter()
-                    .find(|k| Some(k.model_id) == self.registration_model_id)
-                    .and_then(|k| ModelOrigin::from_code(k.origin))
-                    .map_or(String::new(), |o| format!(" ({o})"));
-                format!(
-                    "T_implant_tool ({:.2}, {:.2}, {:.2}) mm, plan step {}{}, digitizer model {}{origin}",
-                    t.x,
-                    t.y,
-                    t.z,
-                    self.plan_step,
-                    if self.reloaded { ", reloaded" } else { "" },
-                    self.registration_model_id
-                        .map_or("unknown".to_owned(), |m| format!("{m:016x}")),
-                )
-            }
-        }
+    /// The registration in use, if any.
+    pub fn summary(&self) -> Option<Summary> {
+        let r = self.registration.as_ref()?;
+        let t = r.T_implant_tool.translation.vector;
+        let origin = self
+            .models
+            .iter()
+            .find(|k| Some(k.model_id) == self.registration_model_id)
+            .and_then(|k| ModelOrigin::from_code(k.origin));
+        Some(Summary {
+            id: self.registration_id,
+            T_implant_tool_mm: [t.x, t.y, t.z],
+            plan_step: self.plan_step,
+            reloaded: self.reloaded,
+            model_id: self.registration_model_id,
+            origin,
+        })
     }
 
-    fn register(&mut self, plan_step: u32, now_unix_s: u64) -> (bool, String) {
+    fn register(&mut self, plan_step: u32, now_ns: u64, now_unix_s: u64) -> Reply {
+        // Checked first: while the robot follows the target nothing else matters.
+        let gate = self.gate.view(now_ns);
+        if let GateView::Known {
+            registration_id, ..
+        } = gate
+            && gate.is_tracking()
+        {
+            return Reply::Tracking {
+                armed_registration: registration_id,
+            };
+        }
         let Some(q) = self.last_q else {
-            return (false, "no valid digitizer sample yet".into());
+            return Reply::NoDigitizerSample;
         };
         let Some(T_D0_D6_actual) = self.T_D0_D6_actual else {
-            return (
-                false,
-                "no robot pose reported yet (is dynreg-denso-output running?)".into(),
-            );
+            return Reply::NoRobotPose;
         };
         if plan_step as usize > self.plan.len() {
-            return (
-                false,
-                format!(
-                    "plan step {plan_step} does not exist ({} configured)",
-                    self.plan.len()
-                ),
-            );
+            return Reply::UnknownPlanStep {
+                step: plan_step,
+                configured: self.plan.len(),
+            };
         }
         let n = self.cell.digitizer.n_joints().min(MAX_JOINTS);
         let registration = match self.cell.capture(&q[..n], &T_D0_D6_actual) {
             Ok(r) => r,
-            Err(e) => return (false, format!("capture failed: {e}")),
+            Err(e) => return Reply::CaptureFailed(e.to_string()),
         };
         let id = registration.id();
         if let Some(path) = &self.store {
@@ -389,7 +395,7 @@ impl RegistrationStage {
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
-                return (false, e.to_string());
+                return Reply::StoreFailed(e.to_string());
             }
         }
         self.registration = Some(registration);
@@ -397,27 +403,27 @@ impl RegistrationStage {
         self.registration_model_id = Some(self.cell_model_id);
         self.plan_step = plan_step;
         self.reloaded = false;
-        (true, format!("captured: {}", self.describe()))
+        match self.summary() {
+            Some(s) => Reply::Registered(s),
+            None => Reply::NotRegistered,
+        }
     }
 
-    fn select_plan_step(&mut self, step: u32) -> (bool, String) {
+    fn select_plan_step(&mut self, step: u32) -> Reply {
         if self.registration.is_none() {
-            return (false, "not registered".into());
+            return Reply::NotRegistered;
         }
         if step as usize > self.plan.len() {
-            return (
-                false,
-                format!(
-                    "plan step {step} does not exist ({} configured)",
-                    self.plan.len()
-                ),
-            );
+            return Reply::UnknownPlanStep {
+                step,
+                configured: self.plan.len(),
+            };
         }
         self.plan_step = step;
         let name = match step {
             0 => "captured relation".to_owned(),
             k => self.plan[k as usize - 1].0.clone(),
         };
-        (true, format!("plan step {step} ({name})"))
+        Reply::PlanStepSet { step, name }
     }
 }

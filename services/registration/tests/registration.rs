@@ -83,8 +83,8 @@ fn target_at_capture_pose_is_reachable_and_solves_to_the_robot_joints() {
         .unwrap();
     let target = cell.flange_target(&reg.T_implant_tool, &Q_JAW).unwrap();
     let s = ik.solve_nearest(&target, &q_robot).unwrap();
-    for i in 0..6 {
-        assert!((s.q[i] - q_robot[i]).abs() < 1e-9, "joint {}", i + 1);
+    for (i, (got, want)) in s.q.iter().zip(q_robot.iter()).enumerate() {
+        assert!((got - want).abs() < 1e-9, "joint {}", i + 1);
     }
 }
 

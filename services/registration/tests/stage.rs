@@ -6,11 +6,19 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_kinematics::{Chain, DhRow};
 use dynreg_messages::{
-    ControlOp, ControlRequest, DigitizerModel, Feedback, JointSample, ModelOrigin, TargetFlags,
+    Command, ControlOp, ControlRequest, DigitizerModel, Feedback, GateState, JointSample,
+    ModelOrigin, ReplyCode, TargetFlags,
 };
+use dynreg_registration::gate_watch::{GATE_STATE_FRESH_NS, GateView};
 use dynreg_registration::model::model_from_chain;
 use dynreg_registration::registration::Cell;
+use dynreg_registration::reply::{Reply, Summary};
 use dynreg_registration::stage::{ModelUpdate, Refusal, RegistrationStage};
+
+const MS: u64 = 1_000_000;
+
+/// The tests' monotonic "now" for requests: far from 0, so ages are meaningful.
+const NOW: u64 = 10_000 * MS;
 
 fn config() -> CellConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
@@ -66,7 +74,7 @@ fn robot_feedback(config: &CellConfig) -> Feedback {
     }
 }
 
-fn register(stage: &mut RegistrationStage) -> dynreg_messages::ControlReply {
+fn register_at(stage: &mut RegistrationStage, now_ns: u64) -> Reply {
     stage.control(
         &ControlRequest {
             op: ControlOp::Register.code(),
@@ -74,8 +82,38 @@ fn register(stage: &mut RegistrationStage) -> dynreg_messages::ControlReply {
             token: 1,
             ..Default::default()
         },
+        now_ns,
         0,
     )
+}
+
+fn register(stage: &mut RegistrationStage) -> Reply {
+    register_at(stage, NOW)
+}
+
+/// The id of an accepted capture; fails the test on any other reply.
+fn registered_id(reply: Reply) -> u64 {
+    match reply {
+        Reply::Registered(Summary { id, .. }) => id,
+        other => panic!("register refused: {other}"),
+    }
+}
+
+/// A gate command in `state` under `registration_id`.
+fn gate_command(state: GateState, registration_id: u64) -> Command {
+    Command {
+        state: state.code(),
+        registration_id,
+        ..Command::default()
+    }
+}
+
+/// A stage ready to register: a sample and a robot pose received.
+fn ready_stage(config: &CellConfig) -> RegistrationStage {
+    let mut stage = stage_with(config, Vec::new(), None);
+    stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
+    stage.on_feedback(&robot_feedback(config));
+    stage
 }
 
 #[test]
@@ -96,20 +134,16 @@ fn register_is_refused_without_a_sample_or_a_robot_pose() {
     let config = config();
     let mut stage = stage_with(&config, Vec::new(), None);
     let reply = register(&mut stage);
-    assert_eq!(reply.accepted, 0);
-    assert!(
-        reply.message.as_str().contains("digitizer sample"),
-        "{}",
-        reply.message
+    assert_eq!(reply, Reply::NoDigitizerSample);
+    assert_eq!(reply.code(), ReplyCode::CannotRegister);
+    let wire = reply.to_wire(stage.registration_id());
+    assert_eq!(wire.accepted, 0);
+    assert_eq!(
+        ReplyCode::from_code(wire.code),
+        Some(ReplyCode::CannotRegister)
     );
     stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
-    let reply = register(&mut stage);
-    assert_eq!(reply.accepted, 0);
-    assert!(
-        reply.message.as_str().contains("robot pose"),
-        "{}",
-        reply.message
-    );
+    assert_eq!(register(&mut stage), Reply::NoRobotPose);
 }
 
 #[test]
@@ -121,11 +155,21 @@ fn after_registration_the_target_at_the_capture_pose_is_the_robot_pose() {
     let fb = robot_feedback(&config);
     stage.on_feedback(&fb);
     let reply = register(&mut stage);
-    assert_eq!(reply.accepted, 1, "{}", reply.message);
-    assert_ne!(reply.registration_id, 0);
+    assert_eq!(reply.code(), ReplyCode::Registered);
+    let wire = reply.to_wire(stage.registration_id());
+    assert_eq!(wire.accepted, 1);
+    let id = registered_id(reply);
+    assert_ne!(id, 0);
+    assert_eq!(wire.registration_id, id);
+    // The id survives the wire message's 120 bytes, in the form `dynreg arm` takes back.
+    assert!(
+        wire.message.as_str().contains(&format!("{id:016x}")),
+        "{}",
+        wire.message
+    );
     let t = stage.on_joints(&sample(&home, 2), 2);
     assert!(TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
-    assert_eq!(t.registration_id, reply.registration_id);
+    assert_eq!(t.registration_id, id);
     let target = pose::from_rows(&t.T_D0_D6).unwrap();
     let actual = pose::from_rows(&fb.T_D0_D6_actual).unwrap();
     assert!(pose::translation_distance_mm(&target, &actual) < 1e-9);
@@ -144,12 +188,8 @@ fn a_restarted_stage_resumes_the_saved_registration() {
         let mut stage = stage_with(&config, Vec::new(), Some(store.clone()));
         stage.on_joints(&sample(&home, 1), 1);
         stage.on_feedback(&robot_feedback(&config));
-        let reply = register(&mut stage);
-        assert_eq!(reply.accepted, 1, "{}", reply.message);
-        (
-            reply.registration_id,
-            stage.on_joints(&sample(&moved, 2), 2),
-        )
+        let id = registered_id(register(&mut stage));
+        (id, stage.on_joints(&sample(&moved, 2), 2))
     };
     let mut restarted = stage_with(&config, Vec::new(), Some(store));
     assert_eq!(restarted.registration_id(), id);
@@ -186,7 +226,7 @@ fn plan_steps_are_selected_by_number_and_unknown_ones_refused() {
     let mut stage = stage_with(&config, plan, None);
     stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
     stage.on_feedback(&robot_feedback(&config));
-    assert_eq!(register(&mut stage).accepted, 1);
+    registered_id(register(&mut stage));
     let pick = |stage: &mut RegistrationStage, step| {
         stage.control(
             &ControlRequest {
@@ -195,16 +235,29 @@ fn plan_steps_are_selected_by_number_and_unknown_ones_refused() {
                 token: 1,
                 ..Default::default()
             },
+            NOW,
             0,
         )
     };
-    assert_eq!(pick(&mut stage, 1).accepted, 1);
+    assert_eq!(
+        pick(&mut stage, 1),
+        Reply::PlanStepSet {
+            step: 1,
+            name: "pilot".into()
+        }
+    );
     assert_eq!(stage.plan_step(), 1);
     let t = stage.on_joints(&sample(&config.digitizer_home_rad(), 2), 2);
     assert_eq!(t.plan_step, 1);
     let reply = pick(&mut stage, 2);
-    assert_eq!(reply.accepted, 0);
-    assert!(reply.message.as_str().contains("does not exist"));
+    assert_eq!(
+        reply,
+        Reply::UnknownPlanStep {
+            step: 2,
+            configured: 1
+        }
+    );
+    assert_eq!(reply.to_wire(0).accepted, 0);
 }
 
 /// The configured table with the elbow link 0.5 mm longer: another arm of the same model.
@@ -280,9 +333,7 @@ fn a_registration_is_applied_only_with_the_model_it_was_captured_with() {
         let mut stage = stage_with(&config, Vec::new(), Some(store.clone()));
         stage.on_joints(&sample(&home, 1), 1);
         stage.on_feedback(&robot_feedback(&config));
-        let reply = register(&mut stage);
-        assert_eq!(reply.accepted, 1, "{}", reply.message);
-        reply.registration_id
+        registered_id(register(&mut stage))
     };
     // Restarted with another arm on the cable: the saved relation is not applied.
     let mut restarted = RegistrationStage::new(cell(&config), Vec::new(), Some(store)).unwrap();
@@ -310,7 +361,154 @@ fn a_registration_is_applied_only_with_the_model_it_was_captured_with() {
     );
     // Registering again with this arm applies.
     restarted.on_feedback(&robot_feedback(&config));
-    assert_eq!(register(&mut restarted).accepted, 1);
+    registered_id(register(&mut restarted));
     let t = restarted.on_joints(&s, 2);
     assert!(TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
+}
+
+#[test]
+fn register_is_refused_while_the_gate_tracks_and_nothing_changes() {
+    let config = config();
+    let mut stage = ready_stage(&config);
+    let first = registered_id(register(&mut stage));
+    stage.on_command(&gate_command(GateState::Tracking, first), NOW - MS);
+    assert!(stage.gate_view(NOW).is_tracking());
+    // The jaw moved: a capture now would give another relation, under a following robot.
+    let mut moved = config.digitizer_home_rad();
+    moved[0] += 0.02;
+    stage.on_joints(&sample(&moved, 2), 2);
+    let reply = register(&mut stage);
+    assert_eq!(
+        reply,
+        Reply::Tracking {
+            armed_registration: first
+        }
+    );
+    let wire = reply.to_wire(stage.registration_id());
+    assert_eq!(
+        (wire.accepted, ReplyCode::from_code(wire.code)),
+        (0, Some(ReplyCode::Tracking))
+    );
+    assert_eq!(stage.registration_id(), first, "the registration changed");
+    let t = stage.on_joints(&sample(&moved, 3), 3);
+    assert_eq!(t.registration_id, first);
+}
+
+#[test]
+fn register_is_accepted_while_the_gate_is_disarmed_or_holding() {
+    let config = config();
+    for state in [GateState::Disarmed, GateState::Holding, GateState::Faulted] {
+        let mut stage = ready_stage(&config);
+        stage.on_command(&gate_command(state, 0), NOW - MS);
+        assert!(!stage.gate_view(NOW).is_tracking(), "{state}");
+        let reply = register(&mut stage);
+        assert_eq!(reply.code(), ReplyCode::Registered, "{state}: {reply}");
+    }
+}
+
+#[test]
+fn an_unknown_or_stale_gate_state_is_not_tracking() {
+    let config = config();
+    // Nothing heard from the gate (not running, or registration just restarted).
+    let mut stage = ready_stage(&config);
+    assert_eq!(stage.gate_view(NOW), GateView::Unknown);
+    assert_eq!(register(&mut stage).code(), ReplyCode::Registered);
+
+    // The gate's last word was "tracking", but it has been silent for the fresh bound: the
+    // gate re-arms only the registration an operator names, so a capture is safe.
+    let mut stage = ready_stage(&config);
+    let heard = NOW - GATE_STATE_FRESH_NS;
+    stage.on_command(&gate_command(GateState::Tracking, 7), heard);
+    assert_eq!(stage.gate_view(NOW), GateView::Unknown);
+    assert!(stage.gate_view(NOW - 1).is_tracking());
+    assert_eq!(register_at(&mut stage, NOW - 1).code(), ReplyCode::Tracking);
+    assert_eq!(register_at(&mut stage, NOW).code(), ReplyCode::Registered);
+}
+
+#[test]
+fn the_newest_command_decides() {
+    let config = config();
+    let mut stage = ready_stage(&config);
+    stage.on_command(&gate_command(GateState::Tracking, 7), NOW - 3 * MS);
+    stage.on_command(&gate_command(GateState::Holding, 7), NOW - 2 * MS);
+    assert_eq!(register(&mut stage).code(), ReplyCode::Registered);
+    stage.on_command(&gate_command(GateState::Tracking, 7), NOW - MS);
+    assert_eq!(register(&mut stage).code(), ReplyCode::Tracking);
+    // A state code this build does not know is not "tracking" (and not a panic).
+    let mut odd = gate_command(GateState::Tracking, 7);
+    odd.state = 99;
+    stage.on_command(&odd, NOW);
+    assert_eq!(
+        stage.gate_view(NOW),
+        GateView::Known {
+            state: None,
+            registration_id: 7,
+            age_ns: 0
+        }
+    );
+    assert_eq!(register(&mut stage).code(), ReplyCode::Registered);
+}
+
+#[test]
+fn requests_of_the_gate_and_unknown_codes_are_refused_by_type() {
+    let config = config();
+    let mut stage = ready_stage(&config);
+    let ask = |stage: &mut RegistrationStage, op: u32| {
+        stage.control(
+            &ControlRequest {
+                op,
+                ..Default::default()
+            },
+            NOW,
+            0,
+        )
+    };
+    assert_eq!(
+        ask(&mut stage, ControlOp::Arm.code()),
+        Reply::WrongService(ControlOp::Arm)
+    );
+    assert_eq!(ask(&mut stage, 999), Reply::UnknownRequest(999));
+    assert_eq!(
+        ask(&mut stage, ControlOp::Query.code()),
+        Reply::Report(None)
+    );
+    assert_eq!(
+        ask(&mut stage, ControlOp::PlanStep.code()),
+        Reply::NotRegistered
+    );
+    let id = registered_id(register(&mut stage));
+    match ask(&mut stage, ControlOp::Query.code()) {
+        Reply::Report(Some(s)) => {
+            assert_eq!((s.id, s.plan_step, s.reloaded), (id, 0, false));
+        }
+        other => panic!("{other}"),
+    }
+    for refusal in [
+        Reply::WrongService(ControlOp::Arm),
+        Reply::UnknownRequest(999),
+        Reply::Tracking {
+            armed_registration: 1,
+        },
+        Reply::NoRobotPose,
+        Reply::StoreFailed("x".into()),
+    ] {
+        let wire = refusal.to_wire(id);
+        assert_eq!(wire.accepted, 0, "{refusal}");
+        assert!(!ReplyCode::from_code(wire.code).unwrap().is_accepted());
+        assert_eq!(wire.message.as_str(), refusal.to_string());
+    }
+}
+
+#[test]
+fn a_capture_that_cannot_be_saved_is_refused_and_not_used() {
+    let config = config();
+    let dir = tempfile::tempdir().unwrap();
+    // The store's folder does not exist: nothing to reload, and the save fails.
+    let store = dir.path().join("missing").join("registration.json");
+    let mut stage = stage_with(&config, Vec::new(), Some(store));
+    stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
+    stage.on_feedback(&robot_feedback(&config));
+    let reply = register(&mut stage);
+    assert!(matches!(reply, Reply::StoreFailed(_)), "{reply}");
+    assert_eq!(stage.registration_id(), 0);
 }

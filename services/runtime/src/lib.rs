@@ -9,13 +9,15 @@
 //! - [`signals`]: clean shutdown on SIGINT / SIGTERM;
 //! - [`trace`]: tracing set up once (env filter, optional JSON);
 //! - [`exit`]: exit codes that say why a process stopped;
-//! - [`heartbeat`]: the stage status heartbeat with its rate measurement.
+//! - [`heartbeat`]: the stage status heartbeat with its rate measurement;
+//! - [`parent`]: a stage started by the supervisor stops when the supervisor dies.
 #![deny(missing_docs)]
 
 pub mod args;
 pub mod clock;
 pub mod exit;
 pub mod heartbeat;
+pub mod parent;
 pub mod ports;
 pub mod realtime;
 pub mod signals;
@@ -23,6 +25,9 @@ pub mod trace;
 pub mod wake;
 
 pub use clock::{PeriodicClock, now_ns};
-pub use exit::{ExitReason, Failure, run_stage};
-pub use ports::{ControlClient, ControlServer, Ports, PortsError, TopicPublisher, TopicSubscriber};
+pub use exit::{ExitReason, Failure, exit_meaning, run_stage};
+pub use ports::{
+    ControlClient, ControlServer, PolledSubscriber, PortHolder, Ports, PortsError, TopicPublisher,
+    TopicSubscriber,
+};
 pub use signals::Shutdown;

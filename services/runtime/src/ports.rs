@@ -14,16 +14,28 @@ use core::time::Duration;
 
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{ControlReply, ControlRequest, qos};
+use iceoryx2::node::NodeView;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::server::ServerCreateError;
 
 /// The iceoryx2 service flavour dynreg uses: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
+
+type DataFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Svc>;
+type ControlFactory = iceoryx2::service::port_factory::request_response::PortFactory<
+    Svc,
+    ControlRequest,
+    (),
+    ControlReply,
+    (),
+>;
 
 /// What a payload must be to travel on a topic.
 pub trait Payload: Debug + ZeroCopySend + Copy + Send + 'static {}
@@ -61,6 +73,19 @@ pub enum PortsError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// A port that admits one holder (a single-writer topic's publisher, a control service's
+    /// server) is held by another process: this one must not also write or answer.
+    #[error("cannot create a {port} on {service:?}: it admits {max} and {holders} holds it")]
+    Taken {
+        /// The service name.
+        service: String,
+        /// `publisher` or `server`.
+        port: &'static str,
+        /// How many the service admits.
+        max: usize,
+        /// Who holds it now (node names and pids, as iceoryx2 lists them).
+        holders: String,
+    },
     /// Sending a sample, request or reply failed.
     #[error("cannot send on {service:?}: {detail}")]
     Send {
@@ -93,6 +118,68 @@ pub enum PortsError {
 /// can find the stages of one instance in iceoryx2's node list.
 pub fn node_name(instance: &Instance, stage: &str) -> String {
     format!("dynreg.{}.{}", instance.as_str(), stage)
+}
+
+/// A process holding a port of a service, as iceoryx2 lists it (`dynreg status` shows who
+/// writes each single-writer topic).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PortHolder {
+    /// The node's name (`dynreg.<instance>.<stage>` for dynreg processes), when readable.
+    pub node: Option<String>,
+    /// The node's process.
+    pub pid: Option<u32>,
+    /// False when the process died without releasing the port (iceoryx2 cleans it up when
+    /// the next process opens the service).
+    pub alive: bool,
+}
+
+impl core::fmt::Display for PortHolder {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.node.as_deref().unwrap_or("an unnamed node"))?;
+        if let Some(pid) = self.pid {
+            write!(f, " (pid {pid})")?;
+        }
+        if !self.alive {
+            f.write_str(" (dead)")?;
+        }
+        Ok(())
+    }
+}
+
+fn holders_text(holders: &[PortHolder]) -> String {
+    if holders.is_empty() {
+        return "another process".into();
+    }
+    holders
+        .iter()
+        .map(|h| h.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The processes behind `node_ids` among a service's nodes.
+fn holders_of<F: PortFactory<Service = Svc>>(
+    factory: &F,
+    node_ids: &[iceoryx2::identifiers::UniqueNodeId],
+) -> Vec<PortHolder> {
+    let mut holders = Vec::new();
+    // A failed listing leaves the holders unnamed; the caller still reports the port taken.
+    let _ = factory.nodes(|state| {
+        let (id, details, alive) = match &state {
+            NodeState::Alive(v) => (*v.id(), v.details().clone(), true),
+            NodeState::Dead(v) => (*v.id(), v.details().clone(), false),
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => (*id, None, false),
+        };
+        if node_ids.contains(&id) {
+            holders.push(PortHolder {
+                node: details.as_ref().map(|d| d.name().to_string()),
+                pid: details.as_ref().map(|d| d.process_id().value() as u32),
+                alive,
+            });
+        }
+        CallbackProgression::Continue
+    });
+    holders
 }
 
 /// One process's iceoryx2 node and the instance whose services it opens.
@@ -165,17 +252,10 @@ impl Ports {
         &self.node
     }
 
-    fn pubsub<T: Payload>(
+    fn data_service<T: Payload>(
         &self,
         topic: Topic,
-    ) -> Result<
-        (
-            String,
-            iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
-            iceoryx2::service::port_factory::event::PortFactory<Svc>,
-        ),
-        PortsError,
-    > {
+    ) -> Result<(String, DataFactory<T>), PortsError> {
         let name = self.instance.topic(topic);
         let sname = service_name(&name)?;
         let data = with_retry(|| {
@@ -195,6 +275,15 @@ impl Ports {
             pattern: "publish-subscribe",
             detail: format!("{e:?}"),
         })?;
+        Ok((name, data))
+    }
+
+    fn pubsub<T: Payload>(
+        &self,
+        topic: Topic,
+    ) -> Result<(String, DataFactory<T>, EventFactory), PortsError> {
+        let (name, data) = self.data_service::<T>(topic)?;
+        let sname = service_name(&name)?;
         let event = with_retry(|| {
             self.node
                 .service_builder(&sname)
@@ -213,6 +302,18 @@ impl Ports {
         Ok((name, data, event))
     }
 
+    /// The processes holding a publisher on `topic` (`T` is the topic's payload type).
+    pub fn publishers<T: Payload>(&self, topic: Topic) -> Result<Vec<PortHolder>, PortsError> {
+        let (_, data) = self.data_service::<T>(topic)?;
+        Ok(publisher_holders(&data))
+    }
+
+    /// The processes holding the server of a control service.
+    pub fn servers(&self, which: ControlService) -> Result<Vec<PortHolder>, PortsError> {
+        let (_, factory) = self.control_service(which)?;
+        Ok(server_holders(&factory))
+    }
+
     /// A publisher on `topic` that notifies the topic's event after each sample.
     pub fn publisher<T: Payload>(&self, topic: Topic) -> Result<TopicPublisher<T>, PortsError> {
         let (name, data, event) = self.pubsub::<T>(topic)?;
@@ -222,10 +323,18 @@ impl Ports {
             // Never block: a slow or dead subscriber loses its oldest samples instead.
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| PortsError::Port {
-                service: name.clone(),
-                port: "publisher",
-                detail: format!("{e:?}"),
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => PortsError::Taken {
+                    service: name.clone(),
+                    port: "publisher",
+                    max: qos::max_publishers(topic),
+                    holders: holders_text(&publisher_holders(&data)),
+                },
+                e => PortsError::Port {
+                    service: name.clone(),
+                    port: "publisher",
+                    detail: format!("{e:?}"),
+                },
             })?;
         let notifier = event
             .notifier_builder()
@@ -274,22 +383,32 @@ impl Ports {
         })
     }
 
+    /// A subscriber on `topic` without a listener: for an input a stage only reads when it
+    /// wakes for another (registration reads the gate's commands so), so the topic's
+    /// publisher does not notify one more listener per sample and the stage gets no extra
+    /// wake-ups.
+    pub fn polled_subscriber<T: Payload>(
+        &self,
+        topic: Topic,
+        buffer: usize,
+    ) -> Result<PolledSubscriber<T>, PortsError> {
+        let (name, data) = self.data_service::<T>(topic)?;
+        let subscriber = data
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, qos::MAX_SUBSCRIBER_BUFFER))
+            .create()
+            .map_err(|e| PortsError::Port {
+                service: name.clone(),
+                port: "subscriber",
+                detail: format!("{e:?}"),
+            })?;
+        Ok(PolledSubscriber { name, subscriber })
+    }
+
     fn control_service(
         &self,
         which: ControlService,
-    ) -> Result<
-        (
-            String,
-            iceoryx2::service::port_factory::request_response::PortFactory<
-                Svc,
-                ControlRequest,
-                (),
-                ControlReply,
-                (),
-            >,
-        ),
-        PortsError,
-    > {
+    ) -> Result<(String, ControlFactory), PortsError> {
         let name = self.instance.control(which);
         let sname = service_name(&name)?;
         let factory = with_retry(|| {
@@ -315,14 +434,19 @@ impl Ports {
     /// The server side of a control service (the gate, registration).
     pub fn control_server(&self, which: ControlService) -> Result<ControlServer, PortsError> {
         let (name, factory) = self.control_service(which)?;
-        let server = factory
-            .server_builder()
-            .create()
-            .map_err(|e| PortsError::Port {
+        let server = factory.server_builder().create().map_err(|e| match e {
+            ServerCreateError::ExceedsMaxSupportedServers => PortsError::Taken {
+                service: name.clone(),
+                port: "server",
+                max: qos::MAX_SERVERS,
+                holders: holders_text(&server_holders(&factory)),
+            },
+            e => PortsError::Port {
                 service: name.clone(),
                 port: "server",
                 detail: format!("{e:?}"),
-            })?;
+            },
+        })?;
         Ok(ControlServer { name, server })
     }
 
@@ -339,6 +463,24 @@ impl Ports {
             })?;
         Ok(ControlClient { name, client })
     }
+}
+
+fn publisher_holders<T: Payload>(data: &DataFactory<T>) -> Vec<PortHolder> {
+    let mut ids = Vec::new();
+    data.dynamic_config().list_publishers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    holders_of(data, &ids)
+}
+
+fn server_holders(factory: &ControlFactory) -> Vec<PortHolder> {
+    let mut ids = Vec::new();
+    factory.dynamic_config().list_servers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    holders_of(factory, &ids)
 }
 
 /// A publisher that notifies its topic's event after each sample.
@@ -435,6 +577,47 @@ impl<T: Payload> TopicSubscriber<T> {
     /// Returns how many there were.
     pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, PortsError> {
         self.clear_events();
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    f(sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(PortsError::Receive {
+                        service: self.name.clone(),
+                        detail: format!("{e:?}"),
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// A subscriber read on the stage's own schedule (see [`Ports::polled_subscriber`]).
+pub struct PolledSubscriber<T: Payload> {
+    name: String,
+    subscriber: Subscriber<Svc, T, ()>,
+}
+
+impl<T: Payload> Debug for PolledSubscriber<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("PolledSubscriber")
+            .field("service", &self.name)
+            .finish()
+    }
+}
+
+impl<T: Payload> PolledSubscriber<T> {
+    /// The service name.
+    pub fn service(&self) -> &str {
+        &self.name
+    }
+
+    /// Hands every buffered sample to `f`, in order. Returns how many there were.
+    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, PortsError> {
         let mut n = 0;
         loop {
             match self.subscriber.receive() {

@@ -1,0 +1,159 @@
+//! Registration's answers to operator requests: one typed variant per outcome, with the data
+//! it reports, its wire [`ReplyCode`] and its message (`Display`). Tests match the variants;
+//! the wire carries the code and the message.
+
+use std::fmt;
+
+use dynreg_messages::{ControlOp, ControlReply, ModelOrigin, ReplyCode, Text};
+
+/// What a registration in use is, as the operator is told.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(non_snake_case)]
+pub struct Summary {
+    /// The registration's id (`dynreg arm --registration` takes it back, in hex).
+    pub id: u64,
+    /// Translation of `T_implant_tool`, mm.
+    pub T_implant_tool_mm: [f64; 3],
+    /// The selected plan step (0 = the captured relation).
+    pub plan_step: u32,
+    /// Reloaded from disk by a restarted registration.
+    pub reloaded: bool,
+    /// The digitizer model it was captured with (`None`: a version 1 save).
+    pub model_id: Option<u64>,
+    /// That model's origin, when a session with it is known.
+    pub origin: Option<ModelOrigin>,
+}
+
+impl fmt::Display for Summary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let [x, y, z] = self.T_implant_tool_mm;
+        // The id first: the message is cut at 120 bytes, the id must survive.
+        write!(
+            f,
+            "registration {:016x}, T_implant_tool ({x:.2}, {y:.2}, {z:.2}) mm, plan step {}",
+            self.id, self.plan_step
+        )?;
+        if self.reloaded {
+            f.write_str(", reloaded")?;
+        }
+        match self.model_id {
+            Some(m) => write!(f, ", digitizer model {:08x}", m >> 32)?,
+            None => f.write_str(", digitizer model unknown")?,
+        }
+        if let Some(o) = self.origin {
+            write!(f, " ({o})")?;
+        }
+        Ok(())
+    }
+}
+
+/// Registration's answer to one operator request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    /// `register`: captured and saved; the new registration.
+    Registered(Summary),
+    /// `plan-step`: selected.
+    PlanStepSet {
+        /// The step (0 = the captured relation).
+        step: u32,
+        /// Its name from the plan.
+        name: String,
+    },
+    /// `query`: the registration in use, if any.
+    Report(Option<Summary>),
+    /// `register` refused: the gate is tracking; registering now would move the target
+    /// under the robot. Hold or disarm first.
+    Tracking {
+        /// The registration the gate tracks with (from its newest command).
+        armed_registration: u64,
+    },
+    /// `register` refused: no valid digitizer sample yet.
+    NoDigitizerSample,
+    /// `register` refused: no robot pose reported yet.
+    NoRobotPose,
+    /// `register` refused: the capture's mathematics failed.
+    CaptureFailed(String),
+    /// `register` or `plan-step` refused: no such plan step.
+    UnknownPlanStep {
+        /// The step asked for.
+        step: u32,
+        /// How many the plan has.
+        configured: usize,
+    },
+    /// `plan-step` refused: nothing is registered.
+    NotRegistered,
+    /// `register` refused: the registration could not be saved (not resumable, not used).
+    StoreFailed(String),
+    /// A request that belongs to the gate.
+    WrongService(ControlOp),
+    /// An unknown request code.
+    UnknownRequest(u32),
+}
+
+impl Reply {
+    /// The wire code.
+    pub fn code(&self) -> ReplyCode {
+        match self {
+            Reply::Registered(_) => ReplyCode::Registered,
+            Reply::PlanStepSet { .. } => ReplyCode::PlanStepSet,
+            Reply::Report(_) => ReplyCode::Report,
+            Reply::Tracking { .. } => ReplyCode::Tracking,
+            Reply::NoDigitizerSample | Reply::NoRobotPose | Reply::CaptureFailed(_) => {
+                ReplyCode::CannotRegister
+            }
+            Reply::UnknownPlanStep { .. } => ReplyCode::UnknownPlanStep,
+            Reply::NotRegistered => ReplyCode::NotRegistered,
+            Reply::StoreFailed(_) => ReplyCode::StoreFailed,
+            Reply::WrongService(_) => ReplyCode::WrongService,
+            Reply::UnknownRequest(_) => ReplyCode::UnknownRequest,
+        }
+    }
+
+    /// True when the request was carried out.
+    pub fn is_accepted(&self) -> bool {
+        self.code().is_accepted()
+    }
+
+    /// The reply on the wire; `registration_id` is the registration in use after it.
+    pub fn to_wire(&self, registration_id: u64) -> ControlReply {
+        ControlReply {
+            accepted: self.is_accepted() as u32,
+            code: self.code().code(),
+            registration_id,
+            message: Text::new(&self.to_string()),
+            ..ControlReply::default()
+        }
+    }
+}
+
+impl fmt::Display for Reply {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Reply::Registered(s) => write!(f, "captured {s}"),
+            Reply::PlanStepSet { step, name } => write!(f, "plan step {step} ({name})"),
+            Reply::Report(Some(s)) => write!(f, "{s}"),
+            Reply::Report(None) => f.write_str("not registered"),
+            Reply::Tracking { armed_registration } => write!(
+                f,
+                "the gate is tracking (registration {armed_registration:016x}): hold or disarm first"
+            ),
+            Reply::NoDigitizerSample => f.write_str("no valid digitizer sample yet"),
+            Reply::NoRobotPose => {
+                f.write_str("no robot pose reported yet (is dynreg-denso-output running?)")
+            }
+            Reply::CaptureFailed(e) => write!(f, "capture failed: {e}"),
+            Reply::UnknownPlanStep { step, configured } => {
+                write!(
+                    f,
+                    "plan step {step} does not exist ({configured} configured)"
+                )
+            }
+            Reply::NotRegistered => f.write_str("not registered"),
+            Reply::StoreFailed(e) => f.write_str(e),
+            Reply::WrongService(op) => {
+                write!(f, "{op} is not a registration request (ask the gate)")
+            }
+            Reply::UnknownRequest(code) => write!(f, "unknown request code {code}"),
+        }
+    }
+}
