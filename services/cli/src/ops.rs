@@ -36,8 +36,12 @@ pub enum OpsCommand {
     /// Start the whole set from a configuration and supervise it (restart crashed stages
     /// with backoff) until SIGINT/SIGTERM; `scripts/start.sh` runs this in the background.
     Up(supervisor::UpArgs),
-    /// Stop the set started by `up` (the run folder's supervisor).
+    /// Stop the set started by `up` (the run folder's supervisor, and any stage it left
+    /// behind); exits 1 while any process of the run is still alive.
     Down(DownArgs),
+    /// The stages `up` would start (binary, arguments), in start order; `--heartbeats`
+    /// prints the names `status --wait-for` takes.
+    Plan(supervisor::PlanArgs),
     /// Each stage's pid, liveness, rate, input age and state, and the gate's reasons.
     Status(StatusArgs),
     /// Arm the gate: Disarmed (or operator Holding) → Tracking.
@@ -101,6 +105,7 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
     match command {
         OpsCommand::Up(args) => supervisor::up(args),
         OpsCommand::Down(args) => supervisor::down(args.run, Duration::from_secs(args.timeout_s)),
+        OpsCommand::Plan(args) => supervisor::plan(args),
         OpsCommand::Status(args) => status(args),
         OpsCommand::Arm(t) => control(&t, ControlService::Gate, ControlOp::Arm, 0),
         OpsCommand::Hold(t) => control(&t, ControlService::Gate, ControlOp::Hold, 0),
@@ -422,19 +427,5 @@ fn print_table(instance: &Instance, views: &[StageView]) {
             v.samples,
             state.trim()
         );
-    }
-}
-
-/// Used by `up` to hand a stage's exit code to a person.
-pub fn exit_meaning(code: i32) -> &'static str {
-    match code {
-        0 => "stopped",
-        2 => "configuration refused",
-        3 => "shared memory (iceoryx2) failure",
-        4 => "device or controller link failure",
-        5 => "input file unusable",
-        6 => "end of input",
-        10 => "internal error",
-        _ => "crashed",
     }
 }

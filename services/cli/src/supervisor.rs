@@ -1,20 +1,24 @@
-//! `dynreg up` / `dynreg down`: start the set, supervise it, stop it in order.
+//! `dynreg up` / `dynreg down` / `dynreg plan`: start the set, supervise it, stop it in
+//! order. What runs and the rules are `dynreg_supervision`'s (the plan, the restart
+//! policy); this file starts, watches and stops the processes.
 //!
 //! A run folder holds everything of one run:
 //! ```text
 //! runs/<date>-<time>-<instance>/
-//!   supervisor.pid   the `dynreg up` process
+//!   supervisor.pid   the `dynreg up` process (removed when it stops cleanly)
 //!   instance         the instance name
 //!   config.toml      the configuration the run was started with (a copy)
 //!   acquisition.args the acquisition's arguments, one per line; rewriting it swaps the source
-//!   events.log       starts, exits (with code and meaning) and restarts
+//!   events.log       starts, exits (with code and meaning), hangs, restarts, the stop
 //!   logs/<stage>.log each process's stdout and stderr
 //!   pids/<stage>.pid each running process's pid
 //! runs/current -> the newest run folder
 //! ```
 //! Each stage runs in its own process group so that a Ctrl-C on the terminal reaches only the
-//! supervisor, which then stops the stages upstream first: acquisition, registration, safety,
-//! output, the simulated controller, the recorder last (so it records the stop).
+//! supervisor, which then stops the stages upstream first (the plan's stop order). Each is
+//! started with `DYNREG_SUPERVISOR_PID` (see `dynreg_runtime::parent`): if the supervisor
+//! dies, however it dies, every stage gets SIGTERM and stops cleanly. The stages are spawned
+//! from this (main) thread: Linux sends that signal when the thread that forked ends.
 
 use std::fs;
 use std::io::Write;
@@ -24,37 +28,27 @@ use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, bail};
-use dynreg_messages::service::Instance;
+use dynreg_messages::service::{Instance, Topic};
+use dynreg_messages::{OutputMode, Stage, StageStatus, qos};
+use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
 use dynreg_runtime::signals::Shutdown;
+use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
+use dynreg_supervision::{
+    AfterExit, Exit, Plan, PlanOptions, PlannedStage, RestartPolicy, RunDir, RunProcess,
+    SimRc8Choice, StageKind, StageLife, Watch,
+};
 
 /// `dynreg up` options.
 #[derive(Debug, Clone, clap::Args)]
 pub struct UpArgs {
-    /// The cell configuration.
-    #[arg(long, default_value = "config/dynreg.toml")]
-    pub config: PathBuf,
-    /// The instance (prefix of every service); default `$DYNREG_INSTANCE` or `dynreg`.
-    #[arg(long)]
-    pub instance: Option<String>,
+    #[command(flatten)]
+    pub set: SetArgs,
     /// Where run folders are created.
     #[arg(long, default_value = "runs")]
     pub runs: PathBuf,
     /// Use exactly this run folder (created if missing).
     #[arg(long)]
     pub run: Option<PathBuf>,
-    /// Record to this MCAP file (default: `<run folder>/recording.mcap`).
-    #[arg(long)]
-    pub record: Option<PathBuf>,
-    /// Do not start the recorder.
-    #[arg(long)]
-    pub no_record: bool,
-    /// Start the simulated controller: `auto` (when the output talks b-CAP to a loopback
-    /// address), `yes` or `no`.
-    #[arg(long, default_value = "auto")]
-    pub sim_rc8: String,
-    /// Output mode override for `dynreg-denso-output` (`null`, `variable`, `slave`).
-    #[arg(long)]
-    pub output: Option<String>,
     /// Directory of the dynreg binaries (default: beside this `dynreg`).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
@@ -64,21 +58,135 @@ pub struct UpArgs {
     pub acquisition: Vec<String>,
 }
 
-struct Stage {
-    name: &'static str,
-    program: PathBuf,
-    args: Vec<String>,
-    child: Option<Child>,
-    started: Instant,
-    backoff: Duration,
-    restart_at: Option<Instant>,
-    /// Stages that exit for a reason a restart cannot cure (configuration refused, end of
-    /// replay) stay down until their arguments change.
-    parked: bool,
+/// What decides the plan: shared by `up` and `plan`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SetArgs {
+    /// The cell configuration.
+    #[arg(long, default_value = "config/dynreg.toml")]
+    pub config: PathBuf,
+    /// The instance (prefix of every service); default `$DYNREG_INSTANCE` or `dynreg`.
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Record to this MCAP file (default: `<run folder>/recording.mcap`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Do not start the recorder.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Start the simulated controller: `auto` (when the output talks b-CAP to a loopback
+    /// address), `yes` or `no`.
+    #[arg(long, default_value = "auto")]
+    pub sim_rc8: SimRc8Choice,
+    /// Output mode override for `dynreg-denso-output` (`null`, `variable`, `slave`).
+    #[arg(long)]
+    pub output: Option<String>,
 }
 
-const BACKOFF_MIN: Duration = Duration::from_millis(200);
-const BACKOFF_MAX: Duration = Duration::from_secs(5);
+/// `dynreg plan` options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlanArgs {
+    #[command(flatten)]
+    pub set: SetArgs,
+    /// The run folder the plan is for (default: `runs/<instance>`, for display only).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Print only the names of the stages that send heartbeats, comma-separated (what
+    /// `dynreg status --wait-for` takes).
+    #[arg(long, conflicts_with = "json")]
+    pub heartbeats: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl SetArgs {
+    /// The configuration (checked), the instance and the plan for run folder `dir`.
+    fn plan(&self, dir: &Path) -> anyhow::Result<(dynreg_config::CellConfig, Instance, Plan)> {
+        let instance = Instance::resolve(self.instance.as_deref())?;
+        let cell =
+            dynreg_config::CellConfig::load(&self.config).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let output =
+            match &self.output {
+                None => None,
+                Some(name) => Some(OutputMode::from_name(name).with_context(|| {
+                    format!("--output {name:?}: expected null, variable or slave")
+                })?),
+            };
+        let config = self
+            .config
+            .canonicalize()
+            .with_context(|| format!("cannot find {}", self.config.display()))?;
+        let options = PlanOptions {
+            config,
+            instance: instance.clone(),
+            run_dir: dir.to_owned(),
+            record: self.record.clone(),
+            no_record: self.no_record,
+            sim_rc8: self.sim_rc8,
+            output,
+        };
+        let plan = Plan::new(&cell.output, &options);
+        Ok((cell, instance, plan))
+    }
+}
+
+/// `dynreg plan`: the stages `dynreg up` would start, in start order.
+pub fn plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
+    let instance = Instance::resolve(args.set.instance.as_deref())?;
+    let dir = args
+        .run
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(instance.as_str()));
+    let (_, _, plan) = args.set.plan(&dir)?;
+    if args.heartbeats {
+        let names: Vec<&str> = plan.with_heartbeat().map(|s| s.kind.name()).collect();
+        println!("{}", names.join(","));
+    } else if args.json {
+        let stages: Vec<serde_json::Value> = plan
+            .stages()
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "stage": s.kind.name(),
+                    "binary": s.kind.binary(),
+                    "args": s.args,
+                    "heartbeat": s.kind.heartbeat().is_some(),
+                    "realtime_priority": s.kind.realtime_priority(),
+                    "source_args": s.kind.takes_source_args(),
+                })
+            })
+            .collect();
+        let stop: Vec<&str> = StageKind::stop_order()
+            .filter(|k| plan.get(*k).is_some())
+            .map(StageKind::name)
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "output_mode": plan.output_mode().name(),
+                "start": stages,
+                "stop": stop,
+            }))?
+        );
+    } else {
+        println!("start order (stopped in reverse):");
+        for (i, s) in plan.stages().iter().enumerate() {
+            let source = if s.kind.takes_source_args() {
+                " + acquisition.args"
+            } else {
+                ""
+            };
+            println!(
+                "{} {:<13} {} {}{source}",
+                i + 1,
+                s.kind.name(),
+                s.kind.binary(),
+                s.args.join(" ")
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
 
 fn bin_dir(args: &UpArgs) -> anyhow::Result<PathBuf> {
     if let Some(dir) = &args.bin_dir {
@@ -122,8 +230,9 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (if m <= 2 { y + 1 } else { y }, m, d)
 }
 
+/// The run folder and its event log.
 struct Run {
-    dir: PathBuf,
+    dir: RunDir,
     events: fs::File,
 }
 
@@ -133,61 +242,58 @@ impl Run {
         let _ = writeln!(self.events, "{stamp} {line}");
         println!("{stamp} {line}");
     }
+
+    fn logs(&self) -> PathBuf {
+        self.dir.path().join("logs")
+    }
 }
 
-/// Reads the output section loosely (mode and address) to decide whether to start the
-/// simulated controller; the strict check is `CellConfig::load`, run before this.
-/// The output mode the set will run: `--output`, else `[output] mode`, else null.
-fn output_mode(config_text: &str, output_override: Option<&str>) -> String {
-    let value = config_text.parse::<toml::Table>().ok();
-    output_override
-        .map(str::to_owned)
-        .or_else(|| {
-            value
-                .as_ref()?
-                .get("output")?
-                .as_table()?
-                .get("mode")?
-                .as_str()
-                .map(str::to_owned)
-        })
-        .unwrap_or_else(|| "null".into())
+/// One planned stage under supervision.
+struct Supervised {
+    planned: PlannedStage,
+    program: PathBuf,
+    child: Option<Child>,
+    started: Instant,
+    life: StageLife,
+    /// Started once already (the simulated controller's port is waited for only then).
+    ever_started: bool,
 }
 
-fn wants_sim_rc8(config_text: &str, output_override: Option<&str>) -> bool {
-    let Ok(value) = config_text.parse::<toml::Table>() else {
-        return false;
-    };
-    let output = value.get("output").and_then(|o| o.as_table());
-    let mode = output_mode(config_text, output_override);
-    let address = output
-        .and_then(|o| o.get("address"))
-        .and_then(|a| a.as_str())
-        .unwrap_or("127.0.0.1:5007");
-    mode != "null" && (address.starts_with("127.") || address.starts_with("localhost"))
+/// The supervised set. Dropping it stops every stage still running (stop order): whatever
+/// way `up` leaves after the first start (an error, a panic), nothing it started is left
+/// running on its own.
+struct Set {
+    run: Run,
+    stages: Vec<Supervised>,
+    stop_grace: Duration,
 }
 
-fn sim_rc8_address(config_text: &str) -> String {
-    config_text
-        .parse::<toml::Table>()
-        .ok()
-        .and_then(|v| {
-            v.get("output")?
-                .as_table()?
-                .get("address")?
-                .as_str()
-                .map(str::to_owned)
-        })
-        .unwrap_or_else(|| "127.0.0.1:5007".into())
+impl Set {
+    fn stop_all(&mut self) {
+        for kind in StageKind::stop_order() {
+            if let Some(i) = self.stages.iter().position(|s| s.planned.kind == kind) {
+                let grace = self.stop_grace;
+                stop_stage(&mut self.run, &mut self.stages[i], grace);
+            }
+        }
+    }
+}
+
+impl Drop for Set {
+    fn drop(&mut self) {
+        if self.stages.iter().any(|s| s.child.is_some()) {
+            self.run
+                .event("stopping the set (the supervisor is leaving)");
+            self.stop_all();
+        }
+    }
 }
 
 pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
-    let instance = Instance::resolve(args.instance.as_deref())?;
-    dynreg_config::CellConfig::load(&args.config).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let config_text = fs::read_to_string(&args.config)
-        .with_context(|| format!("cannot read {}", args.config.display()))?;
+    let instance = Instance::resolve(args.set.instance.as_deref())?;
+    let config_text = fs::read_to_string(&args.set.config)
+        .with_context(|| format!("cannot read {}", args.set.config.display()))?;
     let bins = bin_dir(&args)?;
-
     let dir = match &args.run {
         Some(dir) => dir.clone(),
         None => args
@@ -198,8 +304,19 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
         .and_then(|_| fs::create_dir_all(dir.join("pids")))
         .with_context(|| format!("cannot create the run folder {}", dir.display()))?;
     let dir = dir.canonicalize()?;
+    let (cell, instance, plan) = args.set.plan(&dir)?;
+    for stage in plan.stages() {
+        let program = stage.program(&bins);
+        if !program.exists() {
+            bail!(
+                "{} not found (build first: cargo build --release)",
+                program.display()
+            );
+        }
+    }
+    let run_dir = RunDir::new(&dir);
     fs::write(
-        dir.join("supervisor.pid"),
+        run_dir.supervisor_pid_file(),
         format!("{}\n", std::process::id()),
     )?;
     fs::write(dir.join("instance"), format!("{instance}\n"))?;
@@ -217,170 +334,167 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
         .create(true)
         .append(true)
         .open(dir.join("events.log"))?;
-    let mut run = Run {
-        dir: dir.clone(),
+    let run = Run {
+        dir: run_dir,
         events,
     };
     println!("run folder: {}", dir.display());
 
     let shutdown = Shutdown::install()?;
-    let config = args.config.canonicalize()?.display().to_string();
-    let common = vec![
-        "--config".to_owned(),
-        config.clone(),
-        "--instance".to_owned(),
-        instance.as_str().to_owned(),
-    ];
-    let sim_rc8 = match args.sim_rc8.as_str() {
-        "yes" => true,
-        "no" => false,
-        "auto" => wants_sim_rc8(&config_text, args.output.as_deref()),
-        other => bail!("--sim-rc8 {other:?}: expected auto, yes or no"),
-    };
-
-    let mut stages: Vec<Stage> = Vec::new();
-    let mut add = |name: &'static str, program: &str, extra: Vec<String>| {
-        stages.push(Stage {
-            name,
-            program: bins.join(program),
-            args: extra,
+    // Heartbeats tell a hung stage from a working one.
+    let ports = Ports::new(instance.clone(), "supervisor")?;
+    let status = ports.subscriber::<StageStatus>(Topic::Status, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    let policy = RestartPolicy::from_config(&cell.supervisor);
+    let stages = plan
+        .stages()
+        .iter()
+        .map(|planned| Supervised {
+            program: planned.program(&bins),
+            planned: planned.clone(),
             child: None,
             started: Instant::now(),
-            backoff: BACKOFF_MIN,
-            restart_at: None,
-            parked: false,
-        });
+            life: StageLife::new(policy, planned.kind.heartbeat().is_some()),
+            ever_started: false,
+        })
+        .collect();
+    let mut set = Set {
+        run,
+        stages,
+        stop_grace: Duration::from_millis(u64::from(cell.supervisor.stop_grace_ms)),
     };
-    // Start order: the recorder first (it records everything), the controller before the
-    // output, and the acquisition last.
-    if !args.no_record {
-        let record = args
-            .record
-            .clone()
-            .unwrap_or_else(|| dir.join("recording.mcap"));
-        let mut a = common.clone();
-        a.extend(["--out".to_owned(), record.display().to_string()]);
-        add("recorder", "dynreg-recorder", a);
-    }
-    if sim_rc8 {
-        let mut a = vec![
-            "--config".into(),
-            config.clone(),
-            "--listen".into(),
-            sim_rc8_address(&config_text),
-        ];
-        // A slave-mode cell runs no `MOVE P, P0` program: with one, every dropped slave
-        // connection would hand the arm to the program, which drives it toward a P0 that
-        // slave mode never writes (the home pose).
-        if output_mode(&config_text, args.output.as_deref()) == "slave" {
-            a.push("--no-program".into());
-        }
-        add("sim-rc8", "dynreg-sim-rc8", a);
-    }
-    let mut out = common.clone();
-    if let Some(mode) = &args.output {
-        out.extend(["--mode".to_owned(), mode.clone()]);
-    }
-    add("denso-output", "dynreg-denso-output", out);
-    add("safety", "dynreg-safety", common.clone());
-    let mut reg = common.clone();
-    reg.extend([
-        "--store".to_owned(),
-        dir.join("registration.json").display().to_string(),
-    ]);
-    add("registration", "dynreg-registration", reg);
-    add("acquisition", "dynreg-acquisition", common.clone());
 
-    for stage in stages.iter() {
-        if !stage.program.exists() {
+    // From the first start on, every way out goes through the stop below (or `Set`'s drop).
+    let outcome = supervise(&mut set, &shutdown, &status, &args_file);
+    match &outcome {
+        Ok(()) => set.run.event("stopping the set"),
+        Err(e) => set.run.event(&format!("stopping the set: {e:#}")),
+    }
+    set.stop_all();
+    set.run.event("stopped");
+    let _ = fs::remove_file(set.run.dir.supervisor_pid_file());
+    outcome.map(|()| ExitCode::SUCCESS)
+}
+
+/// How late the loop may wake (beyond its 20 ms sleep) before the time counts as the
+/// supervisor's own stall, excused from every stage's silence.
+const OWN_STALL: Duration = Duration::from_millis(100);
+const TICK: Duration = Duration::from_millis(20);
+
+fn supervise(
+    set: &mut Set,
+    shutdown: &Shutdown,
+    status: &TopicSubscriber<StageStatus>,
+    args_file: &Path,
+) -> anyhow::Result<()> {
+    let mut args_mtime = mtime(args_file);
+    let mut last_tick = now_ns();
+    loop {
+        if shutdown.requested() {
+            return Ok(());
+        }
+        let now = now_ns();
+        let gap = Duration::from_nanos(now.saturating_sub(last_tick));
+        last_tick = now;
+        if gap > TICK + OWN_STALL {
+            for s in set.stages.iter_mut() {
+                s.life.excuse(gap - TICK);
+            }
+        }
+        status.drain(|beat| {
+            let Some(stage) = Stage::from_code(beat.stage) else {
+                return;
+            };
+            if let Some(s) = set
+                .stages
+                .iter_mut()
+                .find(|s| s.planned.kind.heartbeat() == Some(stage))
+            {
+                s.life.heartbeat(beat.pid, now);
+            }
+        })?;
+
+        // A rewritten acquisition.args swaps the acquisition source.
+        let m = mtime(args_file);
+        if m != args_mtime {
+            args_mtime = m;
+            if let Some(acq) = set
+                .stages
+                .iter_mut()
+                .find(|s| s.planned.kind.takes_source_args())
+            {
+                let extra = read_args_file(args_file)?;
+                set.run
+                    .event(&format!("acquisition: swapping to {}", extra.join(" ")));
+                stop_stage(&mut set.run, acq, Duration::from_secs(3));
+                acq.life.rearm();
+            }
+        }
+
+        for i in 0..set.stages.len() {
+            let stage = &mut set.stages[i];
+            let name = stage.planned.kind.name();
+            if let Some(child) = stage.child.as_mut() {
+                if let Watch::Hung { silent, heard } = stage.life.watch(now_ns()) {
+                    let what = if heard {
+                        "no heartbeat"
+                    } else {
+                        "no first heartbeat"
+                    };
+                    set.run.event(&format!(
+                        "{name}: hung ({what} for {} ms); killing pid {} (SIGKILL)",
+                        silent.as_millis(),
+                        child.id()
+                    ));
+                    let _ = child.kill();
+                    let status = child.wait().context("waiting for a killed stage")?;
+                    reap(&mut set.run, stage, Exit::from_status(status))?;
+                } else if let Some(status) = child.try_wait()? {
+                    reap(&mut set.run, stage, Exit::from_status(status))?;
+                }
+            } else if stage.life.start_due(now_ns()) {
+                let extra = if stage.planned.kind.takes_source_args() {
+                    read_args_file(args_file)?
+                } else {
+                    Vec::new()
+                };
+                start(&mut set.run, stage, &extra)?;
+                if !stage.ever_started
+                    && stage.child.is_some()
+                    && let Some(address) = &stage.planned.listens_on
+                {
+                    wait_for_port(address, Duration::from_secs(5));
+                }
+                stage.ever_started = true;
+            }
+        }
+        std::thread::sleep(TICK);
+    }
+}
+
+/// A stage's process ended: log it and apply the policy. Repeated shared-memory failures
+/// end supervision with an error (the caller stops the set).
+fn reap(run: &mut Run, stage: &mut Supervised, exit: Exit) -> anyhow::Result<()> {
+    let name = stage.planned.kind.name();
+    let ran = stage.started.elapsed().as_secs_f64();
+    stage.child = None;
+    let _ = fs::remove_file(run.dir.pid_file(stage.planned.kind));
+    match stage.life.exited(exit, now_ns()) {
+        AfterExit::Restart { after } => run.event(&format!(
+            "{name}: {exit} after {ran:.1} s; restart in {} ms",
+            after.as_millis()
+        )),
+        AfterExit::Park { .. } => {
+            run.event(&format!("{name}: {exit} after {ran:.1} s; not restarted"))
+        }
+        AfterExit::StopTheSet { ipc_failures } => {
+            run.event(&format!("{name}: {exit} after {ran:.1} s"));
             bail!(
-                "{} not found (build first: cargo build --release)",
-                stage.program.display()
+                "{name} could not open its shared memory {ipc_failures} times in a row \
+                 (another process may hold its topic: see logs/{name}.log)"
             );
         }
     }
-    let mut args_mtime = mtime(&args_file);
-    for i in 0..stages.len() {
-        let extra = acquisition_args(&stages[i], &args_file)?;
-        start(&mut run, &mut stages[i], &extra)?;
-        if stages[i].name == "sim-rc8" {
-            wait_for_port(&sim_rc8_address(&config_text), Duration::from_secs(5));
-        }
-    }
-
-    while !shutdown.requested() {
-        std::thread::sleep(Duration::from_millis(20));
-        // A rewritten acquisition.args swaps the acquisition source.
-        let m = mtime(&args_file);
-        if m != args_mtime {
-            args_mtime = m;
-            if let Some(acq) = stages.iter_mut().find(|s| s.name == "acquisition") {
-                let extra = read_args_file(&args_file)?;
-                run.event(&format!("acquisition: swapping to {}", extra.join(" ")));
-                stop_stage(&mut run, acq, Duration::from_secs(3));
-                acq.parked = false;
-                acq.backoff = BACKOFF_MIN;
-                start(&mut run, acq, &extra)?;
-            }
-        }
-        for i in 0..stages.len() {
-            let stage = &mut stages[i];
-            if let Some(child) = stage.child.as_mut() {
-                if let Ok(Some(status)) = child.try_wait() {
-                    let code = status.code().unwrap_or(-1);
-                    let ran = stage.started.elapsed();
-                    stage.child = None;
-                    let _ =
-                        fs::remove_file(run.dir.join("pids").join(format!("{}.pid", stage.name)));
-                    if ran > Duration::from_secs(10) {
-                        stage.backoff = BACKOFF_MIN;
-                    }
-                    let meaning = if status.code().is_none() {
-                        "killed by a signal"
-                    } else {
-                        crate::ops::exit_meaning(code)
-                    };
-                    if code == 2 || code == 6 {
-                        stage.parked = true;
-                        run.event(&format!(
-                            "{}: exited with code {code} ({meaning}) after {:.1} s; not restarted",
-                            stage.name,
-                            ran.as_secs_f64()
-                        ));
-                    } else {
-                        stage.restart_at = Some(Instant::now() + stage.backoff);
-                        run.event(&format!(
-                            "{}: exited with code {code} ({meaning}) after {:.1} s; restart in {} ms",
-                            stage.name,
-                            ran.as_secs_f64(),
-                            stage.backoff.as_millis()
-                        ));
-                        stage.backoff = (stage.backoff * 2).min(BACKOFF_MAX);
-                    }
-                }
-            } else if !stage.parked && stage.restart_at.is_some_and(|t| Instant::now() >= t) {
-                stage.restart_at = None;
-                let extra = acquisition_args(stage, &args_file)?;
-                start(&mut run, stage, &extra)?;
-            }
-        }
-    }
-
-    run.event("stopping the set");
-    for stage in stages.iter_mut().rev() {
-        stop_stage(&mut run, stage, Duration::from_secs(5));
-    }
-    run.event("stopped");
-    let _ = fs::remove_file(run.dir.join("supervisor.pid"));
-    Ok(ExitCode::SUCCESS)
-}
-
-fn acquisition_args(stage: &Stage, args_file: &Path) -> anyhow::Result<Vec<String>> {
-    if stage.name == "acquisition" {
-        read_args_file(args_file)
-    } else {
-        Ok(Vec::new())
-    }
+    Ok(())
 }
 
 fn write_args_file(path: &Path, args: &[String]) -> anyhow::Result<()> {
@@ -409,8 +523,9 @@ fn mtime(path: &Path) -> Option<SystemTime> {
     fs::metadata(path).and_then(|m| m.modified()).ok()
 }
 
-fn start(run: &mut Run, stage: &mut Stage, extra: &[String]) -> anyhow::Result<()> {
-    let log_path = run.dir.join("logs").join(format!("{}.log", stage.name));
+fn start(run: &mut Run, stage: &mut Supervised, extra: &[String]) -> anyhow::Result<()> {
+    let kind = stage.planned.kind;
+    let log_path = run.logs().join(format!("{}.log", kind.name()));
     let log = fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -418,28 +533,31 @@ fn start(run: &mut Run, stage: &mut Stage, extra: &[String]) -> anyhow::Result<(
         .with_context(|| format!("cannot open {}", log_path.display()))?;
     let mut command = Command::new(&stage.program);
     command
-        .args(&stage.args)
+        .args(&stage.planned.args)
         .args(extra)
+        .env(SUPERVISOR_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
         // Own process group: a terminal Ctrl-C reaches the supervisor only, which stops
         // the stages in order.
         .process_group(0);
+    if let Some(priority) = kind.realtime_priority() {
+        command.env("DYNREG_RT_PRIORITY", priority.to_string());
+    }
     match command.spawn() {
         Ok(child) => {
             let pid = child.id();
-            fs::write(
-                run.dir.join("pids").join(format!("{}.pid", stage.name)),
-                format!("{pid}\n"),
-            )?;
             stage.child = Some(child);
             stage.started = Instant::now();
+            stage.life.started(pid, now_ns());
+            fs::write(run.dir.pid_file(kind), format!("{pid}\n"))?;
             run.event(&format!(
                 "{}: started pid {pid}: {} {}",
-                stage.name,
+                kind.name(),
                 stage.program.display(),
                 stage
+                    .planned
                     .args
                     .iter()
                     .chain(extra)
@@ -449,18 +567,22 @@ fn start(run: &mut Run, stage: &mut Stage, extra: &[String]) -> anyhow::Result<(
             ));
         }
         Err(e) => {
-            stage.restart_at = Some(Instant::now() + stage.backoff);
-            stage.backoff = (stage.backoff * 2).min(BACKOFF_MAX);
-            run.event(&format!("{}: cannot start: {e}", stage.name));
+            let after = stage.life.spawn_failed(now_ns());
+            run.event(&format!(
+                "{}: cannot start: {e}; retry in {} ms",
+                kind.name(),
+                after.as_millis()
+            ));
         }
     }
     Ok(())
 }
 
-fn stop_stage(run: &mut Run, stage: &mut Stage, grace: Duration) {
+fn stop_stage(run: &mut Run, stage: &mut Supervised, grace: Duration) {
     let Some(mut child) = stage.child.take() else {
         return;
     };
+    let name = stage.planned.kind.name();
     let pid = child.id() as libc::pid_t;
     // SAFETY: plain kill(2) on our own child's pid.
     unsafe { libc::kill(pid, libc::SIGTERM) };
@@ -473,22 +595,17 @@ fn stop_stage(run: &mut Run, stage: &mut Stage, grace: Duration) {
         }
     };
     match status {
-        Some(status) => run.event(&format!(
-            "{}: stopped (code {})",
-            stage.name,
-            status.code().map_or("signal".into(), |c| c.to_string())
-        )),
+        Some(status) => run.event(&format!("{name}: stopped ({})", Exit::from_status(status))),
         None => {
             let _ = child.kill();
             let _ = child.wait();
             run.event(&format!(
-                "{}: did not stop within {} ms; killed",
-                stage.name,
+                "{name}: did not stop within {} ms; killed",
                 grace.as_millis()
             ));
         }
     }
-    let _ = fs::remove_file(run.dir.join("pids").join(format!("{}.pid", stage.name)));
+    let _ = fs::remove_file(run.dir.pid_file(stage.planned.kind));
 }
 
 fn wait_for_port(address: &str, timeout: Duration) {
@@ -501,42 +618,113 @@ fn wait_for_port(address: &str, timeout: Duration) {
     }
 }
 
-/// `dynreg down`: SIGTERM to the run's supervisor, then wait for it to finish stopping.
+/// Sends `signal` to `pid`.
+fn signal(pid: u32, signal: libc::c_int) {
+    // SAFETY: kill(2) on a pid read from the run folder and checked to run the expected
+    // dynreg binary (`dynreg_supervision::process`).
+    unsafe { libc::kill(pid as libc::pid_t, signal) };
+}
+
+/// Waits until `p` no longer runs or `deadline` passes; true when it is gone.
+fn wait_gone(p: &RunProcess, binary: &str, deadline: Instant) -> bool {
+    loop {
+        if !dynreg_supervision::process::state(p.pid, binary).alive() {
+            return true;
+        }
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn alive_stages(run: &RunDir) -> anyhow::Result<Vec<RunProcess>> {
+    Ok(run
+        .stages()
+        .map_err(anyhow::Error::msg)?
+        .into_iter()
+        .filter(|p| p.state.alive())
+        .collect())
+}
+
+fn list(processes: &[RunProcess]) -> String {
+    processes
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// `dynreg down`: stop the run's set and say what is left. SIGTERM to the supervisor, which
+/// stops its stages in order; a supervisor that is gone (killed) is reported, and stages it
+/// left behind are stopped here, upstream first. Exit 0 only when no process of the run
+/// (the supervisor, any stage its `pids/` files name) is alive when it returns.
 pub fn down(run: Option<PathBuf>, timeout: Duration) -> anyhow::Result<ExitCode> {
     let dir = run.unwrap_or_else(|| PathBuf::from("runs/current"));
-    let pid_file = dir.join("supervisor.pid");
-    let text = match fs::read_to_string(&pid_file) {
-        Ok(t) => t,
-        Err(_) => {
-            println!("no set running in {}", dir.display());
-            return Ok(ExitCode::SUCCESS);
-        }
-    };
-    let pid: libc::pid_t = text
-        .trim()
-        .parse()
-        .with_context(|| format!("{}: not a pid: {:?}", pid_file.display(), text.trim()))?;
-    // SAFETY: kill(2) with signal 0 only checks existence.
-    if unsafe { libc::kill(pid, 0) } != 0 {
-        println!("supervisor {pid} is not running (stale pid file removed)");
-        let _ = fs::remove_file(&pid_file);
-        return Ok(ExitCode::SUCCESS);
-    }
-    // SAFETY: SIGTERM to the supervisor recorded in the run folder.
-    unsafe { libc::kill(pid, libc::SIGTERM) };
+    let run = RunDir::new(&dir);
     let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        // SAFETY: as above.
-        if unsafe { libc::kill(pid, 0) } != 0 {
-            println!("stopped the set of {}", dir.display());
-            return Ok(ExitCode::SUCCESS);
+    let binary = dynreg_supervision::process::SUPERVISOR_BINARY;
+    match run.supervisor().map_err(anyhow::Error::msg)? {
+        Some(sup) if sup.state.alive() => {
+            signal(sup.pid, libc::SIGTERM);
+            if !wait_gone(&sup, binary, deadline) {
+                let mut alive = vec![sup.clone()];
+                alive.extend(alive_stages(&run)?);
+                println!(
+                    "the supervisor {} did not stop within {} s; still alive: {}",
+                    sup.pid,
+                    timeout.as_secs(),
+                    list(&alive)
+                );
+                return Ok(ExitCode::FAILURE);
+            }
+            println!(
+                "stopped the set of {} (supervisor {})",
+                dir.display(),
+                sup.pid
+            );
         }
-        std::thread::sleep(Duration::from_millis(50));
+        Some(sup) => {
+            println!(
+                "supervisor {} is not running ({}): it did not stop the set itself",
+                sup.pid,
+                match &sup.state {
+                    dynreg_supervision::ProcessState::Zombie => "exited, not reaped".to_owned(),
+                    dynreg_supervision::ProcessState::Other { exe } =>
+                        format!("its pid now runs {exe}"),
+                    _ => "gone".to_owned(),
+                }
+            );
+            let _ = fs::remove_file(&sup.file);
+        }
+        None => println!("no supervisor in {}", dir.display()),
     }
-    bail!(
-        "the supervisor {pid} did not stop within {} s",
-        timeout.as_secs()
-    )
+    let orphans = alive_stages(&run)?;
+    if !orphans.is_empty() {
+        println!(
+            "stages still alive: {}; stopping them (SIGTERM, upstream first)",
+            list(&orphans)
+        );
+        for p in &orphans {
+            signal(p.pid, libc::SIGTERM);
+            let binary = StageKind::from_name(&p.name).map_or("", StageKind::binary);
+            wait_gone(p, binary, deadline);
+        }
+    }
+    // Pid files of processes that are gone say nothing any more.
+    for p in run.stages().map_err(anyhow::Error::msg)? {
+        if !p.state.alive() {
+            let _ = fs::remove_file(&p.file);
+        }
+    }
+    let left = alive_stages(&run)?;
+    if left.is_empty() {
+        println!("no process of the run is alive");
+        Ok(ExitCode::SUCCESS)
+    } else {
+        println!("still alive: {}", list(&left));
+        Ok(ExitCode::FAILURE)
+    }
 }
 
 #[cfg(test)]
@@ -548,28 +736,5 @@ mod tests {
         assert_eq!(civil_from_days(0), (1970, 1, 1));
         assert_eq!(civil_from_days(20_800), (2026, 12, 13));
         assert_eq!(civil_from_days(11_016), (2000, 2, 29));
-    }
-
-    #[test]
-    fn the_output_mode_is_the_override_then_the_configuration_then_null() {
-        let config = "[output]\nmode = \"slave\"\n";
-        assert_eq!(output_mode(config, None), "slave");
-        assert_eq!(output_mode(config, Some("variable")), "variable");
-        assert_eq!(output_mode("[recorder]\n", None), "null");
-        assert_eq!(output_mode("not toml [", Some("slave")), "slave");
-    }
-
-    #[test]
-    fn sim_rc8_is_wanted_for_a_loopback_controller_only() {
-        assert!(wants_sim_rc8(
-            "[output]\nmode = \"slave\"\naddress = \"127.0.0.1:5007\"\n",
-            None
-        ));
-        assert!(!wants_sim_rc8("[output]\nmode = \"null\"\n", None));
-        assert!(!wants_sim_rc8(
-            "[output]\nmode = \"slave\"\naddress = \"10.0.0.5:5007\"\n",
-            None
-        ));
-        assert!(!wants_sim_rc8("[output]\nmode = \"slave\"\n", Some("null")));
     }
 }

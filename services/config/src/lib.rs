@@ -22,6 +22,7 @@ pub mod output;
 pub mod plan;
 pub mod recorder;
 pub mod robot;
+pub mod supervisor;
 
 pub use check::Check;
 
@@ -82,6 +83,8 @@ struct RawCellConfig {
     output: output::OutputConfig,
     #[serde(default)]
     recorder: recorder::RecorderConfig,
+    #[serde(default)]
+    supervisor: supervisor::SupervisorConfig,
 }
 
 /// The whole cell, validated. Made only by [`CellConfig::load`] / [`CellConfig::parse`]; the
@@ -104,6 +107,8 @@ pub struct CellConfig {
     pub output: output::OutputConfig,
     /// The recorder.
     pub recorder: recorder::RecorderConfig,
+    /// How `dynreg up` watches and restarts the stages (defaults when absent).
+    pub supervisor: supervisor::SupervisorConfig,
     file: PathBuf,
     robot_chain: Chain,
     digitizer_chain: Chain,
@@ -137,6 +142,7 @@ impl CellConfig {
             gate: raw.gate,
             output: raw.output,
             recorder: raw.recorder,
+            supervisor: raw.supervisor,
             file: file.to_owned(),
             robot_chain,
             digitizer_chain,
@@ -230,6 +236,7 @@ impl RawCellConfig {
         self.gate.validate(check);
         self.output.validate(check);
         self.recorder.validate(check);
+        self.supervisor.validate(check);
     }
 }
 

@@ -36,6 +36,13 @@ fn main() -> ExitCode {
     run_stage("recorder", || run(args))
 }
 
+/// After a stop request the recorder keeps draining this long. When the whole set stops at
+/// once (its supervisor died: every stage got SIGTERM together), the gate and the output
+/// send their last messages, the hold they command on the way out, after the recorder was
+/// told to stop; they are recorded all the same. In an ordered stop the recorder is
+/// stopped last and this only delays its exit.
+const STOP_GRACE_NS: u64 = 300_000_000;
+
 #[derive(Debug)]
 enum StepError {
     Ports(PortsError),
@@ -179,8 +186,15 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         },
     );
     // Whatever stopped the loop, what is buffered still goes into the file before it is
-    // finished.
-    let tail = drain_all(&inputs, &mut recorder);
+    // finished; after a stop request, also what comes during the grace.
+    let mut tail = drain_all(&inputs, &mut recorder);
+    if result.is_ok() && shutdown.requested() {
+        let until = now_ns() + STOP_GRACE_NS;
+        while tail.is_ok() && now_ns() < until {
+            std::thread::sleep(Duration::from_millis(10));
+            tail = drain_all(&inputs, &mut recorder);
+        }
+    }
     let summary = recorder
         .finish()
         .map_err(|e| Failure::new(ExitReason::Input, e))?;

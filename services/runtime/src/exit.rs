@@ -66,10 +66,64 @@ impl From<dynreg_messages::service::InvalidInstance> for Failure {
     }
 }
 
+impl From<crate::parent::ParentError> for Failure {
+    fn from(e: crate::parent::ParentError) -> Self {
+        let reason = match e {
+            crate::parent::ParentError::NotAPid(_) => ExitReason::Config,
+            // Nobody is left to read the code: the stage simply does not start.
+            crate::parent::ParentError::Gone { .. } => ExitReason::Stopped,
+            crate::parent::ParentError::Prctl(_) => ExitReason::Internal,
+        };
+        Failure::new(reason, e)
+    }
+}
+
+impl ExitReason {
+    /// The reason an exit code stands for, if it is one of dynreg's.
+    pub fn from_code(code: i32) -> Option<Self> {
+        Some(match code {
+            0 => ExitReason::Stopped,
+            2 => ExitReason::Config,
+            3 => ExitReason::Ipc,
+            4 => ExitReason::Device,
+            5 => ExitReason::Input,
+            6 => ExitReason::EndOfInput,
+            10 => ExitReason::Internal,
+            _ => return None,
+        })
+    }
+
+    /// A few words for a person (the README's table of exit codes).
+    pub fn meaning(self) -> &'static str {
+        match self {
+            ExitReason::Stopped => "stopped",
+            ExitReason::Config => "configuration refused",
+            ExitReason::Ipc => "shared memory (iceoryx2) failure",
+            ExitReason::Device => "device or controller link failure",
+            ExitReason::Input => "input file unusable",
+            ExitReason::EndOfInput => "end of input",
+            ExitReason::Internal => "internal error",
+        }
+    }
+}
+
+/// What a process's exit code means, for a person; `crashed` for a code dynreg never uses.
+pub fn exit_meaning(code: i32) -> &'static str {
+    ExitReason::from_code(code).map_or("crashed", ExitReason::meaning)
+}
+
 /// Runs a stage's body and turns its outcome into the exit code, logging a failure as one
 /// error line (and printing it to stderr for whoever started the process).
+///
+/// First, a stage started by `dynreg up` ties itself to the supervisor
+/// ([`crate::parent::exit_with_supervisor`]): it gets SIGTERM (a clean stop) when the
+/// supervisor dies, and does not start at all when the supervisor is already gone.
 pub fn run_stage(stage: &str, body: impl FnOnce() -> Result<ExitReason, Failure>) -> ExitCode {
-    match body() {
+    let outcome = match crate::parent::exit_with_supervisor() {
+        Ok(_) => body(),
+        Err(e) => Err(Failure::from(e)),
+    };
+    match outcome {
         Ok(reason) => {
             tracing::info!(stage, "stopped");
             reason.code()

@@ -8,8 +8,14 @@
 
 /// Asks for `SCHED_FIFO` at `priority` (1..=99) for the whole process when
 /// `DYNREG_REALTIME=1` is set (off by default: see docs/ARCHITECTURE.md, "Scheduling").
-/// Returns whether it was granted.
+/// Returns whether it was granted. Under `dynreg up` the stage plan's priority, passed in
+/// `DYNREG_RT_PRIORITY`, replaces `priority` (the stage's own number is for a stage started
+/// by hand).
 pub fn request(stage: &str, priority: i32) -> bool {
+    let priority = std::env::var("DYNREG_RT_PRIORITY")
+        .ok()
+        .and_then(|v| v.trim().parse::<i32>().ok())
+        .unwrap_or(priority);
     if !std::env::var("DYNREG_REALTIME").is_ok_and(|v| v == "1") {
         tracing::debug!(
             stage,

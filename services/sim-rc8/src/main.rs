@@ -66,6 +66,8 @@ fn one_line(e: &anyhow::Error) -> String {
 
 fn run() -> anyhow::Result<()> {
     let args = Args::parse();
+    // Under `dynreg up`: SIGTERM (the clean stop below) when the supervisor dies.
+    dynreg_runtime::parent::exit_with_supervisor()?;
     let cell = CellConfig::load(&args.config)?;
     let mut config = SimConfig::from_cell(&cell);
     if args.no_program {
