@@ -52,6 +52,15 @@ pub enum PortsError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// A folder iceoryx2 keeps a set's files in can be written by someone else, who could
+    /// replace those files.
+    #[error("{path}: {detail}: dynreg's shared-memory files must be owner-only")]
+    SharedFolder {
+        /// The folder.
+        path: String,
+        /// What is wrong with it.
+        detail: String,
+    },
     /// A service could not be opened or created (for example: settings differ from the
     /// running set's, or shared memory is exhausted).
     #[error("cannot open service {service:?} ({pattern}): {detail}")]
@@ -205,6 +214,57 @@ fn service_name(name: &str) -> Result<ServiceName, PortsError> {
     })
 }
 
+/// Refuses a folder of iceoryx2's files that another user could write in (and so replace a
+/// set's files, which iceoryx2 itself creates owner-only: 0600 or 0400, folders 0750): it
+/// must belong to this user (or root) and not be group- or world-writable, unless sticky
+/// (like `/dev/shm`, where nobody can replace another's file). A missing folder is fine
+/// (iceoryx2 creates it owner-only).
+pub fn check_shared_folder(path: &std::path::Path) -> Result<(), PortsError> {
+    use std::os::unix::fs::MetadataExt;
+    let meta = match std::fs::metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => {
+            return Err(PortsError::SharedFolder {
+                path: path.display().to_string(),
+                detail: format!("cannot inspect it ({e})"),
+            });
+        }
+    };
+    let mode = meta.mode();
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    let bad = if meta.uid() != me && meta.uid() != 0 {
+        Some(format!(
+            "owned by uid {}, this process runs as uid {me}",
+            meta.uid()
+        ))
+    } else if mode & 0o022 != 0 && mode & 0o1000 == 0 {
+        Some(format!(
+            "writable by group or others (mode {:04o})",
+            mode & 0o7777
+        ))
+    } else {
+        None
+    };
+    match bad {
+        Some(detail) => Err(PortsError::SharedFolder {
+            path: path.display().to_string(),
+            detail,
+        }),
+        None => Ok(()),
+    }
+}
+
+fn check_shared_folders(config: &Config) -> Result<(), PortsError> {
+    let g = &config.global;
+    for folder in [*g.root_path(), g.node_dir(), g.service_dir()] {
+        let text = String::from_utf8_lossy(folder.as_bytes()).into_owned();
+        check_shared_folder(std::path::Path::new(&text))?;
+    }
+    Ok(())
+}
+
 /// iceoryx2 can report a service as "being created" while another process is creating it at
 /// the same moment (the whole set starts at once): retry briefly before giving up.
 fn with_retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
@@ -239,6 +299,8 @@ impl Ports {
                 name: name.clone(),
                 detail: format!("{e:?}"),
             })?;
+        // After the node: creating it made the folders if they were missing.
+        check_shared_folders(node.config())?;
         Ok(Self { node, instance })
     }
 

@@ -177,3 +177,66 @@ fn continue_until_wakes_by_the_deadline_not_the_timeout() {
         "slept to the 30 s timeout instead of the 20 ms deadline"
     );
 }
+
+#[test]
+fn a_second_publisher_on_a_single_writer_topic_cannot_open_and_names_the_holder() {
+    use dynreg_messages::{Command, Target};
+    let inst = instance("sw");
+    let gate = Ports::new(inst.clone(), "safety").unwrap();
+    let rogue = Ports::new(inst.clone(), "rogue").unwrap();
+    let first = gate.publisher::<Command>(Topic::Command).unwrap();
+    let err = rogue.publisher::<Command>(Topic::Command).unwrap_err();
+    let holder = format!(
+        "dynreg.{}.safety (pid {})",
+        inst.as_str(),
+        std::process::id()
+    );
+    match &err {
+        dynreg_runtime::PortsError::Taken {
+            port, max, holders, ..
+        } => {
+            assert_eq!((*port, *max), ("publisher", 1));
+            assert_eq!(holders, &holder);
+        }
+        other => panic!("expected Taken, got {other}"),
+    }
+    assert!(err.to_string().contains("it admits 1"), "{err}");
+    // The Ipc exit code for whoever tried.
+    let failure = dynreg_runtime::Failure::from(err);
+    assert_eq!(failure.reason, dynreg_runtime::ExitReason::Ipc);
+    // Listed for `dynreg status`.
+    let listed = rogue.publishers::<Command>(Topic::Command).unwrap();
+    assert_eq!(listed.len(), 1);
+    assert_eq!(listed[0].to_string(), holder);
+    assert!(listed[0].alive);
+    // The other single-writer topics too; once released, the next one may open.
+    let target = gate.publisher::<Target>(Topic::Target).unwrap();
+    assert!(rogue.publisher::<Target>(Topic::Target).is_err());
+    drop(target);
+    rogue.publisher::<Target>(Topic::Target).unwrap();
+    // Multi-writer topics are not affected.
+    let _j1 = gate.publisher::<JointSample>(Topic::Joints).unwrap();
+    let _j2 = rogue.publisher::<JointSample>(Topic::Joints).unwrap();
+    drop(first);
+}
+
+#[test]
+fn a_second_control_server_cannot_open_and_names_the_holder() {
+    let inst = instance("s2");
+    let gate = Ports::new(inst.clone(), "safety").unwrap();
+    let second = Ports::new(inst.clone(), "safety-2").unwrap();
+    let _server = gate.control_server(ControlService::Gate).unwrap();
+    let err = second
+        .control_server(ControlService::Gate)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(&format!("it admits 1 and dynreg.{}.safety", inst.as_str())),
+        "{err}"
+    );
+    let servers = second.servers(ControlService::Gate).unwrap();
+    assert_eq!(servers.len(), 1);
+    assert_eq!(servers[0].pid, Some(std::process::id()));
+    // The registration service is another service: its server opens.
+    let _reg = second.control_server(ControlService::Registration).unwrap();
+}
