@@ -83,6 +83,13 @@ pub struct OutputConfig {
     pub reconnect_min_ms: u32,
     /// Largest reconnect delay (doubling from the first), ms, >= reconnect_min_ms, <= 600000.
     pub reconnect_max_ms: u32,
+    /// The output refuses a command the gate stamped (`t_gate_send_ns`) longer ago than this
+    /// (`too-old`), ms, 1..=1000. Default 20.
+    pub max_command_age_ms: u32,
+    /// The robot's actual pose is read back at least this often while nothing is commanded,
+    /// and a feedback without a command (SYNTHETIC, `command_count` 0) is published when no
+    /// other feedback went out for this long, ms, 1..=100. Default 50.
+    pub actual_refresh_ms: u32,
     /// The simulated controller (`dynreg-sim-rc8`).
     pub sim_rc8: SimRc8Config,
 }
@@ -106,6 +113,8 @@ impl Default for OutputConfig {
             slave_cycle_ms: 8,
             reconnect_min_ms: 100,
             reconnect_max_ms: 5000,
+            max_command_age_ms: 20,
+            actual_refresh_ms: 50,
             sim_rc8: SimRc8Config::default(),
         }
     }
@@ -205,6 +214,18 @@ impl OutputConfig {
             i64::from(self.reconnect_min_ms),
             600_000,
         );
+        check.int_range(
+            "output.max_command_age_ms",
+            i64::from(self.max_command_age_ms),
+            1,
+            1000,
+        );
+        check.int_range(
+            "output.actual_refresh_ms",
+            i64::from(self.actual_refresh_ms),
+            1,
+            100,
+        );
         let s = &self.sim_rc8;
         check.require(
             "output.sim_rc8.speed_share",
@@ -243,12 +264,15 @@ mod tests {
         assert_eq!(c.mode.0, OutputMode::Variable);
         assert_eq!(c.slave_mode, 0x202);
         assert_eq!(c.sim_rc8.speed_share, 0.5);
+        assert_eq!(c.max_command_age_ms, 20);
+        assert_eq!(c.actual_refresh_ms, 50);
     }
 
     #[test]
     fn keys_parse() {
         let c = parse(
             "mode = \"slave\"\ntransport = \"udp\"\nslave_mode = 0x102\naddress = \"rc8:5007\"\n\
+             max_command_age_ms = 30\nactual_refresh_ms = 25\n\
              [sim_rc8]\nspeed_share = 0.25\ntick_ms = 0.5\n",
         )
         .unwrap();
@@ -257,6 +281,8 @@ mod tests {
         assert_eq!(c.slave_mode, 0x102);
         assert_eq!(c.sim_rc8.speed_share, 0.25);
         assert_eq!(c.sim_rc8.tick_ms, 0.5);
+        assert_eq!(c.max_command_age_ms, 30);
+        assert_eq!(c.actual_refresh_ms, 25);
     }
 
     #[test]
@@ -271,6 +297,11 @@ mod tests {
                 "reconnect_min_ms = 500\nreconnect_max_ms = 100",
                 "output.reconnect_max_ms",
             ),
+            ("max_command_age_ms = 0", "output.max_command_age_ms"),
+            ("max_command_age_ms = 1001", "output.max_command_age_ms"),
+            ("max_command_age_ms = -5", "max_command_age_ms"),
+            ("actual_refresh_ms = 0", "output.actual_refresh_ms"),
+            ("actual_refresh_ms = 101", "output.actual_refresh_ms"),
             ("[sim_rc8]\nspeed_share = 0.0", "output.sim_rc8.speed_share"),
             ("[sim_rc8]\nspeed_share = 1.5", "output.sim_rc8.speed_share"),
             ("typo = 1", "typo"),

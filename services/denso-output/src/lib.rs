@@ -3,3 +3,5 @@
 
 pub mod batch;
 pub mod link;
+pub mod stage;
+pub mod vet;

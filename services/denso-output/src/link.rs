@@ -118,6 +118,22 @@ pub enum PollEvent {
     Sent(LinkReply),
 }
 
+/// What [`RobotLink::final_hold`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hold {
+    /// The hold pose was written (variable mode: P0; the null link: mirrored); the reply.
+    Written(LinkReply),
+    /// The link holds by leaving: [`RobotLink::shutdown`] takes the controller out of slave
+    /// mode, which halts the arm where it is.
+    OnShutdown,
+    /// Not connected: nothing can be written (the controller keeps the last target it got,
+    /// which was vetted).
+    NotConnected,
+    /// Connected, but no pose is known to hold at (nothing sent, no actual pose read back):
+    /// nothing written.
+    NoPose,
+}
+
 /// The link's connection state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinkState {
@@ -247,6 +263,18 @@ pub trait RobotLink: Send {
     fn next_wake_ns(&self) -> Option<u64>;
     /// The last actual pose known.
     fn actual(&self) -> Option<ActualPose>;
+    /// Reads the robot's actual pose back now (a read only: moves nothing) and returns it
+    /// (also what [`RobotLink::actual`] gives from then on). `Ok(None)` when not connected.
+    /// The output calls it when the last actual pose is older than `output.actual_refresh_ms`
+    /// (nothing commanded). On a failure the link drops the connection and reconnects.
+    fn read_actual(&mut self, now_ns: u64) -> Result<Option<ActualPose>, LinkError>;
+    /// Forgets a deferred command (slave mode): the output refused a newer one, so nothing
+    /// older may go out after the refusal. Other links defer nothing.
+    fn discard_pending(&mut self) {}
+    /// Commands a hold on the wire before the output exits: the robot is to stay at `p`
+    /// (the output's reference pose, or `None` when it has none). Call before
+    /// [`RobotLink::shutdown`].
+    fn final_hold(&mut self, p: Option<&DensoP>, now_ns: u64) -> Result<Hold, LinkError>;
     /// Leaves cleanly (slave mode off, GiveArm, releases, Service_Stop: best effort) and stops.
     fn shutdown(&mut self);
 }

@@ -1,22 +1,18 @@
 //! `dynreg-denso-output`: gate commands to the robot over b-CAP (`variable` or `slave`
-//! mode) or to a `null` sink, and the robot's actual pose back as feedback.
+//! mode) or to a `null` sink, and the robot's actual pose back as feedback. The logic is
+//! the library's [`OutputStage`]; this only wires ports to it.
 
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
-use dynreg_denso_output::batch::{Disposition, disposition};
-use dynreg_denso_output::link::{
-    self, ActualPose, LinkCommand, LinkReply, Outcome, PollEvent, RobotLink,
-};
-use dynreg_kinematics::denso::{DensoP, denso_p_to_pose, pose_to_denso_p};
+use dynreg_denso_output::link::{self, ActualPose, Hold};
+use dynreg_denso_output::stage::{Event, OutputSettings, OutputStage, StageOutput};
+use dynreg_kinematics::denso::pose_to_denso_p;
 use dynreg_kinematics::ik::RobotIk;
-use dynreg_kinematics::pose;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{
-    Command, Feedback, HeaderFlags, Health, OutputMode, OutputStatus, Stage, qos,
-};
+use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, Stage, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, event_loop_with_step_bound};
 use dynreg_runtime::{
@@ -43,85 +39,9 @@ fn main() -> ExitCode {
     run_stage("denso-output", || run(args))
 }
 
-/// The output wakes at least this often: the slave link's 8 ms controller cycle and
-/// reconnection are driven from `poll`.
+/// The output wakes at least this often: the slave link's 8 ms controller cycle, reconnection
+/// and the idle read-back are driven from the wake-ups.
 const TICK: Duration = Duration::from_millis(1);
-
-struct Output {
-    link: Box<dyn RobotLink>,
-    mode: OutputMode,
-    feedback: TopicPublisher<Feedback>,
-    /// The newest command the link deferred to its next controller cycle.
-    pending: Option<Command>,
-    last_hresult: i32,
-    status: OutputStatus,
-}
-
-#[allow(non_snake_case)]
-fn actual_fields(fb: &mut Feedback, actual: Option<ActualPose>) {
-    let Some(actual) = actual else {
-        fb.pose_valid = 0;
-        return;
-    };
-    let Ok(T_D0_D6) = denso_p_to_pose(&actual.p) else {
-        fb.pose_valid = 0;
-        return;
-    };
-    fb.pose_valid = 1;
-    fb.T_D0_D6_actual = pose::to_rows(&T_D0_D6);
-    fb.p_actual = [
-        actual.p.x_mm,
-        actual.p.y_mm,
-        actual.p.z_mm,
-        actual.p.rx_deg,
-        actual.p.ry_deg,
-        actual.p.rz_deg,
-    ];
-    if let Some(q) = actual.q_rad {
-        fb.q_actual_rad = q;
-    }
-    fb.t_feedback_ns = actual.t_ns;
-}
-
-impl Output {
-    fn publish(
-        &mut self,
-        command: &Command,
-        t_recv: u64,
-        reply: Option<&LinkReply>,
-        flags: HeaderFlags,
-    ) -> Result<(), PortsError> {
-        let mut fb = Feedback {
-            header: command.header,
-            output_mode: self.mode.code(),
-            status: self.status.code(),
-            hresult: self.last_hresult,
-            command_count: command.command_count,
-            ..Feedback::default()
-        };
-        fb.header.flags |= flags.bits();
-        fb.header.timeline.t_out_recv_ns = t_recv;
-        let actual = match reply {
-            Some(r) => {
-                fb.header.timeline.t_out_sent_ns = r.t_sent_ns;
-                fb.header.timeline.t_out_ack_ns = r.t_ack_ns;
-                fb.hresult = r.hresult.0;
-                r.actual.or_else(|| self.link.actual())
-            }
-            None => self.link.actual(),
-        };
-        actual_fields(&mut fb, actual);
-        self.feedback.send(fb).map(|_| ())
-    }
-
-    fn supersede_pending(&mut self) -> Result<(), PortsError> {
-        if let Some(old) = self.pending.take() {
-            let t = old.header.timeline.t_out_recv_ns;
-            self.publish(&old, t, None, HeaderFlags::SUPERSEDED)?;
-        }
-        Ok(())
-    }
-}
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let config =
@@ -154,7 +74,8 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         q_rad: Some(home_q),
         t_ns: now_ns(),
     };
-    let link = link::from_config(&output_config, home);
+    let mut link = link::from_config(&output_config, home);
+    let mut stage = OutputStage::new(OutputSettings::from_config(&config, &output_config));
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("denso-output", 25);
@@ -163,18 +84,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let feedback = ports.publisher::<Feedback>(Topic::Feedback)?;
     let mut heartbeat = Heartbeat::new(&ports, Stage::Output)?;
     heartbeat.status_mut().mode = mode.code();
-    let mut out = Output {
-        link,
-        mode,
-        feedback,
-        pending: None,
-        last_hresult: 0,
-        status: OutputStatus::Connecting,
-    };
-    if let Err(e) = out.link.connect(now_ns()) {
-        tracing::warn!("{e}; retrying with backoff");
-        heartbeat.count_error(&e.to_string());
-    }
+    let mut out = StageOutput::with_capacity(qos::STAGE_SUBSCRIBER_BUFFER + 4);
+    stage.start(link.as_mut(), &now_ns, &mut out);
+    publish(&feedback, &mut out, &mut heartbeat)?;
     tracing::info!(mode = mode.name(), address = %output_config.address, "running");
 
     let mut last_input_ns = 0u64;
@@ -192,110 +104,85 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         step_bound,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
-            match out.link.poll(wake.now_ns) {
-                Ok(PollEvent::Idle) => {}
-                Ok(PollEvent::Connected) => {
-                    tracing::info!("connected to the controller");
-                    heartbeat.set_health(Health::Ok, "connected");
-                }
-                Ok(PollEvent::Sent(reply)) => {
-                    if let Some(pending) = out.pending.take()
-                        && pending.command_count == reply.count
-                    {
-                        let t = pending.header.timeline.t_out_recv_ns;
-                        out.publish(&pending, t, Some(&reply), HeaderFlags::empty())?;
-                    }
-                }
-                Err(e) => {
-                    out.status = e.status();
-                    tracing::error!("{e}");
-                    heartbeat.count_error(&e.to_string());
-                    heartbeat.status_mut().health = Health::Degraded.code();
-                }
-            }
-            out.status = match out.status {
-                OutputStatus::ControllerError | OutputStatus::LinkLost
-                    if out.link.state().status() != OutputStatus::Ok =>
-                {
-                    out.status
-                }
-                _ => out.link.state().status(),
-            };
-
+            stage.on_wake(link.as_mut(), &now_ns, &mut out);
             received.clear();
             commands.drain(|c| received.push(*c))?;
-            for (i, &command) in received.iter().enumerate() {
-                let t_recv = now_ns();
-                last_input_ns = t_recv;
+            for command in &received {
                 heartbeat.count_sample(command.header.seq, command.header.session);
-                match disposition(&received, i) {
-                    Disposition::NoMotion => {
-                        // Nothing may move: nothing is sent; the feedback still reports the
-                        // pose.
-                        out.supersede_pending()?;
-                        out.publish(&command, t_recv, None, HeaderFlags::empty())?;
-                        continue;
-                    }
-                    Disposition::Superseded => {
-                        out.publish(&command, t_recv, None, HeaderFlags::SUPERSEDED)?;
-                        continue;
-                    }
-                    Disposition::Send => {}
-                }
-                let p = DensoP {
-                    x_mm: command.p_denso[0],
-                    y_mm: command.p_denso[1],
-                    z_mm: command.p_denso[2],
-                    rx_deg: command.p_denso[3],
-                    ry_deg: command.p_denso[4],
-                    rz_deg: command.p_denso[5],
-                    fig: command.fig,
-                };
-                let link_command = LinkCommand {
-                    p,
-                    q_rad: command.q_robot_rad,
-                    count: command.command_count,
-                    t_cmd_ns: command.header.timeline.t_gate_send_ns,
-                };
-                let mut stamped = command;
-                stamped.header.timeline.t_out_recv_ns = t_recv;
-                match out.link.send(&link_command, now_ns()) {
-                    Ok(Outcome::Sent(reply)) => {
-                        out.supersede_pending()?;
-                        out.last_hresult = reply.hresult.0;
-                        out.publish(&stamped, t_recv, Some(&reply), HeaderFlags::empty())?;
-                    }
-                    Ok(Outcome::Deferred) => {
-                        out.supersede_pending()?;
-                        out.pending = Some(stamped);
-                    }
-                    Ok(Outcome::Skipped(_)) => {
-                        out.publish(&stamped, t_recv, None, HeaderFlags::empty())?;
-                    }
-                    Err(e) => {
-                        out.status = e.status();
-                        tracing::error!("{e}");
-                        heartbeat.count_error(&e.to_string());
-                        out.publish(&stamped, t_recv, None, HeaderFlags::empty())?;
-                    }
-                }
             }
+            if !received.is_empty() {
+                last_input_ns = now_ns();
+            }
+            stage.on_commands(link.as_mut(), &received, &now_ns, &mut out);
+            stage.on_idle(link.as_mut(), &now_ns, &mut out);
+            publish(&feedback, &mut out, &mut heartbeat)?;
+
             let status = heartbeat.status_mut();
-            status.state = out.status.code();
+            status.state = stage.status().code();
             status.input_age_ns = if last_input_ns == 0 {
                 u64::MAX
             } else {
                 wake.now_ns.saturating_sub(last_input_ns)
             };
-            if out.status == OutputStatus::Ok || out.mode == OutputMode::Null {
+            if stage.status() == OutputStatus::Ok || mode == OutputMode::Null {
                 status.health = Health::Ok.code();
             }
             heartbeat.maybe_send(wake.now_ns)?;
             Ok(Flow::Continue)
         },
     );
-    // Leave slave mode and give the arm back whatever stopped the loop.
-    out.link.shutdown();
+    // Whatever stopped the loop (a signal, an IPC error): a hold on the wire, then leave
+    // (slave mode off, the arm given back).
+    stage.final_hold(link.as_mut(), &now_ns, &mut out);
+    if let Err(e) = publish(&feedback, &mut out, &mut heartbeat) {
+        tracing::warn!("the final feedback could not be published: {e}");
+    }
     result.map_err(|e| Failure::new(ExitReason::Ipc, e))?;
     Ok(ExitReason::Stopped)
+}
+
+/// Publishes the stage's feedback and logs its events (refusals once per run, not per
+/// command).
+fn publish(
+    feedback: &TopicPublisher<Feedback>,
+    out: &mut StageOutput,
+    heartbeat: &mut Heartbeat,
+) -> Result<(), PortsError> {
+    for event in out.events.drain(..) {
+        match event {
+            Event::Connected => {
+                tracing::info!("connected to the controller");
+                heartbeat.set_health(Health::Ok, "connected");
+            }
+            Event::LinkFailed(e) => {
+                tracing::error!("{e}");
+                heartbeat.count_error(&e.to_string());
+                heartbeat.status_mut().health = Health::Degraded.code();
+            }
+            Event::Refusing(why) => {
+                tracing::warn!(refusal = %why.code, "refusing commands: {why}");
+                heartbeat.set_health(Health::Degraded, &format!("refusing: {}", why.code));
+            }
+            Event::Resumed { refused } => {
+                tracing::info!(refused, "commands pass vetting again");
+            }
+            Event::FinalHold(hold) => match hold {
+                Hold::Written(_) => {
+                    tracing::info!("final hold written: the robot stays at the reference pose")
+                }
+                Hold::OnShutdown => tracing::info!("final hold: leaving slave mode halts the arm"),
+                Hold::NotConnected => tracing::warn!(
+                    "no final hold: not connected (the controller keeps its last, vetted target)"
+                ),
+                Hold::NoPose => tracing::warn!("no final hold: no pose known to hold at"),
+            },
+        }
+    }
+    let mut result = Ok(());
+    for fb in out.feedback.drain(..) {
+        if let Err(e) = feedback.send(fb) {
+            result = Err(e);
+        }
+    }
+    result
 }

@@ -3,8 +3,10 @@
 use dynreg_bcap::Hresult;
 use dynreg_messages::OutputMode;
 
+use dynreg_kinematics::denso::DensoP;
+
 use super::{
-    ActualPose, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
+    ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
 };
 
 /// The null link (lag runs without a robot).
@@ -74,6 +76,40 @@ impl RobotLink for NullLink {
 
     fn actual(&self) -> Option<ActualPose> {
         Some(self.actual)
+    }
+
+    fn read_actual(&mut self, _now_ns: u64) -> Result<Option<ActualPose>, LinkError> {
+        if self.state != LinkState::Up {
+            return Ok(None);
+        }
+        // The mirrored robot is where it was last told, now.
+        self.actual.t_ns = (self.clock)();
+        Ok(Some(self.actual))
+    }
+
+    fn final_hold(&mut self, p: Option<&DensoP>, _now_ns: u64) -> Result<Hold, LinkError> {
+        if self.state != LinkState::Up {
+            return Ok(Hold::NotConnected);
+        }
+        let t_sent_ns = (self.clock)();
+        if let Some(p) = p {
+            self.actual = ActualPose {
+                p: *p,
+                q_rad: if *p == self.actual.p {
+                    self.actual.q_rad
+                } else {
+                    None
+                },
+                t_ns: t_sent_ns,
+            };
+        }
+        Ok(Hold::Written(LinkReply {
+            count: 0,
+            t_sent_ns,
+            t_ack_ns: 0,
+            hresult: Hresult::S_OK,
+            actual: Some(self.actual),
+        }))
     }
 
     fn shutdown(&mut self) {

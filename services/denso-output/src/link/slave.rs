@@ -4,12 +4,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use dynreg_bcap::{BcapError, Client, Handle, Hresult, Variant};
+use dynreg_kinematics::denso::DensoP;
 use dynreg_messages::OutputMode;
 
 use super::bcap_core::{BcapSettings, Core, Session};
 use super::{
-    ActualPose, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink, Skip,
-    p_from_values, q_from_degrees,
+    ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
+    Skip, p_from_values, q_from_degrees,
 };
 
 /// slvRecvFormat asked for: P and J values (pose codes 4), no timestamp.
@@ -32,6 +33,8 @@ struct SlvSession {
     client: Client,
     controller: Handle,
     robot: Handle,
+    /// `@CURRENT_POSITION`, kept for reading the pose back while nothing is commanded.
+    position: Handle,
     initial: Option<ActualPose>,
 }
 
@@ -41,6 +44,7 @@ impl Session for SlvSession {
         c.set_timeout(Duration::from_millis(500));
         let _ = c.robot_execute(r, "slvChangeMode", Variant::I4(0));
         let _ = c.robot_execute(r, "GiveArm", Variant::Empty);
+        let _ = c.variable_release(self.position);
         let _ = c.robot_release(r);
         let _ = c.controller_disconnect(self.controller);
         let _ = c.service_stop();
@@ -60,7 +64,6 @@ fn open(s: &SlaveSettings) -> Result<SlvSession, LinkError> {
     let v = client
         .variable_get_value(h)
         .map_err(step("Variable_GetValue(@CURRENT_POSITION)"))?;
-    let _ = client.variable_release(h);
     let initial = v
         .as_f64_vec()
         .and_then(|vals| p_from_values(&vals))
@@ -91,6 +94,7 @@ fn open(s: &SlaveSettings) -> Result<SlvSession, LinkError> {
         client,
         controller,
         robot,
+        position: h,
         initial,
     })
 }
@@ -129,6 +133,7 @@ pub struct SlaveLink {
     next_due_ns: Option<u64>,
     actual: Option<ActualPose>,
     buf_full: u64,
+    clock: fn() -> u64,
 }
 
 impl SlaveLink {
@@ -147,6 +152,7 @@ impl SlaveLink {
             next_due_ns: None,
             actual: None,
             buf_full: 0,
+            clock: settings.bcap.clock,
         }
     }
 
@@ -263,16 +269,16 @@ impl RobotLink for SlaveLink {
     }
 
     fn send(&mut self, cmd: &LinkCommand, now_ns: u64) -> Result<Outcome, LinkError> {
-        // Always remember the newest command; only a fresh one is ever sent.
-        if self.pending.is_none_or(|p| p.t_cmd_ns <= cmd.t_cmd_ns) {
-            self.pending = Some(*cmd);
-        }
+        // The command handed last is the one to send (the output vetted it against what was
+        // sent; an older one kept here would not have been): it replaces any deferred one.
+        self.pending = None;
         if self.core.state() != LinkState::Up {
             return Ok(Outcome::Skipped(Skip::NotConnected));
         }
         if cmd.t_cmd_ns <= self.core.up_since_ns() {
             return Ok(Outcome::Skipped(Skip::Stale));
         }
+        self.pending = Some(*cmd);
         if !self.due(now_ns) {
             return Ok(Outcome::Deferred);
         }
@@ -316,6 +322,52 @@ impl RobotLink for SlaveLink {
 
     fn actual(&self) -> Option<ActualPose> {
         self.actual
+    }
+
+    fn read_actual(&mut self, now_ns: u64) -> Result<Option<ActualPose>, LinkError> {
+        let clock = self.clock;
+        let Some(s) = self.core.session() else {
+            return Ok(None);
+        };
+        let step = "Variable_GetValue(@CURRENT_POSITION)";
+        let v = match s.client.variable_get_value(s.position) {
+            Ok(v) => v,
+            Err(source) => {
+                self.core.fail(now_ns);
+                self.next_due_ns = None;
+                return Err(LinkError::Call { step, source });
+            }
+        };
+        let t_reply = s.client.last_timing().t_reply_ns;
+        let Some(p) = v.as_f64_vec().and_then(|vals| p_from_values(&vals)) else {
+            self.core.fail(now_ns);
+            self.next_due_ns = None;
+            return Err(LinkError::BadReply {
+                step,
+                found: v.describe(),
+            });
+        };
+        let a = ActualPose {
+            p,
+            q_rad: None,
+            t_ns: if t_reply != 0 { t_reply } else { clock() },
+        };
+        self.actual = Some(a);
+        Ok(Some(a))
+    }
+
+    fn discard_pending(&mut self) {
+        self.pending = None;
+    }
+
+    fn final_hold(&mut self, _p: Option<&DensoP>, _now_ns: u64) -> Result<Hold, LinkError> {
+        // Leaving slave mode (on shutdown) halts the arm where it is; a last slvMove would only
+        // add motion.
+        self.pending = None;
+        Ok(match self.core.state() {
+            LinkState::Up => Hold::OnShutdown,
+            _ => Hold::NotConnected,
+        })
     }
 
     fn shutdown(&mut self) {

@@ -4,12 +4,13 @@
 use std::sync::Arc;
 
 use dynreg_bcap::{Client, Handle, Variant};
+use dynreg_kinematics::denso::DensoP;
 use dynreg_messages::OutputMode;
 
 use super::bcap_core::{BcapSettings, Core, Session};
 use super::{
-    ActualPose, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink, Skip,
-    p_from_values,
+    ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
+    Skip, p_from_values,
 };
 
 /// The variable link's settings.
@@ -102,6 +103,7 @@ pub struct VariableLink {
     feedback_every: u64,
     sent: u64,
     actual: Option<ActualPose>,
+    clock: fn() -> u64,
 }
 
 impl VariableLink {
@@ -115,6 +117,7 @@ impl VariableLink {
             feedback_every,
             sent: 0,
             actual: None,
+            clock: settings.bcap.clock,
         }
     }
 
@@ -201,6 +204,56 @@ impl RobotLink for VariableLink {
 
     fn actual(&self) -> Option<ActualPose> {
         self.actual
+    }
+
+    fn read_actual(&mut self, now_ns: u64) -> Result<Option<ActualPose>, LinkError> {
+        let clock = self.clock;
+        let Some(s) = self.core.session() else {
+            return Ok(None);
+        };
+        let step = "Variable_GetValue(@CURRENT_POSITION)";
+        match read_position(&mut s.client, s.position, 0, step) {
+            Ok(mut a) => {
+                let timing = s.client.last_timing();
+                a.t_ns = if timing.t_reply_ns != 0 {
+                    timing.t_reply_ns
+                } else {
+                    clock()
+                };
+                self.actual = Some(a);
+                Ok(Some(a))
+            }
+            Err(e) => {
+                self.core.fail(now_ns);
+                Err(e)
+            }
+        }
+    }
+
+    fn final_hold(&mut self, p: Option<&DensoP>, now_ns: u64) -> Result<Hold, LinkError> {
+        let Some(s) = self.core.session() else {
+            return Ok(Hold::NotConnected);
+        };
+        let Some(p) = p else {
+            return Ok(Hold::NoPose);
+        };
+        // P0 = the pose to stay at: the program's `MOVE P, P0` goes there and stops.
+        let value = Variant::R8Array(p.to_array().to_vec());
+        if let Err(source) = s.client.variable_put_value(s.target, value) {
+            self.core.fail(now_ns);
+            return Err(LinkError::Call {
+                step: "Variable_PutValue (final hold)",
+                source,
+            });
+        }
+        let timing = s.client.last_timing();
+        Ok(Hold::Written(LinkReply {
+            count: 0,
+            t_sent_ns: timing.t_sent_ns,
+            t_ack_ns: timing.t_reply_ns,
+            hresult: dynreg_bcap::Hresult::S_OK,
+            actual: None,
+        }))
     }
 
     fn shutdown(&mut self) {
