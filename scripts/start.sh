@@ -58,14 +58,16 @@ nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$run" \
   "${up_args[@]}" -- "$@" >"$run/supervisor.log" 2>&1 &
 sup=$!
 
-# Wait until the pipeline reports (or the supervisor dies).
+# Wait until every planned stage with a heartbeat reports (or the supervisor dies); the list
+# is the stage plan's (`dynreg plan`), the one `dynreg up` starts from.
+stages=$("$bin/dynreg" plan --config "$config" --instance "$instance" "${up_args[@]}" --heartbeats)
 for _ in $(seq 1 100); do
   if ! kill -0 "$sup" 2>/dev/null; then
     echo "start.sh: dynreg up exited; see $run/supervisor.log:" >&2
     tail -n 20 "$run/supervisor.log" >&2
     exit 1
   fi
-  if "$bin/dynreg" status --instance "$instance" --wait-for acquisition,registration,safety,denso-output \
+  if "$bin/dynreg" status --instance "$instance" --wait-for "$stages" \
        --timeout-s 0 >/dev/null 2>&1; then
     break
   fi

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use dynreg_messages::service::{ControlService, Instance};
 use dynreg_messages::{ControlOp, ControlReply, ControlRequest};
 use dynreg_runtime::Ports;
+use dynreg_supervision::StageKind;
 
 /// The folder of the workspace's binaries for the profile the tests were built with.
 pub fn bin_dir() -> PathBuf {
@@ -101,7 +102,18 @@ impl Set {
         self.start_with(name, program, args, true)
     }
 
+    /// Starts the plan's stage `kind` (its binary, named as `dynreg up` names it) with
+    /// `--config`, `--instance` and `args`.
+    pub fn start_stage(&mut self, kind: StageKind, args: &[&str]) {
+        self.start(kind.name(), kind.binary(), args)
+    }
+
     /// As [`Set::start`]; `common` = false leaves out `--config`/`--instance`.
+    ///
+    /// Every process is started as `dynreg up` starts its stages, with this test process
+    /// as its supervisor (`DYNREG_SUPERVISOR_PID`): a test binary that is killed leaves no
+    /// stage running. Linux signals the stage when the spawning *thread* ends, so a `Set`
+    /// must start its processes from the thread that keeps it (the test's).
     pub fn start_with(&mut self, name: &str, program: &str, args: &[&str], common: bool) {
         let log = fs::OpenOptions::new()
             .create(true)
@@ -119,6 +131,10 @@ impl Set {
         command
             .args(args)
             .env("RUST_LOG", "info")
+            .env(
+                dynreg_runtime::parent::SUPERVISOR_PID_ENV,
+                std::process::id().to_string(),
+            )
             .stdin(Stdio::null())
             .stdout(log.try_clone().unwrap())
             .stderr(log);
@@ -267,17 +283,11 @@ impl Set {
         )
     }
 
-    /// Stops every child in pipeline order (acquisition first, recorder last).
+    /// Stops every child in the plan's stop order (acquisition first, recorder last), then
+    /// any other.
     pub fn stop_all(&mut self) {
-        for name in [
-            "acquisition",
-            "registration",
-            "safety",
-            "denso-output",
-            "sim-rc8",
-            "recorder",
-        ] {
-            self.stop(name);
+        for kind in StageKind::stop_order() {
+            self.stop(kind.name());
         }
         let rest: Vec<String> = self.children.iter().map(|(n, _)| n.clone()).collect();
         for name in rest {

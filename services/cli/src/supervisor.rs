@@ -240,7 +240,8 @@ impl Run {
     fn event(&mut self, line: &str) {
         let stamp = wall_stamp();
         let _ = writeln!(self.events, "{stamp} {line}");
-        println!("{stamp} {line}");
+        // Not println!: a closed terminal must not panic the supervisor.
+        let _ = writeln!(std::io::stdout(), "{stamp} {line}");
     }
 
     fn logs(&self) -> PathBuf {

@@ -51,6 +51,13 @@ pub fn exit_with_supervisor() -> Result<Option<u32>, ParentError> {
     Ok(Some(pid))
 }
 
+/// True once the supervisor `expected` is no longer this process's parent (it died: the
+/// whole set is stopping at once, not in the supervisor's order).
+pub fn supervisor_gone(expected: u32) -> bool {
+    // SAFETY: getppid(2) cannot fail.
+    (unsafe { libc::getppid() }) as u32 != expected
+}
+
 /// Asks for SIGTERM when the parent dies, then checks that the parent is `expected`.
 pub fn exit_with(expected: u32) -> Result<(), ParentError> {
     // SAFETY: prctl(2) with PR_SET_PDEATHSIG and a valid signal number; no pointers.
@@ -85,6 +92,8 @@ mod tests {
         // SAFETY: getppid(2) cannot fail.
         let parent = unsafe { libc::getppid() } as u32;
         assert_eq!(exit_with(parent), Ok(()));
+        assert!(!supervisor_gone(parent));
+        assert!(supervisor_gone(parent + 1));
         assert_eq!(
             exit_with(parent + 1),
             Err(ParentError::Gone {

@@ -42,6 +42,9 @@ struct Args {
     motion_log: Option<PathBuf>,
 }
 
+/// How long the controller keeps serving after its supervisor died (see `run`).
+const STOP_GRACE: std::time::Duration = std::time::Duration::from_millis(300);
+
 fn main() {
     if let Err(e) = run() {
         eprintln!("dynreg-sim-rc8: {}", one_line(&e));
@@ -67,7 +70,7 @@ fn one_line(e: &anyhow::Error) -> String {
 fn run() -> anyhow::Result<()> {
     let args = Args::parse();
     // Under `dynreg up`: SIGTERM (the clean stop below) when the supervisor dies.
-    dynreg_runtime::parent::exit_with_supervisor()?;
+    let supervisor = dynreg_runtime::parent::exit_with_supervisor()?;
     let cell = CellConfig::load(&args.config)?;
     let mut config = SimConfig::from_cell(&cell);
     if args.no_program {
@@ -98,6 +101,11 @@ fn run() -> anyhow::Result<()> {
         servers.push(s);
     }
     let _ = rx.recv();
+    // A real controller outlives the set. When the supervisor died, every stage got SIGTERM
+    // at once: keep serving a moment so the output's final hold still reaches the arm.
+    if supervisor.is_some_and(dynreg_runtime::parent::supervisor_gone) {
+        std::thread::sleep(STOP_GRACE);
+    }
     for s in servers {
         s.stop();
     }
