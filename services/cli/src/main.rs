@@ -11,6 +11,8 @@ mod kin;
 mod lag;
 mod ops;
 mod plot;
+mod request;
+mod status;
 mod supervisor;
 
 /// dynreg keeps a robot-held dental drill locked to a moving jaw.
