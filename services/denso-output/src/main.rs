@@ -165,6 +165,7 @@ fn publish(
             }
             Event::Resumed { refused } => {
                 tracing::info!(refused, "commands pass vetting again");
+                heartbeat.set_health(Health::Ok, "commands pass vetting");
             }
             Event::FinalHold(hold) => match hold {
                 Hold::Written(_) => {

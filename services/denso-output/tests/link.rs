@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 use dynreg_bcap::{FunctionId, Hresult, Transport, monotonic_ns};
 use dynreg_config::CellConfig;
 use dynreg_denso_output::link::{
-    ActualPose, BcapSettings, LinkCommand, LinkError, LinkState, NullLink, Outcome, PollEvent,
-    RobotLink, Skip, SlaveLink, SlaveSettings, VariableLink, VariableSettings,
+    ActualPose, BcapSettings, Hold, LinkCommand, LinkError, LinkState, NullLink, Outcome,
+    PollEvent, RobotLink, Skip, SlaveLink, SlaveSettings, VariableLink, VariableSettings,
 };
 use dynreg_kinematics::denso::{DensoP, denso_p_to_pose};
 use dynreg_messages::OutputStatus;
@@ -505,4 +505,105 @@ fn no_controller_means_backoff_not_blocking() {
     ));
     link.shutdown();
     assert_eq!(link.state(), LinkState::Idle);
+}
+
+#[test]
+fn variable_link_reads_the_pose_back_and_holds_at_a_given_pose() {
+    let sim = sim();
+    let srv = sim.serve_tcp(local()).unwrap();
+    let mut link = variable_link(srv.local_addr(), Transport::Tcp);
+    link.connect(monotonic_ns()).unwrap();
+    wait_connected(&mut link, Duration::from_secs(3));
+    // A read moves nothing and gives the controller's pose, stamped now.
+    let puts = sim.call_count(FunctionId::VARIABLE_PUT_VALUE);
+    let before = monotonic_ns();
+    let a = link.read_actual(before).unwrap().expect("connected");
+    assert!(a.t_ns >= before);
+    assert!(dist_mm(&a.p, &sim.current_p()) < 1e-6);
+    assert_eq!(link.actual(), Some(a));
+    assert_eq!(sim.call_count(FunctionId::VARIABLE_PUT_VALUE), puts);
+
+    // Moving toward a target 30 mm away, then the final hold at a pose 2 mm out: P0 is
+    // written once more and the arm stops there.
+    let home = sim.current_p();
+    let target = shifted(&home, 30.0, 0.0, 0.0);
+    let cmd = command(&sim, &target, &sim.joints(), 1);
+    link.send(&cmd, monotonic_ns()).unwrap();
+    let hold_at = shifted(&home, 2.0, 0.0, 0.0);
+    let hold_at = DensoP {
+        fig: cmd.p.fig,
+        ..hold_at
+    };
+    let puts = sim.call_count(FunctionId::VARIABLE_PUT_VALUE);
+    match link.final_hold(Some(&hold_at), monotonic_ns()).unwrap() {
+        Hold::Written(r) => assert!(r.t_ack_ns >= r.t_sent_ns && r.t_sent_ns > 0),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(sim.call_count(FunctionId::VARIABLE_PUT_VALUE), puts + 1);
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while dist_mm(&sim.current_p(), &hold_at) > 0.05 {
+        assert!(
+            Instant::now() < deadline,
+            "the arm did not stop at the hold"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    link.shutdown();
+    assert_eq!(
+        link.final_hold(Some(&hold_at), monotonic_ns()).unwrap(),
+        Hold::NotConnected
+    );
+}
+
+#[test]
+fn slave_link_reads_the_pose_back_in_slave_mode_and_holds_by_leaving_it() {
+    let sim = sim();
+    let srv = sim.serve_tcp(local()).unwrap();
+    let mut link = slave_link(srv.local_addr(), 0x202);
+    link.connect(monotonic_ns()).unwrap();
+    wait_connected(&mut link, Duration::from_secs(3));
+    assert_eq!(sim.slave_mode(), 0x202);
+    let moves = sim.execute_count("slvMove");
+    let a = link
+        .read_actual(monotonic_ns())
+        .unwrap()
+        .expect("connected");
+    assert!(dist_mm(&a.p, &sim.current_p()) < 1e-6);
+    assert_eq!(sim.execute_count("slvMove"), moves, "a read is no slvMove");
+    assert_eq!(sim.slave_mode(), 0x202, "still in slave mode");
+    assert_eq!(
+        link.final_hold(Some(&a.p), monotonic_ns()).unwrap(),
+        Hold::OnShutdown
+    );
+    link.shutdown();
+    assert_eq!(sim.slave_mode(), 0);
+}
+
+#[test]
+fn null_link_reads_back_what_it_mirrors_and_holds_there() {
+    let home = ActualPose {
+        p: DensoP {
+            x_mm: 400.0,
+            y_mm: 0.0,
+            z_mm: 600.0,
+            rx_deg: 180.0,
+            ry_deg: 0.0,
+            rz_deg: 0.0,
+            fig: 5,
+        },
+        q_rad: None,
+        t_ns: 1,
+    };
+    let mut link = NullLink::new(home);
+    assert_eq!(link.read_actual(0).unwrap(), None, "not connected yet");
+    link.connect(0).unwrap();
+    let a = link.read_actual(0).unwrap().unwrap();
+    assert_eq!(a.p, home.p);
+    assert!(a.t_ns > 1, "stamped when read");
+    let at = shifted(&home.p, 0.5, 0.0, 0.0);
+    assert!(matches!(
+        link.final_hold(Some(&at), 0).unwrap(),
+        Hold::Written(_)
+    ));
+    assert_eq!(link.actual().unwrap().p, at);
 }

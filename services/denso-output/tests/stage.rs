@@ -513,3 +513,33 @@ fn rotation_steps_are_bounded_too() {
     assert_eq!(sent.len(), 1);
     assert!(rotation_distance_rad(&pose_of(&sent[0].p), &at(0.0, 0.1)) < 1e-9);
 }
+
+#[test]
+fn joints_are_vetted_exactly_when_the_link_sends_them() {
+    use dynreg_denso_output::stage::OutputSettings;
+    use dynreg_messages::OutputMode;
+    let cell = cell();
+    let mut output = cell.output.clone();
+    for (mode, word, joints) in [
+        (OutputMode::Slave, 0x202, true),
+        (OutputMode::Slave, 0x201, false),
+        (OutputMode::Variable, 0x202, false),
+        (OutputMode::Null, 0x202, false),
+    ] {
+        output.mode.0 = mode;
+        output.slave_mode = word;
+        let s = OutputSettings::from_config(&cell, &output);
+        assert_eq!(s.joints.is_some(), joints, "{mode} 0x{word:X}");
+        assert_eq!(s.mode, mode);
+    }
+    let s = OutputSettings::from_config(&cell, &cell.output);
+    assert_eq!(s.limits.max_step_mm, cell.gate.max_step_mm);
+    assert_eq!(
+        s.limits.max_age_ns,
+        u64::from(cell.output.max_command_age_ms) * MS
+    );
+    assert_eq!(
+        s.actual_refresh_ns,
+        u64::from(cell.output.actual_refresh_ms) * MS
+    );
+}
