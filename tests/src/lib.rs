@@ -56,6 +56,8 @@ pub struct Set {
     /// The configuration file the processes read.
     pub config: PathBuf,
     children: Vec<(String, Child)>,
+    /// The registration the last [`Set::register`] captured: what [`Set::arm`] names.
+    registered: std::cell::Cell<u64>,
     _turn: std::sync::MutexGuard<'static, ()>,
 }
 
@@ -87,6 +89,7 @@ impl Set {
             dir,
             config,
             children: Vec::new(),
+            registered: std::cell::Cell::new(0),
             _turn: turn,
         }
     }
@@ -223,6 +226,19 @@ impl Set {
         arg: u32,
         timeout: Duration,
     ) -> ControlReply {
+        self.control_naming(service, op, arg, 0, timeout)
+    }
+
+    /// As [`Set::control`], with `ControlRequest::registration_id` (for `arm`: the
+    /// registration meant; 0 = the newest target's).
+    pub fn control_naming(
+        &self,
+        service: ControlService,
+        op: ControlOp,
+        arg: u32,
+        registration_id: u64,
+        timeout: Duration,
+    ) -> ControlReply {
         let ports = Ports::new(self.instance(), &format!("test{}", std::process::id())).unwrap();
         let client = ports.control_client(service).unwrap();
         let deadline = Instant::now() + timeout;
@@ -230,7 +246,10 @@ impl Set {
             op: op.code(),
             arg,
             token: 1,
-            ..Default::default()
+            registration_id,
+            pid: std::process::id(),
+            // SAFETY: getuid has no preconditions.
+            uid: unsafe { libc::getuid() },
         };
         loop {
             let result = client.request(request, Duration::from_secs(2));
@@ -252,7 +271,19 @@ impl Set {
         timeout: Duration,
         logs: &[&str],
     ) -> ControlReply {
-        let reply = self.control(service, op, 0, timeout);
+        self.require_naming(service, op, 0, timeout, logs)
+    }
+
+    /// As [`Set::require`], naming `registration_id` in the request.
+    pub fn require_naming(
+        &self,
+        service: ControlService,
+        op: ControlOp,
+        registration_id: u64,
+        timeout: Duration,
+        logs: &[&str],
+    ) -> ControlReply {
+        let reply = self.control_naming(service, op, 0, registration_id, timeout);
         if reply.accepted == 0 {
             let mut text = String::new();
             for name in logs {
@@ -263,23 +294,58 @@ impl Set {
         reply
     }
 
-    /// Captures the registration (retrying while the stages start).
+    /// Captures the registration (retrying while the stages start) and remembers its id
+    /// for [`Set::arm`].
     pub fn register(&self) -> ControlReply {
-        self.require(
+        let reply = self.require(
             ControlService::Registration,
             ControlOp::Register,
             Duration::from_secs(15),
             &["registration", "acquisition", "denso-output"],
+        );
+        self.registered.set(reply.registration_id);
+        reply
+    }
+
+    /// The registration registration uses now (a query; 0 = none).
+    pub fn registration_in_use(&self) -> u64 {
+        self.require(
+            ControlService::Registration,
+            ControlOp::Query,
+            Duration::from_secs(10),
+            &["registration"],
+        )
+        .registration_id
+    }
+
+    /// Arms the gate with the registration the last [`Set::register`] captured (as an
+    /// operator arms the id `dynreg register` printed), or, when this set never registered
+    /// (a reloaded registration), the one registration reports in use. Fails the test when
+    /// refused; retries while the gate starts.
+    pub fn arm(&self) -> ControlReply {
+        let id = match self.registered.get() {
+            0 => self.registration_in_use(),
+            id => id,
+        };
+        assert_ne!(id, 0, "arm: nothing is registered");
+        self.require_naming(
+            ControlService::Gate,
+            ControlOp::Arm,
+            id,
+            Duration::from_secs(10),
+            &["safety"],
         )
     }
 
-    /// Arms the gate.
-    pub fn arm(&self) -> ControlReply {
-        self.require(
+    /// One `arm` naming `registration_id`, refused or not (one attempt; fails the test when
+    /// no gate answers): for tests of the refusal.
+    pub fn arm_naming(&self, registration_id: u64) -> ControlReply {
+        self.control_naming(
             ControlService::Gate,
             ControlOp::Arm,
-            Duration::from_secs(10),
-            &["safety"],
+            0,
+            registration_id,
+            Duration::ZERO,
         )
     }
 
