@@ -68,13 +68,19 @@ DYNREG_NO_BUILD=1 scripts/start.sh --config "$config" --instance "$instance" --r
   --record "$out/recording.mcap" "${extra[@]}" -- "${acq[@]}"
 
 echo "== registering and arming"
-ok=""
+# Arm exactly the registration just captured: `dynreg register` prints its id.
+registration=""
+out=""
 for _ in $(seq 1 50); do
-  if "$bin/dynreg" register; then ok=1; break; fi
+  if out=$("$bin/dynreg" register); then
+    echo "$out"
+    registration=$(printf '%s\n' "$out" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
+    break
+  fi
   sleep 0.2
 done
-[ -n "$ok" ] || { echo "demo.sh: registration was refused" >&2; exit 1; }
-"$bin/dynreg" arm
+[ -n "$registration" ] || { echo "demo.sh: registration was refused: $out" >&2; exit 1; }
+"$bin/dynreg" arm --registration "$registration"
 
 echo "== running for $seconds s"
 sleep "$seconds"
