@@ -49,7 +49,8 @@ pub struct GateConfig {
     /// While input is stale the gate repeats its hold command this often, ms. Default 2.
     pub hold_repeat_ms: f64,
     /// A target whose encoder read (`t_sample_ns`) is older than this when it reaches the
-    /// gate counts as stale, ms; 0 disables the check. Default 20.
+    /// gate counts as stale, ms. Always on: 0 is refused (it used to switch the check off).
+    /// Default 20.
     pub max_sample_age_ms: f64,
 
     // --- invalid input ---
@@ -137,6 +138,16 @@ pub struct GateConfig {
     /// `feedback-mismatch` faults: feedback is compared with commands at least this old, ms.
     /// Default 200.
     pub feedback_timeout_ms: f64,
+
+    // --- the output ---
+    /// While armed, no feedback from the output for this long (by arrival), or an output
+    /// status other than `ok`, holds (`output-lost`); tracking resumes through a bounded
+    /// approach from the output's reference pose, ms. Default 20: a few 2 ms periods plus
+    /// the slave mode's 8 ms controller cycle.
+    pub output_timeout_ms: f64,
+    /// `arm` needs a robot pose the output read (`t_feedback_ns`) no older than this, with
+    /// the output's status `ok`, ms. Default 200.
+    pub arm_pose_max_age_ms: f64,
 }
 
 impl Default for GateConfig {
@@ -173,6 +184,8 @@ impl Default for GateConfig {
             feedback_tolerance_mm: 5.0,
             feedback_tolerance_deg: 3.0,
             feedback_timeout_ms: 200.0,
+            output_timeout_ms: 20.0,
+            arm_pose_max_age_ms: 200.0,
         }
     }
 }
@@ -193,10 +206,20 @@ impl GateConfig {
             ),
         );
         c.range("gate.hold_repeat_ms", self.hold_repeat_ms, 0.1, 1000.0);
+        // The age check cannot be switched off: a backlog of old samples must never move
+        // the robot.
+        c.require(
+            "gate.max_sample_age_ms",
+            self.max_sample_age_ms > 0.0 || self.max_sample_age_ms.is_nan(),
+            format!(
+                "must be above 0 (the sample age check cannot be turned off), found {}",
+                self.max_sample_age_ms
+            ),
+        );
         c.range(
             "gate.max_sample_age_ms",
             self.max_sample_age_ms,
-            0.0,
+            0.1,
             10_000.0,
         );
         c.range(
@@ -350,6 +373,18 @@ impl GateConfig {
             1.0,
             1000.0,
         );
+        c.range(
+            "gate.output_timeout_ms",
+            self.output_timeout_ms,
+            1.0,
+            1000.0,
+        );
+        c.range(
+            "gate.arm_pose_max_age_ms",
+            self.arm_pose_max_age_ms,
+            1.0,
+            10_000.0,
+        );
     }
 }
 
@@ -442,11 +477,44 @@ mod tests {
                 },
                 "gate.min_conditioning",
             ),
+            (
+                GateConfig {
+                    output_timeout_ms: 0.0,
+                    ..Default::default()
+                },
+                "gate.output_timeout_ms",
+            ),
+            (
+                GateConfig {
+                    arm_pose_max_age_ms: f64::INFINITY,
+                    ..Default::default()
+                },
+                "gate.arm_pose_max_age_ms",
+            ),
         ];
         for (config, key) in cases {
             match check(&config) {
                 Err(crate::ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key),
                 other => panic!("{key}: expected Invalid, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn the_sample_age_check_cannot_be_turned_off() {
+        for age in [0.0, -1.0, f64::NAN] {
+            let config = GateConfig {
+                max_sample_age_ms: age,
+                ..Default::default()
+            };
+            match check(&config) {
+                Err(crate::ConfigError::Invalid { key, message, .. }) => {
+                    assert_eq!(key, "gate.max_sample_age_ms");
+                    if age == 0.0 {
+                        assert!(message.contains("cannot be turned off"), "{message}");
+                    }
+                }
+                other => panic!("{age}: expected Invalid, got {other:?}"),
             }
         }
     }
