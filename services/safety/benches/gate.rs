@@ -11,8 +11,8 @@ mod common;
 use common::*;
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
-use dynreg_messages::{ControlOp, GateState, Reasons, Target};
-use dynreg_safety::gate::GateConfig;
+use dynreg_messages::{ControlOp, Feedback, GateState, OutputStatus, Reasons, Target};
+use dynreg_safety::gate::{Decision, GateConfig};
 use std::hint::black_box;
 
 /// A target stream that moves without allocating: a triangle wave of `amplitude_mm` at
@@ -59,6 +59,9 @@ fn setup_with(config: &GateConfig, speed_mm_s: f64, jaw_too: bool) -> (Rig, Wave
     let mut rig = Rig::tracking(config);
     rig.samples(60);
     rig.mirror = false;
+    // The output's feedback, repeated unchanged: it keeps the output present (not
+    // `output-lost`) without costing a feedback judgement inside the measured call.
+    rig.gate.on_feedback(&present(rig.now), rig.now);
     let base = rig.stream.next(rig.now);
     let wave = Wave {
         base,
@@ -69,6 +72,25 @@ fn setup_with(config: &GateConfig, speed_mm_s: f64, jaw_too: bool) -> (Rig, Wave
         jaw_too,
     };
     (rig, wave)
+}
+
+/// Feedback that says only "the output is there" (no pose to judge).
+fn present(now: u64) -> Feedback {
+    Feedback {
+        status: OutputStatus::Ok.code(),
+        t_feedback_ns: now,
+        ..Feedback::default()
+    }
+}
+
+/// The gate's call per sample: the target, and the output's presence noted first (every
+/// tenth sample; the output answers every command).
+fn step(rig: &mut Rig, wave: &mut Wave) -> Decision {
+    let (t, now) = wave.next();
+    if wave.k.is_multiple_of(10) {
+        rig.gate.on_feedback(&present(now), now);
+    }
+    rig.gate.on_target(black_box(&t), now)
 }
 
 /// CPU time of the calling thread, ns.
@@ -147,15 +169,11 @@ fn cases<M: Measurement>(group: &mut BenchmarkGroup<'_, M>) {
     // Following the jaw at 5 mm/s: one IK + conditioning per sample.
     let (mut rig, mut wave) = setup(5.0, true);
     for _ in 0..100 {
-        let (t, now) = wave.next();
-        let d = rig.gate.on_target(&t, now);
+        let d = step(&mut rig, &mut wave);
         assert_eq!(d.state(), GateState::Tracking, "{}", d.reasons());
     }
     group.bench_function("tracking", |b| {
-        b.iter(|| {
-            let (t, now) = wave.next();
-            black_box(rig.gate.on_target(black_box(&t), now))
-        })
+        b.iter(|| black_box(step(&mut rig, &mut wave)))
     });
 
     // The same with the shipped cell's thresholds (config/dynreg.toml: a longer, quieter jaw
@@ -164,15 +182,11 @@ fn cases<M: Measurement>(group: &mut BenchmarkGroup<'_, M>) {
     let cell = dynreg_config::CellConfig::load(&path).expect("the shipped config loads");
     let (mut rig, mut wave) = setup_with(&cell.gate, 5.0, true);
     for _ in 0..100 {
-        let (t, now) = wave.next();
-        let d = rig.gate.on_target(&t, now);
+        let d = step(&mut rig, &mut wave);
         assert_eq!(d.state(), GateState::Tracking, "{}", d.reasons());
     }
     group.bench_function("tracking_cell_config", |b| {
-        b.iter(|| {
-            let (t, now) = wave.next();
-            black_box(rig.gate.on_target(black_box(&t), now))
-        })
+        b.iter(|| black_box(step(&mut rig, &mut wave)))
     });
 
     // A target faster than the speed limit (the jaw still): the limiter cuts every step and
@@ -180,8 +194,7 @@ fn cases<M: Measurement>(group: &mut BenchmarkGroup<'_, M>) {
     let (mut rig, mut wave) = setup(120.0, false);
     let mut limited = 0;
     for _ in 0..200 {
-        let (t, now) = wave.next();
-        let d = rig.gate.on_target(&t, now);
+        let d = step(&mut rig, &mut wave);
         assert_eq!(d.state(), GateState::Tracking, "{}", d.reasons());
         limited += usize::from(
             d.reasons()
@@ -190,20 +203,14 @@ fn cases<M: Measurement>(group: &mut BenchmarkGroup<'_, M>) {
     }
     assert!(limited > 120, "the limiter must be acting ({limited}/200)");
     group.bench_function("tracking_speed_limited", |b| {
-        b.iter(|| {
-            let (t, now) = wave.next();
-            black_box(rig.gate.on_target(black_box(&t), now))
-        })
+        b.iter(|| black_box(step(&mut rig, &mut wave)))
     });
 
     // Holding (operator hold): the target is still checked, the held pose repeated.
     let (mut rig, mut wave) = setup(5.0, true);
-    assert!(rig.control(ControlOp::Hold, 0).accepted);
+    assert!(rig.control(ControlOp::Hold, 0).is_accepted());
     group.bench_function("holding", |b| {
-        b.iter(|| {
-            let (t, now) = wave.next();
-            black_box(rig.gate.on_target(black_box(&t), now))
-        })
+        b.iter(|| black_box(step(&mut rig, &mut wave)))
     });
 }
 

@@ -7,7 +7,7 @@ use clap::Parser;
 use dynreg_config::CellConfig;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, Feedback, GateState, Health, Stage, Target, Text, qos};
+use dynreg_messages::{Command, ControlOp, Feedback, GateState, Health, Stage, Target, Text, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, event_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
@@ -52,7 +52,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
 
     let mut last_state = gate.state();
     let mut last_reasons = gate.reasons();
-    event_loop(
+    let result = event_loop(
         &[targets.listener(), feedback.listener()],
         TICK,
         &shutdown,
@@ -73,14 +73,18 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 return Err(e);
             }
             control.serve(|request| {
-                let reply = gate.control_request(request, now_ns());
+                let reply = gate.request(request, now_ns());
+                // Who asked, for the record (the CLI reports its pid and uid).
                 tracing::info!(
-                    op = request.op,
-                    accepted = reply.accepted != 0,
-                    "operator request: {}",
-                    reply.message
+                    op = %op_name(request.op),
+                    pid = request.pid,
+                    uid = request.uid,
+                    requested_registration = request.registration_id,
+                    code = %reply.code(),
+                    armed_registration = gate.registration_id(),
+                    "operator request: {reply}"
                 );
-                reply
+                gate.reply(&reply, request.token)
             })?;
             let now = now_ns();
             if let Some(mut decision) = gate.on_tick(now) {
@@ -115,13 +119,27 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 heartbeat.maybe_send(now)?;
             }
             let _ = wake;
-            // Wake exactly when the stale-input hold falls due, if before the next tick.
-            Ok(match gate.stale_deadline_ns() {
+            // Wake exactly when the stale-input hold (or the output's timeout) falls due, if
+            // before the next tick.
+            Ok(match gate.next_deadline_ns() {
                 Some(due) if due > now_ns() => Flow::ContinueUntil(due),
                 _ => Flow::Continue,
             })
         },
-    )
-    .map_err(|e| Failure::new(ExitReason::Ipc, e))?;
+    );
+    // Whatever ended the loop (a signal, an IPC error), the last command lets nothing move:
+    // a restarted gate, or none, must not find the output following a stale command.
+    let mut last = gate.final_hold(now_ns());
+    last.command.header.timeline.t_gate_send_ns = now_ns();
+    match commands.send(last.command) {
+        Ok(_) => tracing::info!(state = %last.state(), "final hold sent: nothing moves"),
+        Err(e) => tracing::error!("the final hold could not be sent: {e}"),
+    }
+    result.map_err(|e| Failure::new(ExitReason::Ipc, e))?;
     Ok(ExitReason::Stopped)
+}
+
+/// A request's op for the log (its code when unknown).
+fn op_name(code: u32) -> String {
+    ControlOp::from_code(code).map_or_else(|| format!("op {code}"), |op| op.to_string())
 }

@@ -9,7 +9,7 @@ use dynreg_kinematics::pose::to_rows;
 use dynreg_messages::{
     ControlOp, Feedback, GateState, Header, OutputStatus, Target, TargetFlags, Timeline,
 };
-use dynreg_safety::gate::Gate;
+use dynreg_safety::gate::{Gate, GateReply};
 
 #[test]
 fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
@@ -49,16 +49,33 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
         ..Target::default()
     };
     // Enough samples for the jaw speed to be measurable (half a speed window).
+    // The output answers every command with the robot's pose (it stays at the start).
+    let answer = |gate: &mut Gate, now: u64| {
+        gate.on_feedback(
+            &Feedback {
+                status: OutputStatus::Ok.code(),
+                pose_valid: 1,
+                T_D0_D6_actual: to_rows(&start),
+                reference_valid: 1,
+                T_D0_D6_reference: to_rows(&start),
+                t_feedback_ns: now,
+                ..Feedback::default()
+            },
+            now,
+        )
+    };
     let warm_up = (cell.gate.speed_window_ms / 2.0 / 2.0).ceil() as u64 + 3;
     for seq in 1..=warm_up {
         now += 2 * ms;
         gate.on_target(&target(seq, now), now);
+        answer(&mut gate, now);
     }
     let out = gate.control(ControlOp::Arm, 0, now);
-    assert!(out.accepted, "{}", out.message);
+    assert!(matches!(out, GateReply::Armed { .. }), "{out}");
     for seq in warm_up + 1..=warm_up + 5 {
         now += 2 * ms;
         let d = gate.on_target(&target(seq, now), now);
+        answer(&mut gate, now);
         assert_eq!(d.state(), GateState::Tracking, "{}", d.reasons());
     }
 }
@@ -74,7 +91,8 @@ fn the_cell_config_holds_on_a_jerk_before_the_robot_follows_far() {
     let mut rig = common::Rig::new(&cell.gate);
     rig.feedback_pose(&common::home_pose(), OutputStatus::Ok);
     rig.samples(60);
-    assert!(rig.control(ControlOp::Arm, 0).accepted);
+    let out = rig.control(ControlOp::Arm, 0);
+    assert!(matches!(out, GateReply::Armed { .. }), "{out}");
     rig.samples(60);
     assert_eq!(rig.state(), GateState::Tracking, "{}", rig.reasons());
     let before = rig.commanded();

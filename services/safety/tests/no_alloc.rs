@@ -1,5 +1,6 @@
 //! `on_target`, `on_tick` and `on_feedback` allocate nothing: a counting global allocator
-//! watches a steady tracking run (with limiting, holds and a stale tick mixed in).
+//! watches a steady tracking run answered by the output (with limiting, holds and a stale
+//! tick mixed in).
 
 mod common;
 
@@ -59,16 +60,21 @@ fn the_sample_path_does_not_allocate() {
         let d = rig.gate.on_target(t, *now);
         states[d.command.state as usize] += 1;
         last = Some(d.command);
+        // The output answers every command (feedback is on the per-sample path too).
+        let fb = dynreg_messages::Feedback {
+            header: d.command.header,
+            status: dynreg_messages::OutputStatus::Ok.code(),
+            pose_valid: 1,
+            T_D0_D6_actual: d.command.T_D0_D6,
+            reference_valid: 1,
+            T_D0_D6_reference: d.command.T_D0_D6,
+            t_feedback_ns: *now,
+            command_count: d.command.command_count,
+            ..Default::default()
+        };
+        rig.gate.on_feedback(&fb, *now);
     }
-    let c = last.expect("decisions");
-    let fb = dynreg_messages::Feedback {
-        status: dynreg_messages::OutputStatus::Ok.code(),
-        pose_valid: 1,
-        T_D0_D6_actual: c.T_D0_D6,
-        t_feedback_ns: now,
-        ..Default::default()
-    };
-    rig.gate.on_feedback(&fb, now);
+    assert!(last.is_some(), "decisions");
     let tick = rig.gate.on_tick(now + 10 * MS);
     let allocated = allocations() - before;
     assert!(tick.is_some(), "the stale tick produced a hold");

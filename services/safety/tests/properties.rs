@@ -50,6 +50,10 @@ enum Event {
     },
     /// An operator request (any code, any argument).
     Control { op: u32, arg: u32 },
+    /// The output stops answering (SIGSTOP) or resumes.
+    Mute(bool),
+    /// The output refuses the next `n` motion commands.
+    Refuse(usize),
     /// The acquisition restarts (new session).
     Swap,
     /// One target from another, concurrent session.
@@ -104,6 +108,8 @@ fn event() -> impl Strategy<Value = Event> {
         12 => (prop::array::uniform3(-20.0..20.0f64), prop_oneof![8 => Just(2u32), 1 => 0..7u32], prop::bool::weighted(0.7))
             .prop_map(|(offset_mm, status, mirror)| Event::Feedback { offset_mm, status, mirror }),
         25 => (prop_oneof![6 => Just(1u32), 3 => Just(3u32), 2 => 0..10u32], 0..4u32).prop_map(|(op, arg)| Event::Control { op, arg }),
+        2 => prop::bool::weighted(0.4).prop_map(Event::Mute),
+        2 => (1..4usize).prop_map(Event::Refuse),
         1 => Just(Event::Swap),
         1 => Just(Event::Intruder),
     ]
@@ -117,9 +123,41 @@ struct Checker {
     faulted: bool,
     /// Tracking commands that moved (the strongest checks ran on these).
     moves: usize,
+    /// Re-seats seen (the gate's count).
+    reseats: u64,
+    /// Feedback given to the gate before the current decision was made.
+    fed: usize,
 }
 
 impl Checker {
+    /// Check decision `d` of `rig`'s gate. `before` is the last safe pose before it; when the
+    /// gate re-seated it at the output's reference pose meanwhile, that pose takes its place,
+    /// and it must be a pose the output reported to measure from.
+    fn check_decision(
+        &mut self,
+        rig: &Rig,
+        d: &Decision,
+        before: Option<[f64; 12]>,
+        target: Option<Pose>,
+    ) {
+        let (reseats, pose) = rig.gate.reseats();
+        let mut before = before;
+        if reseats != self.reseats {
+            let pose = pose.expect("a re-seat has a pose");
+            let at = from_rows(&pose).expect("a re-seat pose is a proper pose");
+            assert!(
+                rig.feedbacks[..self.fed].iter().any(|f| from_rows(&f.2)
+                    .is_ok_and(|p| translation_distance_mm(&p, &at) < 1e-9
+                        && rotation_distance_rad(&p, &at) < 1e-9)),
+                "re-seated at a pose the output never reported"
+            );
+            self.reseats = reseats;
+            before = Some(pose);
+        }
+        self.fed = rig.feedbacks.len();
+        self.check(d, before, target, rig.now);
+    }
+
     fn check(&mut self, d: &Decision, before: Option<[f64; 12]>, target: Option<Pose>, now: u64) {
         let c = &d.command;
         let state = d.state();
@@ -229,6 +267,8 @@ fn run(events: &[Event]) -> usize {
         t_last_motion: None,
         faulted: false,
         moves: 0,
+        reseats: 0,
+        fed: 0,
     };
     let mut intruder = Stream::at_home(0xBAD);
     let home_implant = rig.stream.implant;
@@ -283,16 +323,18 @@ fn run(events: &[Event]) -> usize {
                 last_target = Some(t);
                 let valid = from_rows(&t.T_D0_D6).ok();
                 let before = rig.gate.last_safe_pose();
+                checker.fed = rig.feedbacks.len();
                 let d = rig.gate.on_target(&t, rig.now);
+                checker.check_decision(&rig, &d, before, valid);
                 rig.record(d);
-                checker.check(&d, before, valid, rig.now);
             }
             Event::Tick { dt_us } => {
                 rig.now += dt_us * 1000;
                 let before = rig.gate.last_safe_pose();
+                checker.fed = rig.feedbacks.len();
                 if let Some(d) = rig.gate.on_tick(rig.now) {
+                    checker.check_decision(&rig, &d, before, None);
                     rig.record(d);
-                    checker.check(&d, before, None, rig.now);
                 }
             }
             Event::Feedback {
@@ -313,7 +355,7 @@ fn run(events: &[Event]) -> usize {
                     t_feedback_ns: rig.now,
                     ..Default::default()
                 };
-                rig.gate.on_feedback(&fb, rig.now);
+                rig.publish(fb);
             }
             Event::Control { op, arg } => {
                 let was = rig.gate.state();
@@ -341,6 +383,8 @@ fn run(events: &[Event]) -> usize {
                     checker.t_last_motion = Some(rig.now);
                 }
             }
+            Event::Mute(mute) => rig.mute = *mute,
+            Event::Refuse(n) => rig.refuse_next = *n,
             Event::Swap => {
                 rig.stream.session = rig.stream.session.wrapping_add(0x1000);
                 rig.stream.seq = 0;
@@ -349,9 +393,10 @@ fn run(events: &[Event]) -> usize {
                 rig.now += 500_000;
                 let t = intruder.next(rig.now);
                 let before = rig.gate.last_safe_pose();
+                checker.fed = rig.feedbacks.len();
                 let d = rig.gate.on_target(&t, rig.now);
+                checker.check_decision(&rig, &d, before, from_rows(&t.T_D0_D6).ok());
                 rig.record(d);
-                checker.check(&d, before, from_rows(&t.T_D0_D6).ok(), rig.now);
             }
         }
     }

@@ -5,8 +5,10 @@ mod common;
 
 use common::*;
 use dynreg_kinematics::Pose;
-use dynreg_messages::{ControlOp, GateMode, GateState, OutputStatus, Reasons, TargetFlags};
-use dynreg_safety::gate::GateConfig;
+use dynreg_messages::{
+    ControlOp, GateMode, GateState, OutputStatus, Reasons, SampleQuality, TargetFlags,
+};
+use dynreg_safety::gate::{GateConfig, GateReply};
 use nalgebra::{Translation3, UnitQuaternion};
 
 struct Rule {
@@ -135,7 +137,10 @@ const RULES: &[Rule] = &[
         reason: Reasons::STALE_FAULT,
         clear: |r| {
             r.samples(3);
-            assert!(r.control(ControlOp::Reset, 0).accepted);
+            assert!(matches!(
+                r.control(ControlOp::Reset, 0),
+                GateReply::Reset { .. }
+            ));
         },
         cleared: GateState::Disarmed,
     },
@@ -151,7 +156,10 @@ const RULES: &[Rule] = &[
         reason: Reasons::ENCODER_JUMP,
         clear: |r| {
             r.samples(2);
-            assert!(r.control(ControlOp::Reset, 0).accepted);
+            assert!(matches!(
+                r.control(ControlOp::Reset, 0),
+                GateReply::Reset { .. }
+            ));
         },
         cleared: GateState::Disarmed,
     },
@@ -252,18 +260,143 @@ const RULES: &[Rule] = &[
         cleared: GateState::Tracking,
     },
     Rule {
+        // Within a session a late sample would go backwards (an invalid value); its age
+        // shows on the first sample after a gap: here, a new session's.
         name: "a sample that arrives too old",
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
+            r.stream.session = 0x01D;
+            r.stream.seq = 0;
             r.stream.age_ns = 50 * MS;
-            r.sample();
+            let d = r.sample();
+            assert!(
+                d.reasons().contains(Reasons::STALE_INPUT),
+                "{}",
+                d.reasons()
+            );
         },
         state: GateState::Holding,
         reason: Reasons::STALE_INPUT,
         clear: |r| {
             r.stream.age_ns = 100_000;
+            r.samples(6);
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a zero stamp",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.header.timeline.t_sample_ns = 0;
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::INVALID_VALUE,
+        clear: |r| {
             r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a stamp from the future",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.header.timeline.t_sample_ns = r.now + PERIOD + 5 * MS;
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::INVALID_VALUE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a stamp going backwards",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.header.timeline.t_sample_ns = r.now - 10 * MS;
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::INVALID_VALUE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "the device went silent (device-stale repeats)",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.quality = SampleQuality::DEVICE_STALE.bits();
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::DEGRADED_SAMPLE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a resynchronised sample",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.quality = SampleQuality::RESYNCED.bits();
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::DEGRADED_SAMPLE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "an out-of-range sample",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.quality = SampleQuality::OUT_OF_RANGE.bits();
+            // Its joints are garbage: never an encoder-jump fault, never continuity.
+            t.q_digitizer_rad[1] += 1.5;
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::DEGRADED_SAMPLE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "the device reconnected (a new continuity chain)",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            // The arm moved while disconnected: no encoder-jump fault.
+            r.stream.q_offset[2] = 0.5;
+            let mut t = r.stream.next(r.now + PERIOD);
+            t.quality = SampleQuality::RECONNECTED.bits();
+            r.send(&t);
+        },
+        state: GateState::Holding,
+        reason: Reasons::NEW_SESSION,
+        clear: |r| {
+            r.samples(3);
         },
         cleared: GateState::Tracking,
     },
@@ -413,7 +546,7 @@ const RULES: &[Rule] = &[
         clear: |r| {
             r.samples(30);
             let out = r.control(ControlOp::Reset, 0);
-            assert!(out.accepted, "{}", out.message);
+            assert!(matches!(out, GateReply::Reset { .. }), "{out}");
         },
         cleared: GateState::Disarmed,
     },
@@ -478,7 +611,7 @@ const RULES: &[Rule] = &[
                 r.sample();
             }
             let out = r.control(ControlOp::Reset, 0);
-            assert!(out.accepted, "{}", out.message);
+            assert!(matches!(out, GateReply::Reset { .. }), "{out}");
         },
         cleared: GateState::Disarmed,
     },
@@ -489,14 +622,80 @@ const RULES: &[Rule] = &[
         trigger: |r| {
             r.mirror = false;
             r.feedback_status(OutputStatus::LinkLost);
-            r.sample();
+            let d = r.sample();
+            assert!(
+                d.reasons().contains(Reasons::OUTPUT_LOST),
+                "{}",
+                d.reasons()
+            );
         },
         state: GateState::Holding,
         reason: Reasons::OUTPUT_FAULT,
         clear: |r| {
+            // `ok` without a pose clears output-fault, not output-lost: the gate needs a
+            // pose to re-seat at; the next feedback (answering the hold) brings it.
             r.feedback_status(OutputStatus::Ok);
             r.mirror = true;
+            let d = r.sample();
+            assert!(
+                d.reasons().contains(Reasons::OUTPUT_LOST),
+                "{}",
+                d.reasons()
+            );
             r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "the output falls silent",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            r.mute = true;
+            r.samples(11);
+        },
+        state: GateState::Holding,
+        reason: Reasons::OUTPUT_LOST,
+        clear: |r| {
+            r.mute = false;
+            r.samples(2);
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "the output connects again",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            r.mirror = false;
+            r.feedback_status(OutputStatus::Connecting);
+            r.sample();
+        },
+        state: GateState::Holding,
+        reason: Reasons::OUTPUT_LOST,
+        clear: |r| {
+            let robot = r.robot;
+            r.feedback_pose(&robot, OutputStatus::Ok);
+            r.mirror = true;
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "the output refuses a command",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            // The command is refused (nothing moves); the next decision holds at the
+            // output's reference.
+            r.refuse_next = 1;
+            r.samples(2);
+        },
+        state: GateState::Holding,
+        reason: Reasons::OUTPUT_REFUSED,
+        clear: |r| {
+            // The hold at the reference reaches the wire: tracking resumes.
+            r.samples(2);
         },
         cleared: GateState::Tracking,
     },
@@ -550,7 +749,17 @@ const RULES: &[Rule] = &[
         reason: Reasons::NOT_REGISTERED,
         clear: |r| {
             let out = r.control(ControlOp::Arm, 0);
-            assert!(out.accepted, "{}", out.message);
+            assert!(
+                matches!(
+                    out,
+                    GateReply::Released {
+                        registration_id: 8,
+                        previous_registration: 7,
+                        ..
+                    }
+                ),
+                "{out}"
+            );
             r.sample();
             assert_eq!(r.gate.registration_id(), 8);
         },
@@ -561,13 +770,19 @@ const RULES: &[Rule] = &[
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
-            assert!(r.control(ControlOp::Hold, 0).accepted);
+            assert!(matches!(
+                r.control(ControlOp::Hold, 0),
+                GateReply::Held { .. }
+            ));
             r.sample();
         },
         state: GateState::Holding,
         reason: Reasons::OPERATOR_HOLD,
         clear: |r| {
-            assert!(r.control(ControlOp::Arm, 0).accepted);
+            assert!(matches!(
+                r.control(ControlOp::Arm, 0),
+                GateReply::Released { released, .. } if released == Reasons::OPERATOR_HOLD
+            ));
             r.sample();
         },
         cleared: GateState::Tracking,
@@ -597,6 +812,9 @@ fn every_rule_triggers_and_clears() {
             .rev()
             .find(|d| d.motion_allowed())
             .map(|d| d.command.T_D0_D6);
+        // A re-seat (after the output was lost or refused) moves the held pose to the
+        // output's reference pose, and only there.
+        let references: Vec<[f64; 12]> = rig.feedbacks.iter().map(|f| f.2).collect();
         for d in triggered {
             match d.state() {
                 GateState::Holding => {
@@ -605,12 +823,18 @@ fn every_rule_triggers_and_clears() {
                         "{}: holding with a safe pose sends it",
                         rule.name
                     );
-                    assert_eq!(
-                        Some(d.command.T_D0_D6),
-                        safe,
-                        "{}: a hold repeats the last safe pose",
-                        rule.name
-                    );
+                    if Some(d.command.T_D0_D6) != safe {
+                        let held = pose_of(&d.command.T_D0_D6);
+                        assert!(
+                            references.iter().any(|r| {
+                                let (mm, rad) = dist(&pose_of(r), &held);
+                                mm < 1e-9 && rad < 1e-9
+                            }),
+                            "{}: a hold repeats the last safe pose or the output's reference",
+                            rule.name
+                        );
+                        safe = Some(d.command.T_D0_D6);
+                    }
                 }
                 GateState::Faulted | GateState::Disarmed => {
                     assert!(

@@ -8,9 +8,10 @@ use common::*;
 use dynreg_config::gate::GateModeName;
 use dynreg_kinematics::denso::pose_to_denso_p;
 use dynreg_messages::{
-    ControlOp, ControlRequest, GateMode, GateState, HeaderFlags, OutputStatus, Reasons, TargetFlags,
+    ControlOp, ControlRequest, GateMode, GateState, HeaderFlags, OutputStatus, Reasons, ReplyCode,
+    TargetFlags,
 };
-use dynreg_safety::gate::{Gate, GateConfig, GateError};
+use dynreg_safety::gate::{Gate, GateConfig, GateError, GateReply, PersistingCause, PoseUnknown};
 
 fn replan() -> GateConfig {
     GateConfig {
@@ -211,18 +212,24 @@ fn faulted_is_latched_until_a_reset_with_the_cause_gone() {
     }
     for op in [ControlOp::Arm, ControlOp::Disarm, ControlOp::Hold] {
         let out = rig.control(op, 0);
-        assert!(!out.accepted, "{op} must be refused while faulted");
-        assert!(out.message.contains("reset"), "{op}: {}", out.message);
-        assert_eq!(out.state, GateState::Faulted);
+        assert!(
+            matches!(out, GateReply::Faulted { fault } if fault.contains(Reasons::STALE_FAULT)),
+            "{op} must be refused while faulted: {out}"
+        );
+        assert!(!out.is_accepted());
+        assert_eq!(rig.state(), GateState::Faulted);
     }
     let out = rig.control(ControlOp::Reset, 0);
-    assert!(out.accepted, "{}", out.message);
-    assert_eq!(out.state, GateState::Disarmed);
+    assert!(matches!(out, GateReply::Reset { .. }), "{out}");
+    assert_eq!(rig.state(), GateState::Disarmed);
     assert!(
         rig.sample().state() == GateState::Disarmed,
         "reset does not arm"
     );
-    assert!(rig.control(ControlOp::Arm, 0).accepted);
+    assert!(matches!(
+        rig.control(ControlOp::Arm, 0),
+        GateReply::Armed { .. }
+    ));
     rig.samples(3);
     assert_eq!(rig.state(), GateState::Tracking);
 }
@@ -234,12 +241,15 @@ fn reset_is_refused_while_the_cause_persists() {
     rig.silence(120);
     let out = rig.control(ControlOp::Reset, 0);
     assert!(
-        !out.accepted && out.message.contains("stale-fault"),
-        "{}",
-        out.message
+        matches!(&out, GateReply::CausePersists { causes }
+            if matches!(causes[..], [PersistingCause::NoFreshTarget { age_ns: Some(_) }])),
+        "{out}"
     );
     rig.samples(2);
-    assert!(rig.control(ControlOp::Reset, 0).accepted);
+    assert!(matches!(
+        rig.control(ControlOp::Reset, 0),
+        GateReply::Reset { .. }
+    ));
 
     // Encoder jump: the digitizer keeps jumping.
     let mut rig = Rig::tracking(&config());
@@ -249,12 +259,15 @@ fn reset_is_refused_while_the_cause_persists() {
     }
     let out = rig.control(ControlOp::Reset, 0);
     assert!(
-        !out.accepted && out.message.contains("encoder-jump"),
-        "{}",
-        out.message
+        matches!(&out, GateReply::CausePersists { causes }
+            if causes == &[PersistingCause::EncoderJump]),
+        "{out}"
     );
     rig.sample();
-    assert!(rig.control(ControlOp::Reset, 0).accepted);
+    assert!(matches!(
+        rig.control(ControlOp::Reset, 0),
+        GateReply::Reset { .. }
+    ));
 
     // Two sessions: both keep publishing.
     let mut rig = Rig::tracking(&config());
@@ -267,12 +280,15 @@ fn reset_is_refused_while_the_cause_persists() {
     assert_eq!(rig.state(), GateState::Faulted);
     let out = rig.control(ControlOp::Reset, 0);
     assert!(
-        !out.accepted && out.message.contains("two-sessions"),
-        "{}",
-        out.message
+        matches!(&out, GateReply::CausePersists { causes }
+            if causes == &[PersistingCause::TwoSessions { live: 2 }]),
+        "{out}"
     );
     rig.samples(30);
-    assert!(rig.control(ControlOp::Reset, 0).accepted);
+    assert!(matches!(
+        rig.control(ControlOp::Reset, 0),
+        GateReply::Reset { .. }
+    ));
 
     // Feedback mismatch: the robot keeps moving on its own.
     let mut rig = Rig::tracking(&config());
@@ -295,9 +311,9 @@ fn reset_is_refused_while_the_cause_persists() {
     );
     let out = rig.control(ControlOp::Reset, 0);
     assert!(
-        !out.accepted && out.message.contains("feedback-mismatch"),
-        "{}",
-        out.message
+        matches!(&out, GateReply::CausePersists { causes }
+            if causes == &[PersistingCause::RobotMoving]),
+        "{out}"
     );
     // It comes to rest (for the lag allowance): the reset goes through, and arming starts
     // from where the robot actually is.
@@ -308,28 +324,22 @@ fn reset_is_refused_while_the_cause_persists() {
         rig.sample();
     }
     let out = rig.control(ControlOp::Reset, 0);
-    assert!(out.accepted, "{}", out.message);
+    assert!(matches!(out, GateReply::Reset { .. }), "{out}");
 }
 
 #[test]
 fn arming_needs_a_fresh_registered_target_and_a_known_robot_pose() {
     let cfg = config();
     let mut rig = Rig::new(&cfg);
+    // No output yet.
+    rig.mirror = false;
     let out = rig.control(ControlOp::Arm, 0);
-    assert!(
-        !out.accepted && out.message.contains("no target"),
-        "{}",
-        out.message
-    );
+    assert_eq!(out, GateReply::NoTarget);
 
     rig.stream.flags = 0;
     rig.samples(3);
     let out = rig.control(ControlOp::Arm, 0);
-    assert!(
-        !out.accepted && out.message.contains("not registered"),
-        "{}",
-        out.message
-    );
+    assert_eq!(out, GateReply::NotRegistered);
     assert_eq!(rig.state(), GateState::Disarmed);
     assert!(
         rig.reasons()
@@ -339,24 +349,27 @@ fn arming_needs_a_fresh_registered_target_and_a_known_robot_pose() {
     rig.stream.flags = TargetFlags::REGISTERED.bits();
     rig.samples(3);
     let out = rig.control(ControlOp::Arm, 0);
-    assert!(
-        !out.accepted && out.message.contains("robot pose unknown"),
-        "{}",
-        out.message
-    );
+    assert_eq!(out, GateReply::RobotPoseUnknown(PoseUnknown::NoFeedback));
 
     rig.feedback_pose(&home_pose(), OutputStatus::Ok);
+    rig.mirror = true;
     rig.now += 20 * MS;
     let out = rig.control(ControlOp::Arm, 0);
     assert!(
-        !out.accepted && out.message.contains("no fresh target"),
-        "{}",
-        out.message
+        matches!(out, GateReply::NoFreshTarget { age_ns } if age_ns >= 20 * MS),
+        "{out}"
     );
 
     rig.samples(3);
     let out = rig.control(ControlOp::Arm, 0);
-    assert!(out.accepted, "{}", out.message);
+    assert_eq!(
+        out,
+        GateReply::Armed {
+            registration_id: 7,
+            approach_mm: None,
+            holding: Reasons::empty()
+        }
+    );
     assert_eq!(rig.gate.registration_id(), 7);
     // The first command starts at the robot's reported pose.
     let d = rig.sample();
@@ -373,9 +386,8 @@ fn arming_far_from_the_target_approaches_it() {
     rig.samples(3);
     let out = rig.control(ControlOp::Arm, 0);
     assert!(
-        out.accepted && out.message.contains("approaching"),
-        "{}",
-        out.message
+        matches!(out, GateReply::Armed { approach_mm: Some(mm), .. } if (mm - 8.0).abs() < 1e-6),
+        "{out}"
     );
     let first = rig.sample();
     assert!(
@@ -400,9 +412,12 @@ fn disarmed_and_faulted_send_nothing_holding_repeats_tracking_moves() {
         assert_eq!(d.state(), GateState::Disarmed);
         assert!(!d.motion_allowed());
     }
-    assert!(rig.control(ControlOp::Arm, 0).accepted);
+    assert!(rig.control(ControlOp::Arm, 0).is_accepted());
     rig.samples(2);
-    assert!(rig.control(ControlOp::Hold, 0).accepted);
+    assert_eq!(
+        rig.control(ControlOp::Hold, 0),
+        GateReply::Held { registration_id: 7 }
+    );
     let a = rig.move_jaw([5.0, 0.0, 0.0], 20);
     assert_eq!(a.state(), GateState::Holding);
     assert!(a.reasons().contains(Reasons::OPERATOR_HOLD));
@@ -419,7 +434,12 @@ fn disarmed_and_faulted_send_nothing_holding_repeats_tracking_moves() {
         "holding repeats one pose"
     );
     let out = rig.control(ControlOp::Disarm, 0);
-    assert!(out.accepted && out.state == GateState::Disarmed);
+    assert_eq!(out, GateReply::Disarmed { registration_id: 7 });
+    assert_eq!(rig.state(), GateState::Disarmed);
+    assert_eq!(
+        rig.control(ControlOp::Disarm, 0),
+        GateReply::AlreadyDisarmed
+    );
     assert!(!rig.sample().motion_allowed());
 }
 
@@ -461,17 +481,35 @@ fn the_command_is_fully_filled() {
 fn requests_mode_query_and_foreign_ops() {
     let mut rig = Rig::tracking(&config());
     let out = rig.control(ControlOp::SetMode, GateMode::StopAndReplan.code());
-    assert!(out.accepted && out.mode == GateMode::StopAndReplan);
+    assert_eq!(
+        out,
+        GateReply::ModeSet {
+            mode: GateMode::StopAndReplan
+        }
+    );
+    assert_eq!(rig.gate.mode(), GateMode::StopAndReplan);
     // Switching does not hold by itself: displacement counts from the switch.
     assert_eq!(rig.samples(5).state(), GateState::Tracking);
-    assert!(!rig.control(ControlOp::SetMode, 99).accepted);
-    assert!(!rig.control(ControlOp::Register, 0).accepted);
-    assert!(!rig.control(ControlOp::PlanStep, 1).accepted);
+    assert_eq!(
+        rig.control(ControlOp::SetMode, 99),
+        GateReply::UnknownMode { code: 99 }
+    );
+    assert_eq!(
+        rig.control(ControlOp::Register, 0),
+        GateReply::WrongService {
+            op: ControlOp::Register
+        }
+    );
+    assert_eq!(
+        rig.control(ControlOp::PlanStep, 1),
+        GateReply::WrongService {
+            op: ControlOp::PlanStep
+        }
+    );
     let q = rig.control(ControlOp::Query, 0);
     assert!(
-        q.accepted && q.message.starts_with("tracking"),
-        "{}",
-        q.message
+        matches!(&q, GateReply::Report { summary } if summary.starts_with("tracking")),
+        "{q}"
     );
     let reply = rig.gate.control_request(
         &ControlRequest {
@@ -483,7 +521,7 @@ fn requests_mode_query_and_foreign_ops() {
         rig.now,
     );
     assert_eq!((reply.accepted, reply.token), (0, 42));
-    assert!(reply.message.as_str().contains("unknown request"));
+    assert_eq!(reply.code, ReplyCode::UnknownRequest.code());
     let reply = rig.gate.control_request(
         &ControlRequest {
             op: ControlOp::Hold.code(),
@@ -494,8 +532,8 @@ fn requests_mode_query_and_foreign_ops() {
         rig.now,
     );
     assert_eq!(
-        (reply.accepted, reply.token, reply.state),
-        (1, 43, GateState::Holding.code())
+        (reply.accepted, reply.token, reply.state, reply.code),
+        (1, 43, GateState::Holding.code(), ReplyCode::Held.code())
     );
     assert_eq!(reply.registration_id, 7);
 }

@@ -1,4 +1,5 @@
-//! Input checks that need no robot: values (finite, proper rotations, sane positions) and
+//! Input checks that need no robot: values (finite, proper rotations, sane positions),
+//! sample stamps (never zero, never from the future, never backwards within a session) and
 //! acquisition sessions (a clean swap versus two sessions at once).
 
 use core::fmt;
@@ -6,6 +7,11 @@ use core::fmt;
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::from_rows;
 use dynreg_messages::{MAX_JOINTS, Target, TargetFlags};
+
+/// How far in the future (after the gate's clock) a `t_sample_ns` may lie, ns. Every stage
+/// stamps from the same host's `CLOCK_MONOTONIC`, so a sample read after the gate received
+/// it is a lie or a bug; 1 ms only absorbs the order of the clock reads around a hand-over.
+pub const MAX_FUTURE_STAMP_NS: u64 = 1_000_000;
 
 /// Which pose of a target a value problem is in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,6 +74,20 @@ pub enum InvalidInput {
         /// This seq.
         seq: u64,
     },
+    /// `t_sample_ns` is 0: the sample says nothing about when it was read.
+    ZeroStamp,
+    /// `t_sample_ns` lies after the gate's clock by more than [`MAX_FUTURE_STAMP_NS`].
+    FutureStamp {
+        /// How far ahead, ns.
+        ahead_ns: u64,
+    },
+    /// `t_sample_ns` is earlier than the previous sample's in the same session.
+    StampBackwards {
+        /// The previous sample's stamp, ns.
+        previous: u64,
+        /// This sample's stamp, ns.
+        stamp: u64,
+    },
 }
 
 impl fmt::Display for InvalidInput {
@@ -102,6 +122,17 @@ impl fmt::Display for InvalidInput {
                     "seq {seq} does not follow {previous} in the same session"
                 )
             }
+            InvalidInput::ZeroStamp => f.write_str("t_sample_ns is 0 (unstamped sample)"),
+            InvalidInput::FutureStamp { ahead_ns } => write!(
+                f,
+                "t_sample_ns is {:.3} ms in the future",
+                *ahead_ns as f64 * 1e-6
+            ),
+            InvalidInput::StampBackwards { previous, stamp } => write!(
+                f,
+                "t_sample_ns went back {:.3} ms within the session",
+                previous.saturating_sub(*stamp) as f64 * 1e-6
+            ),
         }
     }
 }
@@ -158,6 +189,34 @@ pub(crate) fn parse(t: &Target, max_abs_mm: f64) -> Result<Parsed, InvalidInput>
     let implant = pose_of(&t.T_D0_implant, WhichPose::Implant, max_abs_mm)?;
     let flange = pose_of(&t.T_D0_D6, WhichPose::Flange, max_abs_mm)?;
     Ok(Parsed { flange, implant })
+}
+
+/// Check a sample's read time `t_sample_ns` against the gate's clock and the previous
+/// sample of the same session (`previous`): zero, from the future or going backwards is an
+/// invalid value. An equal stamp is a repeated reading, not an invalid one (the caller
+/// treats it as not fresh).
+pub(crate) fn check_stamp(
+    t_sample_ns: u64,
+    previous: Option<u64>,
+    now_ns: u64,
+) -> Result<(), InvalidInput> {
+    if t_sample_ns == 0 {
+        return Err(InvalidInput::ZeroStamp);
+    }
+    if t_sample_ns > now_ns.saturating_add(MAX_FUTURE_STAMP_NS) {
+        return Err(InvalidInput::FutureStamp {
+            ahead_ns: t_sample_ns - now_ns,
+        });
+    }
+    if let Some(previous) = previous
+        && t_sample_ns < previous
+    {
+        return Err(InvalidInput::StampBackwards {
+            previous,
+            stamp: t_sample_ns,
+        });
+    }
+    Ok(())
 }
 
 /// What a target's session means.
@@ -256,6 +315,26 @@ mod tests {
         assert_eq!(s.observe(2, 200 * MS, 50 * MS), SessionEvent::Swap);
         assert_eq!(s.live(200 * MS, 50 * MS), 1);
         assert_eq!(s.current(), Some(2));
+    }
+
+    #[test]
+    fn stamps_zero_future_and_backwards_are_invalid() {
+        let now = 1_000 * MS;
+        assert_eq!(check_stamp(0, None, now), Err(InvalidInput::ZeroStamp));
+        assert_eq!(
+            check_stamp(now + 2 * MS, None, now),
+            Err(InvalidInput::FutureStamp { ahead_ns: 2 * MS })
+        );
+        assert_eq!(check_stamp(now + MAX_FUTURE_STAMP_NS, None, now), Ok(()));
+        assert_eq!(
+            check_stamp(now - 5 * MS, Some(now - 4 * MS), now),
+            Err(InvalidInput::StampBackwards {
+                previous: now - 4 * MS,
+                stamp: now - 5 * MS
+            })
+        );
+        // A repeated stamp is not invalid (it is not fresh either: the caller decides).
+        assert_eq!(check_stamp(now - 4 * MS, Some(now - 4 * MS), now), Ok(()));
     }
 
     #[test]

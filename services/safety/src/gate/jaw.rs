@@ -98,8 +98,7 @@ impl JawMonitor {
         (self.len > 0).then(|| &self.pose[(self.head + RING - 1) % RING])
     }
 
-    /// The reading of the last sample.
-    #[cfg(test)]
+    /// The reading of the last sample pushed (what a repeated reading still says).
     pub fn last(&self) -> JawReading {
         self.last
     }

@@ -6,10 +6,10 @@ use dynreg_kinematics::ik::RobotIk;
 use dynreg_kinematics::pose::{from_rows, rotation_distance_rad, to_rows, translation_distance_mm};
 use dynreg_kinematics::{Chain, DhRow, JointLimits, Pose};
 use dynreg_messages::{
-    Command, ControlOp, Feedback, GateState, Header, OutputMode, OutputStatus, Reasons, Target,
-    TargetFlags, Timeline,
+    Command, ControlOp, ControlRequest, Feedback, GateState, Header, OutputMode, OutputRefusal,
+    OutputStatus, Reasons, Target, TargetFlags, Timeline,
 };
-use dynreg_safety::gate::{Decision, Gate, GateConfig};
+use dynreg_safety::gate::{Decision, Gate, GateConfig, GateReply};
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
 pub const MS: u64 = 1_000_000;
@@ -184,7 +184,11 @@ impl Stream {
     }
 }
 
-/// A gate, a stream, a clock, and what came out.
+/// How often the simulated output publishes feedback on its own while nothing is commanded
+/// (the output publishes at least every ~50 ms; more often keeps long silences fresh).
+pub const OUTPUT_IDLE_FEEDBACK: u64 = 10 * MS;
+
+/// A gate, a stream, a clock, a simulated output, and what came out.
 pub struct Rig {
     pub gate: Gate,
     pub stream: Stream,
@@ -192,8 +196,21 @@ pub struct Rig {
     pub last: Option<Decision>,
     /// Every decision, in order.
     pub log: Vec<Decision>,
-    /// Answer every command with feedback mirroring it (the `null` output).
+    /// The simulated output answers every command (the `null` output: the robot goes where
+    /// it is told) and publishes feedback on its own while nothing is commanded.
     pub mirror: bool,
+    /// The simulated output is stopped (SIGSTOP): it answers nothing.
+    pub mute: bool,
+    /// Refuse this many of the next motion commands (they move nothing).
+    pub refuse_next: usize,
+    /// Where the simulated robot is (the output's reference: the last pose sent).
+    pub robot: Pose,
+    /// Feedback the gate was given: (command count, refusal code, the pose the output
+    /// measures from).
+    pub feedbacks: Vec<(u64, u32, [f64; 12])>,
+    /// What reached the simulated wire, in order.
+    pub sent: Vec<Pose>,
+    last_feedback_ns: u64,
 }
 
 impl Rig {
@@ -205,6 +222,12 @@ impl Rig {
             last: None,
             log: Vec::new(),
             mirror: true,
+            mute: false,
+            refuse_next: 0,
+            robot: home_pose(),
+            feedbacks: Vec::new(),
+            sent: Vec::new(),
+            last_feedback_ns: 0,
         }
     }
 
@@ -225,7 +248,10 @@ impl Rig {
         let warm_up = (config.speed_window_ms / 2.0 / (PERIOD as f64 * 1e-6)).ceil() as usize;
         rig.samples(warm_up.max(2) + 3);
         let out = rig.control(ControlOp::Arm, 0);
-        assert!(out.accepted, "arm: {}", out.message);
+        assert!(
+            matches!(out, GateReply::Armed { .. }),
+            "arm: {out} ({out:?})"
+        );
         rig.samples(3);
         assert_eq!(
             rig.state(),
@@ -239,38 +265,92 @@ impl Rig {
     pub fn record(&mut self, d: Decision) -> Decision {
         self.last = Some(d);
         self.log.push(d);
-        if self.mirror && d.motion_allowed() {
-            self.mirror_feedback(&d.command);
+        if self.mirror && !self.mute {
+            self.answer(&d.command);
         }
         d
     }
 
-    fn mirror_feedback(&mut self, c: &Command) {
-        let fb = Feedback {
+    /// The simulated output answers a command: sends it (the robot goes there), refuses it
+    /// (nothing moves), or only reports the robot when nothing may move.
+    fn answer(&mut self, c: &Command) {
+        let mut fb = Feedback {
             header: c.header,
             output_mode: OutputMode::Null.code(),
             status: OutputStatus::Ok.code(),
             pose_valid: 1,
-            T_D0_D6_actual: c.T_D0_D6,
-            q_actual_rad: c.q_robot_rad,
             t_feedback_ns: self.now,
             command_count: c.command_count,
+            reference_valid: 1,
             ..Feedback::default()
         };
+        if c.motion_allowed != 0 {
+            if self.refuse_next > 0 {
+                self.refuse_next -= 1;
+                fb.refusal = OutputRefusal::StepFromSent.code();
+            } else {
+                self.robot = pose_of(&c.T_D0_D6);
+                self.sent.push(self.robot);
+                fb.q_actual_rad = c.q_robot_rad;
+                fb.header.timeline.t_out_sent_ns = self.now;
+            }
+        }
+        if fb.header.timeline.t_out_sent_ns == 0 {
+            fb.q_actual_rad = [f64::NAN; 6];
+        }
+        fb.T_D0_D6_actual = to_rows(&self.robot);
+        fb.T_D0_D6_reference = to_rows(&self.robot);
+        self.publish(fb);
+    }
+
+    /// Give the gate `fb` now, and remember it (with the pose the output measures from: the
+    /// reference, or the actual pose without one).
+    pub fn publish(&mut self, fb: Feedback) {
+        self.last_feedback_ns = self.now;
+        let start = if fb.reference_valid != 0 {
+            fb.T_D0_D6_reference
+        } else {
+            fb.T_D0_D6_actual
+        };
+        self.feedbacks.push((fb.command_count, fb.refusal, start));
         self.gate.on_feedback(&fb, self.now);
     }
 
-    /// Feedback reporting `pose` with `status`.
+    /// The simulated output's own feedback while nothing is commanded.
+    fn idle_output(&mut self) {
+        if self.mirror
+            && !self.mute
+            && self.now.saturating_sub(self.last_feedback_ns) >= OUTPUT_IDLE_FEEDBACK
+        {
+            let fb = Feedback {
+                output_mode: OutputMode::Null.code(),
+                status: OutputStatus::Ok.code(),
+                pose_valid: 1,
+                T_D0_D6_actual: to_rows(&self.robot),
+                q_actual_rad: [f64::NAN; 6],
+                t_feedback_ns: self.now,
+                reference_valid: 1,
+                T_D0_D6_reference: to_rows(&self.robot),
+                ..Feedback::default()
+            };
+            self.publish(fb);
+        }
+    }
+
+    /// Feedback reporting `pose` (actual and reference: the robot is there) with `status`.
     pub fn feedback_pose(&mut self, pose: &Pose, status: OutputStatus) {
+        self.robot = *pose;
         let fb = Feedback {
             status: status.code(),
             pose_valid: 1,
             T_D0_D6_actual: to_rows(pose),
             q_actual_rad: [f64::NAN; 6],
             t_feedback_ns: self.now,
+            reference_valid: 1,
+            T_D0_D6_reference: to_rows(pose),
             ..Feedback::default()
         };
-        self.gate.on_feedback(&fb, self.now);
+        self.publish(fb);
     }
 
     /// Feedback with only a status.
@@ -280,12 +360,13 @@ impl Rig {
             pose_valid: 0,
             ..Feedback::default()
         };
-        self.gate.on_feedback(&fb, self.now);
+        self.publish(fb);
     }
 
     /// Advance time by one period and send the stream's next target.
     pub fn sample(&mut self) -> Decision {
         self.now += PERIOD;
+        self.idle_output();
         let t = self.stream.next(self.now);
         let d = self.gate.on_target(&t, self.now);
         self.record(d)
@@ -294,6 +375,7 @@ impl Rig {
     /// Send a prepared target one period later.
     pub fn send(&mut self, t: &Target) -> Decision {
         self.now += PERIOD;
+        self.idle_output();
         let d = self.gate.on_target(t, self.now);
         self.record(d)
     }
@@ -333,6 +415,7 @@ impl Rig {
         let mut out = Vec::new();
         for _ in 0..(ms * MS / PERIOD) {
             self.now += PERIOD;
+            self.idle_output();
             if let Some(d) = self.gate.on_tick(self.now) {
                 out.push(self.record(d));
             }
@@ -340,8 +423,21 @@ impl Rig {
         out
     }
 
-    pub fn control(&mut self, op: ControlOp, arg: u32) -> dynreg_safety::gate::ControlOutcome {
+    pub fn control(&mut self, op: ControlOp, arg: u32) -> GateReply {
         self.gate.control(op, arg, self.now)
+    }
+
+    /// A wire request (for `Arm` with a registration id).
+    pub fn request(&mut self, op: ControlOp, registration_id: u64) -> GateReply {
+        let req = ControlRequest {
+            op: op.code(),
+            token: 1,
+            registration_id,
+            pid: 4242,
+            uid: 1000,
+            ..ControlRequest::default()
+        };
+        self.gate.request(&req, self.now)
     }
 
     pub fn state(&self) -> GateState {
