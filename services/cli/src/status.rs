@@ -96,7 +96,8 @@ struct StageView {
     session: String,
     registration: String,
     detail: String,
-    /// The supervisor's last event for the stage (`events.log`), e.g. its last exit.
+    /// The supervisor's last event for the stage other than a start (`events.log`): its last
+    /// exit, hang or stop.
     last_event: Option<String>,
     /// The last error line of the stage's log (`logs/<stage>.log`).
     last_error: Option<String>,
@@ -303,14 +304,15 @@ fn writers(ports: &Ports, instance: &Instance) -> anyhow::Result<Vec<Writer>> {
     ])
 }
 
-/// The supervisor's last line about `stage` in `events.log` (without its time stamp's
-/// date, which the line keeps).
+/// The supervisor's last line about `stage` in `events.log` other than a start: its last
+/// exit, hang or stop (a restarted stage's "started" line would hide why it restarted).
 fn last_event(events: &str, stage: &str) -> Option<String> {
     let needle = format!(" {stage}: ");
+    let start = format!(" {stage}: started ");
     events
         .lines()
         .rev()
-        .find(|l| l.contains(&needle))
+        .find(|l| l.contains(&needle) && !l.contains(&start))
         .map(|l| l.trim().to_owned())
 }
 
@@ -494,6 +496,7 @@ mod tests {
     fn the_last_event_of_each_stage_is_found() {
         let events = "2026-12-15T14:00:00Z safety: started pid 10: dynreg-safety\n\
                       2026-12-15T14:00:01Z safety: exited with code 3 (shared memory (iceoryx2) failure) after 0.1 s; restart in 200 ms\n\
+                      2026-12-15T14:00:01Z safety: started pid 12: dynreg-safety\n\
                       2026-12-15T14:00:01Z denso-output: started pid 11: dynreg-denso-output\n";
         assert_eq!(
             last_event(events, "safety").as_deref(),
@@ -502,6 +505,10 @@ mod tests {
             )
         );
         assert!(last_event(events, "registration").is_none());
+        assert!(
+            last_event(events, "denso-output").is_none(),
+            "a start is no event"
+        );
     }
 
     #[test]
