@@ -413,6 +413,19 @@ const BROKEN: &[Broken] = &[
         "acquisition.noise_counts",
         "expected a number from 0 to 1000, found -1",
     ),
+    // Gate: the sample age check cannot be switched off.
+    b(
+        "max_sample_age_ms = 20.0",
+        "max_sample_age_ms = 0.0",
+        "gate.max_sample_age_ms",
+        "must be above 0 (the sample age check cannot be turned off), found 0",
+    ),
+    b(
+        "output_timeout_ms = 20.0",
+        "output_timeout_ms = 0.0",
+        "gate.output_timeout_ms",
+        "expected a number from 1 to 1000, found 0",
+    ),
 ];
 
 #[test]
