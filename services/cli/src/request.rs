@@ -107,9 +107,9 @@ pub fn arm(instance: &Instance, registration: Option<u64>) -> anyhow::Result<Exi
         );
         let hint = match in_use {
             Ok(r) if r.registration_id != 0 => format!(
-                "registration in use: {id} ({}); to arm it: dynreg arm --registration {id}",
+                "in use: {}; to arm it: dynreg arm --registration {}",
                 r.message,
-                id = registration_text(r.registration_id)
+                registration_text(r.registration_id)
             ),
             Ok(_) => "nothing is registered yet: dynreg register first".to_owned(),
             Err(e) => format!("registration does not answer ({e}); see dynreg status"),

@@ -37,8 +37,8 @@ impl fmt::Display for Summary {
             f.write_str(", reloaded")?;
         }
         match self.model_id {
-            Some(m) => write!(f, ", digitizer model {:08x}", m >> 32)?,
-            None => f.write_str(", digitizer model unknown")?,
+            Some(m) => write!(f, ", model {:08x}", m >> 32)?,
+            None => f.write_str(", model unknown")?,
         }
         if let Some(o) = self.origin {
             write!(f, " ({o})")?;
