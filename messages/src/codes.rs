@@ -444,7 +444,8 @@ wire_bits! {
         /// from the output's reference pose.
         OUTPUT_REFUSED = 0x200000 => "output-refused",
         /// The sample is not a fresh good reading (its quality flags: device-stale,
-        /// resynced, out-of-range), or repeats the previous reading's stamp.
+        /// resynced, out-of-range). A repeated stamp is not fresh either: it ends in
+        /// `stale-input` `hold_after_ms` after the last new reading.
         DEGRADED_SAMPLE = 0x400000 => "degraded-sample",
     }
 }

@@ -1,8 +1,10 @@
 //! Property: whatever arrives (random targets with NaN, jumps, plan steps, other sessions,
-//! random timing, random operator requests, random feedback), every command that lets the
-//! robot move is within the joint limits and the workspace, within one step (and the speed
-//! limit) of the last safe pose, and is either that pose (a hold) or a limited step on the
-//! straight way toward the target; Faulted stays Faulted until a reset is accepted.
+//! random timing, random operator requests, random feedback, an output that falls silent or
+//! refuses commands), every command that lets the robot move is within the joint limits and
+//! the workspace, within one step (and the speed limit) of the last safe pose (or of the
+//! output's reference pose the gate re-seated at, which must be one the output reported),
+//! and is either that pose (a hold) or a limited step on the straight way toward the target;
+//! Faulted stays Faulted until a reset is accepted.
 
 mod common;
 
@@ -258,7 +260,8 @@ impl Checker {
     }
 }
 
-fn run(events: &[Event]) -> usize {
+/// Run `events`; returns (tracking commands that moved, re-seats at the output's reference).
+fn run(events: &[Event]) -> (usize, u64) {
     let config = config();
     let mut rig = Rig::new(&config);
     rig.feedback_pose(&home_pose(), OutputStatus::Ok);
@@ -400,7 +403,7 @@ fn run(events: &[Event]) -> usize {
             }
         }
     }
-    checker.moves
+    (checker.moves, checker.reseats)
 }
 
 /// Shift the stream's flange target by `d_mm` in the base frame.
@@ -437,8 +440,19 @@ fn random_runs_do_command_motion() {
     use proptest::test_runner::TestRunner;
     let mut runner = TestRunner::deterministic();
     let strategy = prop::collection::vec(event(), 400..401);
-    let moving_runs = (0..8)
-        .filter(|_| run(&strategy.new_tree(&mut runner).expect("tree").current()) > 30)
-        .count();
-    assert!(moving_runs >= 5, "only {moving_runs} of 8 runs tracked");
+    let runs: Vec<(usize, u64)> = (0..8)
+        .map(|_| run(&strategy.new_tree(&mut runner).expect("tree").current()))
+        .collect();
+    let moving_runs = runs.iter().filter(|r| r.0 > 30).count();
+    assert!(
+        moving_runs >= 5,
+        "only {moving_runs} of 8 runs tracked: {runs:?}"
+    );
+    // ... and the output's silences and refusals make the gate re-seat and move on from
+    // there: the re-seat checks ran too.
+    let reseating_runs = runs.iter().filter(|r| r.0 > 30 && r.1 > 0).count();
+    assert!(
+        reseating_runs >= 3,
+        "only {reseating_runs} of 8 runs re-seated: {runs:?}"
+    );
 }
