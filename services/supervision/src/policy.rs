@@ -303,15 +303,13 @@ impl StageLife {
         }
     }
 
-    /// The stage's arguments changed (a swapped acquisition): a parked or waiting stage
-    /// starts at once, with the backoff and the failure count started over. The caller
-    /// stops a running one first.
+    /// The stage's arguments changed (a swapped acquisition): it starts at once, with the
+    /// backoff and the failure count started over, whether it was parked, waiting or
+    /// running (the caller has stopped the running process).
     pub fn rearm(&mut self) {
         self.backoff = self.policy.backoff_min;
         self.ipc_failures = 0;
-        if !matches!(self.state, State::Running { .. }) {
-            self.state = State::Down;
-        }
+        self.state = State::Down;
     }
 
     /// The pid of the running process.
@@ -395,6 +393,20 @@ mod tests {
             s.rearm();
             assert!(s.start_due(MS));
         }
+        // A running stage whose arguments change is stopped by the caller and started anew.
+        let mut s = life();
+        s.started(7, 0);
+        s.exited(Exit::Code(10), MS);
+        s.started(8, 300 * MS);
+        s.rearm();
+        assert!(s.start_due(300 * MS));
+        assert_eq!(s.pid(), None);
+        s.started(9, 301 * MS);
+        assert_eq!(
+            s.exited(Exit::Code(10), 302 * MS),
+            AfterExit::Restart { after: ms(200) },
+            "the backoff starts over"
+        );
     }
 
     #[test]
