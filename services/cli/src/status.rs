@@ -10,6 +10,7 @@
 //!   stage's last supervisor event (`exited with code 3 (...)`) and the last error line of its
 //!   log, so a stage refused its publisher or server shows why.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -121,10 +122,18 @@ pub fn run(args: StatusArgs) -> anyhow::Result<ExitCode> {
             })
             .collect();
         if waiting.is_empty() || Instant::now() >= deadline {
-            if args.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+            let mut out = std::io::stdout().lock();
+            let printed = if args.json {
+                writeln!(out, "{}", serde_json::to_string_pretty(&report)?)
             } else {
-                print_report(&report);
+                print_report(&mut out, &report)
+            };
+            match printed {
+                // `dynreg status | head`: the reader has what it wanted.
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                    return Ok(ExitCode::SUCCESS);
+                }
+                other => other?,
             }
             if !waiting.is_empty() {
                 bail!(
@@ -413,16 +422,19 @@ fn stage_view(
     }
 }
 
-fn print_report(report: &Report) {
-    println!("instance {}", report.instance);
+fn print_report(out: &mut impl Write, report: &Report) -> std::io::Result<()> {
+    writeln!(out, "instance {}", report.instance)?;
     match &report.registration_to_arm {
-        Some(id) => println!("registration to arm: {id} (dynreg arm --registration {id})"),
-        None => println!("registration to arm: none (dynreg register first)"),
+        Some(id) => writeln!(
+            out,
+            "registration to arm: {id} (dynreg arm --registration {id})"
+        )?,
+        None => writeln!(out, "registration to arm: none (dynreg register first)")?,
     }
     if let Some(id) = &report.gate_armed_with {
-        println!("gate armed with:     {id}");
+        writeln!(out, "gate armed with:     {id}")?;
     }
-    println!("single writers (one publisher or server each):");
+    writeln!(out, "single writers (one publisher or server each):")?;
     for w in &report.writers {
         let who = if w.holders.is_empty() {
             "nobody".to_owned()
@@ -434,12 +446,13 @@ fn print_report(report: &Report) {
         } else {
             format!("  <- NOT {}: it keeps the real stage out", w.expected)
         };
-        println!("  {:<21} {who}{flag}", w.service);
+        writeln!(out, "  {:<21} {who}{flag}", w.service)?;
     }
-    println!(
+    writeln!(
+        out,
         "{:<13} {:>7} {:<5} {:<11} {:>8} {:>6} {:>10} {:>9}  state",
         "stage", "pid", "alive", "health", "rate Hz", "cpu %", "input ms", "samples"
-    );
+    )?;
     for v in &report.stages {
         let pid = v.pid.map_or("-".into(), |p| p.to_string());
         let age = v.input_age_ms.map_or("-".into(), |a| format!("{a:.1}"));
@@ -454,7 +467,8 @@ fn print_report(report: &Report) {
         if !v.detail.is_empty() {
             state.push_str(&format!(" — {}", v.detail));
         }
-        println!(
+        writeln!(
+            out,
             "{:<13} {:>7} {:<5} {:<11} {:>8.1} {:>6} {:>10} {:>9}  {}",
             v.stage,
             pid,
@@ -465,7 +479,7 @@ fn print_report(report: &Report) {
             age,
             v.samples,
             state.trim()
-        );
+        )?;
     }
     let mut header = false;
     for v in &report.stages {
@@ -473,19 +487,21 @@ fn print_report(report: &Report) {
             continue;
         }
         if !header {
-            println!(
+            writeln!(
+                out,
                 "last events ({}):",
                 report.run.as_deref().unwrap_or("run folder")
-            );
+            )?;
             header = true;
         }
         if let Some(e) = &v.last_event {
-            println!("  {:<13} {e}", v.stage);
+            writeln!(out, "  {:<13} {e}", v.stage)?;
         }
         if let Some(e) = &v.last_error {
-            println!("  {:<13} last error: {e}", v.stage);
+            writeln!(out, "  {:<13} last error: {e}", v.stage)?;
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]
