@@ -271,6 +271,8 @@ pub struct Gate {
     reasons: Reasons,
     last_transient: Reasons,
     emitted_state: Option<GateState>,
+    /// The output-watch reasons the last command carried.
+    emitted_output: Reasons,
     last_header: Header,
     last_decision_ns: Option<u64>,
     last_command_ns: Option<u64>,
@@ -328,6 +330,7 @@ impl Gate {
             reasons: Reasons::NOT_ARMED,
             last_transient: Reasons::empty(),
             emitted_state: None,
+            emitted_output: Reasons::empty(),
             last_header: Header::default(),
             last_decision_ns: None,
             last_command_ns: None,

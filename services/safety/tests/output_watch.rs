@@ -413,3 +413,37 @@ fn arm_arms_exactly_the_registration_named() {
         reply.message
     );
 }
+
+#[test]
+fn the_timer_announces_the_lost_output_between_targets() {
+    let cfg = config();
+    let mut rig = Rig::tracking(&cfg);
+    rig.mute = true;
+    // The output's last word comes 1 ms after a target: its deadline falls between two.
+    let t_last = rig.now + MS;
+    let robot = rig.robot;
+    rig.gate.on_feedback(
+        &Feedback {
+            status: OutputStatus::Ok.code(),
+            pose_valid: 1,
+            T_D0_D6_actual: to_rows(&robot),
+            t_feedback_ns: t_last,
+            ..Feedback::default()
+        },
+        t_last,
+    );
+    let due = t_last + (cfg.output_timeout_ms * 1e6) as u64;
+    assert_eq!(rig.gate.output_deadline_ns(), Some(due));
+    while rig.now + PERIOD < due {
+        assert_eq!(rig.sample().state(), GateState::Tracking);
+    }
+    assert!(rig.gate.on_tick(due - 1).is_none());
+    let d = rig.gate.on_tick(due).expect("the hold is due");
+    assert!(d.is_synthetic());
+    assert_eq!(d.state(), GateState::Holding);
+    assert!(d.reasons().contains(Reasons::OUTPUT_LOST));
+    assert_eq!(rig.gate.output_deadline_ns(), None, "lost: no deadline");
+    // Announced once; the next target holds too.
+    assert!(rig.gate.on_tick(due + 1).is_none());
+    assert_eq!(rig.sample().state(), GateState::Holding);
+}

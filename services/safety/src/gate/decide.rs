@@ -10,6 +10,9 @@ use dynreg_messages::{Command, GateState, HeaderFlags, Reasons};
 use super::robot::PoseCheck;
 use super::{Decision, Gate, HOLD_REASONS, SafePose, without};
 
+/// The output watch's reasons: a change in them is a state change the timer announces.
+const OUTPUT_WATCH: Reasons = Reasons(Reasons::OUTPUT_LOST.0 | Reasons::OUTPUT_REFUSED.0);
+
 impl Gate {
     /// Call on every wake-up (at least once per period while no target arrives, and by
     /// [`Gate::next_deadline_ns`]): detects stale input and a lost output, and returns a
@@ -29,8 +32,13 @@ impl Gate {
         if stale {
             transient.insert(Reasons::STALE_INPUT);
         }
-        let (state, _) = self.derive(transient);
-        let changed = self.fault != fault_before || self.emitted_state != Some(state);
+        // Due: a state change the last command did not carry (a request, a fault latched
+        // here or by feedback, the output lost or back), or the stale-input repeat.
+        let (state, reasons) = self.derive(transient);
+        let changed = self.fault != fault_before
+            || self.emitted_state != Some(self.state)
+            || (state == GateState::Faulted && self.emitted_state != Some(state))
+            || Reasons(reasons.0 & OUTPUT_WATCH.0) != self.emitted_output;
         let due = self
             .last_decision_ns
             .is_none_or(|t| now_ns.saturating_sub(t) >= self.p.hold_repeat_ns);
@@ -271,6 +279,7 @@ impl Gate {
             self.last_transient = transient;
         }
         self.emitted_state = Some(state);
+        self.emitted_output = Reasons(reasons.0 & OUTPUT_WATCH.0);
         self.last_decision_ns = Some(now_ns);
         self.command_count += 1;
 
