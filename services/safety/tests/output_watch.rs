@@ -447,3 +447,20 @@ fn the_timer_announces_the_lost_output_between_targets() {
     assert!(rig.gate.on_tick(due + 1).is_none());
     assert_eq!(rig.sample().state(), GateState::Holding);
 }
+
+#[test]
+fn a_silence_no_decision_saw_still_reseats_when_the_output_is_back() {
+    let cfg = config();
+    let mut rig = Rig::tracking(&cfg);
+    rig.samples(5);
+    // Nothing runs the gate for 30 ms (the host stalled it); then the output's feedback and
+    // a target arrive together.
+    rig.now += 30 * MS;
+    let mut reference = rig.robot;
+    reference.translation.vector.x += 0.5;
+    rig.feedback_pose(&reference, OutputStatus::Ok);
+    let d = rig.sample();
+    assert_eq!(rig.gate.reseats().0, 1, "{}", d.reasons());
+    let (mm, _) = dist(&pose_of(&d.command.T_D0_D6), &reference);
+    assert!(mm <= cfg.max_step_mm, "{mm} mm from the reference");
+}

@@ -105,7 +105,15 @@ impl Gate {
     pub fn on_feedback(&mut self, fb: &Feedback, now_ns: u64) {
         let status = OutputStatus::from_code(fb.status);
         let ok = status == Some(OutputStatus::Ok);
+        // A silence no decision saw (no target, no tick in it) is a loss all the same.
+        let gap = self
+            .output
+            .arrival_ns
+            .is_some_and(|t| now_ns.saturating_sub(t) >= self.p.output_timeout_ns);
         let w = &mut self.output;
+        if self.armed && gap {
+            w.lost = Some(Lost::Silent);
+        }
         w.arrival_ns = Some(now_ns);
         w.status = fb.status;
         match status {
