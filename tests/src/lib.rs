@@ -371,6 +371,49 @@ impl Drop for Set {
     }
 }
 
+/// The processes a supervised run folder names: the supervisor (`None`) and each stage
+/// of `pids/`, with their pids (read once: after a kill the files are what is left).
+pub fn run_processes(run: &Path) -> Vec<(Option<StageKind>, u32)> {
+    let dir = dynreg_supervision::RunDir::new(run);
+    let mut out = Vec::new();
+    if let Some(sup) = dir.supervisor().expect("supervisor.pid") {
+        out.push((None, sup.pid));
+    }
+    for p in dir.stages().expect("pids/") {
+        out.push((StageKind::from_name(&p.name), p.pid));
+    }
+    out
+}
+
+/// Waits until none of `processes` (as [`run_processes`] gives them) runs any more (gone,
+/// or a zombie nobody reaps: an orphan's parent here may not reap it); how long that took,
+/// or the ones still running at `timeout`.
+pub fn wait_until_exited(
+    processes: &[(Option<StageKind>, u32)],
+    timeout: Duration,
+) -> Result<Duration, Vec<(Option<StageKind>, u32)>> {
+    let start = Instant::now();
+    loop {
+        let running: Vec<(Option<StageKind>, u32)> = processes
+            .iter()
+            .filter(|(kind, pid)| {
+                let binary = kind.map_or(dynreg_supervision::process::SUPERVISOR_BINARY, |k| {
+                    k.binary()
+                });
+                dynreg_supervision::process::state(*pid, binary).alive()
+            })
+            .copied()
+            .collect();
+        if running.is_empty() {
+            return Ok(start.elapsed());
+        }
+        if start.elapsed() >= timeout {
+            return Err(running);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 /// A TCP port on 127.0.0.1 that was free a moment ago (for a simulated controller).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
