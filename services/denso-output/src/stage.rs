@@ -202,7 +202,24 @@ impl OutputStage {
         clock: &dyn Fn() -> u64,
         out: &mut StageOutput,
     ) {
+        let first = out.feedback.len();
         let now = clock();
+        // A deferred command that aged past the bound waiting for its cycle is not sent.
+        if let Some(p) = self.pending
+            && now.saturating_sub(p.command.header.timeline.t_gate_send_ns)
+                > self.s.limits.max_age_ns
+        {
+            self.pending = None;
+            link.discard_pending();
+            let refused = Refused {
+                code: OutputRefusal::TooOld,
+                detail: Detail::Stamp {
+                    t_gate_send_ns: p.command.header.timeline.t_gate_send_ns,
+                    now_ns: now,
+                },
+            };
+            self.refuse(link, &p.command, refused, now, out);
+        }
         match link.poll(now) {
             Ok(PollEvent::Idle) => {}
             Ok(PollEvent::Connected) => {
@@ -214,6 +231,7 @@ impl OutputStage {
         }
         self.observe(link, now, out);
         self.refresh(link, clock, false, out);
+        self.seal(&mut out.feedback[first..]);
     }
 
     /// One wake-up's batch of commands, in arrival order.
@@ -224,6 +242,7 @@ impl OutputStage {
         clock: &dyn Fn() -> u64,
         out: &mut StageOutput,
     ) {
+        let first = out.feedback.len();
         for (i, command) in batch.iter().enumerate() {
             let t_recv = clock();
             let mut stamped = *command;
@@ -255,6 +274,21 @@ impl OutputStage {
                 }
                 Disposition::Send => self.send(link, stamped, clock, out),
             }
+        }
+        self.seal(&mut out.feedback[first..]);
+    }
+
+    /// Feedback made in one call is published together after it: each carries the reference
+    /// as it is then (a batch's superseded commands are answered before its newest is sent;
+    /// a gate re-seating at their reference would be a step behind).
+    fn seal(&self, feedback: &mut [Feedback]) {
+        let (valid, rows) = match self.reference.pose() {
+            Some(p) => (1, pose::to_rows(p)),
+            None => (0, dynreg_messages::POSE_IDENTITY),
+        };
+        for fb in feedback {
+            fb.reference_valid = valid;
+            fb.T_D0_D6_reference = rows;
         }
     }
 

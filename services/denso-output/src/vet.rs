@@ -22,16 +22,21 @@
 //! From the last pose sent (the reference after a send):
 //! `min(max_step, max_speed · (dt + JITTER_ALLOWANCE)) + FLOAT_TOLERANCE`, for translation and
 //! rotation alike, with the gate's `max_step_*` and `max_speed_*`, where `dt` is
-//! `min(t_gate_send(command) − t_gate_send(reference), now − t_sent(reference))`:
+//! `min(t_gate_send(command), now) − t_gate_send(reference)` (0 when negative):
 //! - the gate stamps give the time over which the gate itself may have moved its commanded
 //!   pose (each of its steps is at most `max_speed` times the time since its previous
 //!   decision, so the commands between two sent ones add up to at most `max_speed` times the
 //!   difference of their stamps; a stamp going backwards gives 0);
-//! - the wall time since the reference actually went out caps it: a backlog must not be
-//!   replayed faster than the speed limit, whatever its stamps say;
-//! - [`JITTER_ALLOWANCE_NS`] covers the gate's own latency between deciding and stamping and
-//!   the output's wake-up jitter (a late wake-up beyond a period puts the next command into
-//!   the same batch, of which only the newest is sent);
+//! - capped by the output's clock: a stamp ahead of `now` (within the tolerance) buys no
+//!   time. The wall time since the reference's own stamp is the cap, not the time since it
+//!   went out: the output's delivery jitter (a reference sent late after a deschedule, the
+//!   next one on time) must not refuse the gate's regular steps, and it is bounded anyway,
+//!   since every command sent is at most `max_command_age` old. A backlog is never replayed:
+//!   only the newest command of a batch is sent, one per wake-up, and stamps stay within
+//!   [`now − max_command_age`, `now + 1 ms`], so a liar's stamps cannot run ahead of real
+//!   time;
+//! - [`JITTER_ALLOWANCE_NS`] covers the gate's own latency between deciding and stamping
+//!   (it decides at the target's arrival and stamps after);
 //! - the result never exceeds `max_step` (plus the float tolerance): after a stall the
 //!   accumulated motion is refused, not sent in one jump.
 //!
@@ -344,12 +349,9 @@ pub fn vet(
         Reference::Sent {
             pose,
             t_gate_send_ns,
-            t_sent_ns,
             ..
         } => {
-            let dt = t
-                .saturating_sub(*t_gate_send_ns)
-                .min(now_ns.saturating_sub(*t_sent_ns));
+            let dt = t.min(now_ns).saturating_sub(*t_gate_send_ns);
             (
                 pose,
                 limits.allowed_from_sent(dt),
@@ -472,15 +474,23 @@ mod tests {
     }
 
     #[test]
-    fn dt_is_capped_by_the_wall_time_since_the_send() {
-        // The reference went out 1 ms ago although the gate stamped it 19 ms ago: a backlog
-        // replayed quickly. The gate stamps' 20 ms do not count, the wall's 1 ms does.
+    fn dt_is_the_gate_timeline_capped_by_the_output_clock() {
+        // The reference went out late (1 ms ago, stamped 8 ms ago: the output was descheduled
+        // between draining and sending it); the next command is on time, 6 ms of the gate's
+        // steps (0.3 mm) later. The gate's timeline counts, not the output's delivery jitter.
         let now = 1000 * MS;
-        let reference = sent(&at(0.0, 0.0), now - 20 * MS, now - MS);
-        let c = cmd(&at(0.5, 0.0), now - MS);
+        let reference = sent(&at(0.0, 0.0), now - 8 * MS, now - MS);
+        let c = cmd(&at(0.3, 0.0), now - 2 * MS);
+        assert!(vet(&c, &reference, &limits(), None, now).is_ok());
+        let c = cmd(&at(0.41, 0.0), now - 2 * MS);
+        let e = vet(&c, &reference, &limits(), None, now).unwrap_err();
+        assert!(matches!(e.detail, Detail::Step { dt_ns, .. } if dt_ns == 6 * MS));
+        // A stamp ahead of the output's clock (within the tolerance) buys no time.
+        let reference = sent(&at(0.0, 0.0), now - 2 * MS, now - 2 * MS);
+        let c = cmd(&at(0.22, 0.0), now + MS);
         let e = vet(&c, &reference, &limits(), None, now).unwrap_err();
         assert_eq!(e.code, OutputRefusal::StepFromSent);
-        assert!(matches!(e.detail, Detail::Step { dt_ns, .. } if dt_ns == MS));
+        assert!(matches!(e.detail, Detail::Step { dt_ns, .. } if dt_ns == 2 * MS));
         // And a stamp going backwards gives dt 0: only the jitter allowance (0.1 mm).
         let reference = sent(&at(0.0, 0.0), now, now - 10 * MS);
         assert!(

@@ -543,3 +543,27 @@ fn joints_are_vetted_exactly_when_the_link_sends_them() {
         u64::from(cell.output.actual_refresh_ms) * MS
     );
 }
+
+#[test]
+fn a_batch_is_answered_with_the_reference_after_it() {
+    let (mut stage, mut link, clock, mut out) = started(&p_at(0.0, 0.0));
+    clock.advance(6 * MS);
+    let batch = [
+        command(&at(0.1, 0.0), 1, clock.now() - 4 * MS),
+        command(&at(0.2, 0.0), 2, clock.now() - 2 * MS),
+        command(&at(0.3, 0.0), 3, clock.now()),
+    ];
+    out.clear();
+    wake(&mut stage, &mut link, &clock, &batch, &mut out);
+    assert_eq!(link.sent().len(), 1);
+    // All three went out after the newest was sent: each names it as the reference, so a gate
+    // re-seating on any of them starts where the output measures from.
+    for fb in out.feedback.iter().filter(|f| f.command_count != 0) {
+        let r = reference_of(fb).unwrap();
+        assert!(
+            translation_distance_mm(&r, &at(0.3, 0.0)) < 1e-9,
+            "{}",
+            fb.command_count
+        );
+    }
+}

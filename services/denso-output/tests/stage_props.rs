@@ -32,8 +32,8 @@ enum Lie {
 #[derive(Debug, Clone)]
 enum Op {
     /// A batch of commands 2 ms apart (more than one: the output was late), each moving the
-    /// gate's pose.
-    Batch(Vec<(f64, f64, Lie)>),
+    /// gate's pose, handled this many ms after the newest was stamped.
+    Batch(Vec<(f64, f64, Lie)>, u64),
     /// No command for this long (ms), the output waking every 5 ms.
     Gap(u64),
     /// The link drops.
@@ -57,7 +57,11 @@ fn lie() -> impl Strategy<Value = Lie> {
 
 fn op() -> impl Strategy<Value = Op> {
     prop_oneof![
-        10 => prop::collection::vec((-0.15f64..0.15, -0.1f64..0.1, lie()), 1..5).prop_map(Op::Batch),
+        10 => (
+            prop::collection::vec((-0.15f64..0.15, -0.1f64..0.1, lie()), 1..5),
+            prop_oneof![4 => Just(0u64), 1 => 0u64..25],
+        )
+            .prop_map(|(steps, late)| Op::Batch(steps, late)),
         2 => (1u64..400).prop_map(Op::Gap),
         1 => Just(Op::Drop),
         1 => (-3.0f64..3.0).prop_map(Op::Reconnect),
@@ -69,7 +73,8 @@ fn op() -> impl Strategy<Value = Op> {
 enum ModelRef {
     None,
     Actual(Pose),
-    Sent(Pose, u64),
+    /// The pose, its gate stamp, when it went out.
+    Sent(Pose, u64, u64),
 }
 
 struct Run {
@@ -99,11 +104,15 @@ impl Run {
             let (mm_bound, rad_bound, from) = match self.model {
                 ModelRef::None => return Err(TestCaseError::fail("sent without a reference")),
                 ModelRef::Actual(a) => (l.max_step_mm, l.max_step_rad, a),
-                ModelRef::Sent(s, t_prev) => {
-                    let dt = (t_ns - t_prev) as f64 * 1e-9 + j;
+                ModelRef::Sent(s, stamp_prev, t_prev) => {
+                    // The gate's timeline (capped by the clock)...
+                    let dt = cmd.t_cmd_ns.min(t_ns).saturating_sub(stamp_prev) as f64 * 1e-9 + j;
+                    // ...and, independently, the wall time between the sends: delivery jitter
+                    // is bounded by the age limit, so the wire never runs faster than that.
+                    let wall = (t_ns - t_prev + l.max_age_ns) as f64 * 1e-9 + j;
                     (
-                        l.max_step_mm.min(l.max_speed_mm_s * dt),
-                        l.max_step_rad.min(l.max_speed_rad_s * dt),
+                        l.max_step_mm.min(l.max_speed_mm_s * dt.min(wall)),
+                        l.max_step_rad.min(l.max_speed_rad_s * dt.min(wall)),
                         s,
                     )
                 }
@@ -115,14 +124,14 @@ impl Run {
                 "a step of {mm} mm / {rad} rad reached the wire (bound {mm_bound} / {rad_bound}) from {:?}",
                 self.model
             );
-            self.model = ModelRef::Sent(pose, t_ns);
+            self.model = ModelRef::Sent(pose, cmd.t_cmd_ns, t_ns);
         }
         self.seen_wire = self.link.wire.len();
         for fb in self.out.feedback.drain(..) {
             if fb.refusal != 0 {
                 match self.model {
                     ModelRef::None => prop_assert_eq!(fb.reference_valid, 0),
-                    ModelRef::Actual(p) | ModelRef::Sent(p, _) => {
+                    ModelRef::Actual(p) | ModelRef::Sent(p, ..) => {
                         let r = reference_of(&fb);
                         prop_assert!(r.is_some(), "a refusal without the known reference");
                         prop_assert!(translation_distance_mm(&r.unwrap(), &p) < 1e-9);
@@ -165,7 +174,7 @@ fn run(ops: &[Op], deferring: bool) -> Result<(), TestCaseError> {
     let mut count = 0u64;
     for op in ops {
         match op {
-            Op::Batch(steps) => {
+            Op::Batch(steps, late) => {
                 let mut batch = Vec::new();
                 for (i, &(dx, drz, lie)) in steps.iter().enumerate() {
                     r.clock.advance(2 * MS);
@@ -189,6 +198,7 @@ fn run(ops: &[Op], deferring: bool) -> Result<(), TestCaseError> {
                     r.commands.insert(count, (lie, newest));
                     batch.push(c);
                 }
+                r.clock.advance(late * MS);
                 r.wake(&batch)?;
             }
             Op::Gap(ms) => {
