@@ -84,10 +84,10 @@ fn present(now: u64) -> Feedback {
 }
 
 /// The gate's call per sample: the target, and the output's presence noted first (every
-/// tenth sample; the output answers every command).
+/// fifth sample, 10 ms: the output answers every command).
 fn step(rig: &mut Rig, wave: &mut Wave) -> Decision {
     let (t, now) = wave.next();
-    if wave.k.is_multiple_of(10) {
+    if wave.k.is_multiple_of(5) {
         rig.gate.on_feedback(&present(now), now);
     }
     rig.gate.on_target(black_box(&t), now)
