@@ -294,7 +294,9 @@ impl OutputStage {
 
     /// After the commands: a feedback without a command (SYNTHETIC, `command_count` 0) when
     /// no feedback went out for `actual_refresh_ms`, so the gate and registration keep
-    /// hearing the robot's pose and the output's status while nothing is commanded.
+    /// hearing the robot's pose and the output's status while nothing is commanded. Last call
+    /// of a wake-up: every feedback in `out` (the wake-up's, published together after this)
+    /// gets the reference as it is now.
     pub fn on_idle(
         &mut self,
         link: &mut dyn RobotLink,
@@ -305,6 +307,7 @@ impl OutputStage {
         if now.saturating_sub(self.last_feedback_ns) >= self.s.actual_refresh_ns {
             self.publish(link, None, None, HeaderFlags::SYNTHETIC, None, now, out);
         }
+        self.seal(&mut out.feedback);
     }
 
     /// Before exiting: commands a hold on the wire at the reference (variable mode: P0 = the

@@ -137,7 +137,8 @@ pub enum Reference {
         p: DensoP,
         /// The gate's stamp of the command sent.
         t_gate_send_ns: u64,
-        /// When it went out (the link's `t_sent_ns`, monotonic).
+        /// When it went out (the link's `t_sent_ns`, monotonic; for the record: the step
+        /// rule measures on the gate's stamps, see the module documentation).
         t_sent_ns: u64,
     },
 }

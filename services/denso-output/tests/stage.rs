@@ -567,3 +567,37 @@ fn a_batch_is_answered_with_the_reference_after_it() {
         );
     }
 }
+
+#[test]
+fn a_wake_up_is_answered_with_the_reference_at_its_end() {
+    // Slave mode: a command waits for its cycle while the output stalls past the age bound;
+    // the wake-up after the stall refuses it and sends the batch's newest. Both feedbacks name
+    // the pose sent, not the one before.
+    let (mut stage, mut link, clock, mut out) = started(&p_at(0.0, 0.0));
+    link.deferring = true;
+    clock.advance(2 * MS);
+    let read = clock.reader();
+    stage.on_commands(
+        &mut link,
+        &[command(&at(0.1, 0.0), 1, clock.now())],
+        &read,
+        &mut out,
+    );
+    clock.advance(300 * MS);
+    link.deferring = false;
+    out.clear();
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(0.5, 0.0), 2, clock.now())],
+        &mut out,
+    );
+    assert_eq!(link.sent().len(), 1);
+    let one = out.feedback.iter().find(|f| f.command_count == 1).unwrap();
+    assert_eq!(refusal(one), Some(OutputRefusal::TooOld));
+    for fb in &out.feedback {
+        let r = reference_of(fb).unwrap();
+        assert!(translation_distance_mm(&r, &at(0.5, 0.0)) < 1e-9, "{fb:?}");
+    }
+}
