@@ -1,0 +1,395 @@
+//! The last hop on the real processes: the output stalled, killed and restarted, the gate
+//! killed and restarted, a second command publisher, all against the simulated RC8 over real
+//! b-CAP/TCP in `variable` mode on the sinusoid profile. What reached the arm is read from the
+//! simulated controller's own motion log, not from what dynreg says it sent.
+
+use std::time::{Duration, Instant};
+
+use dynreg_analysis::read::Recording;
+use dynreg_config::CellConfig;
+use dynreg_kinematics::denso::{DensoP, denso_p_to_pose};
+use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
+use dynreg_messages::service::Topic;
+use dynreg_messages::{Command, Feedback, GateState, HeaderFlags, OutputRefusal, Reasons};
+use dynreg_runtime::{Ports, PortsError, TopicSubscriber, now_ns};
+use dynreg_system_tests::{HostWitness, Set, free_port, wait_for_tcp};
+
+/// One target the simulated controller accepted.
+struct WireTarget {
+    t_ns: u64,
+    p: DensoP,
+}
+
+fn motion_log(set: &Set) -> Vec<WireTarget> {
+    let text = std::fs::read_to_string(set.path("motion.jsonl")).expect("the motion log");
+    text.lines()
+        .map(|line| {
+            let v: serde_json::Value = serde_json::from_str(line).expect("a JSON line");
+            let p: Vec<f64> = v["p"]
+                .as_array()
+                .expect("p")
+                .iter()
+                .map(|x| x.as_f64().expect("a finite P value"))
+                .collect();
+            WireTarget {
+                t_ns: v["t_ns"].as_u64().expect("t_ns"),
+                p: DensoP {
+                    x_mm: p[0],
+                    y_mm: p[1],
+                    z_mm: p[2],
+                    rx_deg: p[3],
+                    ry_deg: p[4],
+                    rz_deg: p[5],
+                    fig: v["fig"].as_i64().expect("fig") as i32,
+                },
+            }
+        })
+        .collect()
+}
+
+/// The simulated controller (variable mode: the P0 program), logging what it accepts, and
+/// the recorder; returns the controller's address.
+fn start_robot(set: &mut Set) -> String {
+    let address = format!("127.0.0.1:{}", free_port());
+    let config = set.config.display().to_string();
+    let log = set.path("motion.jsonl").display().to_string();
+    set.start_with(
+        "sim-rc8",
+        "dynreg-sim-rc8",
+        &[
+            "--config",
+            &config,
+            "--listen",
+            &address,
+            "--motion-log",
+            &log,
+        ],
+        false,
+    );
+    assert!(
+        wait_for_tcp(&address, Duration::from_secs(10)),
+        "dynreg-sim-rc8 did not listen on {address}:\n{}",
+        set.log("sim-rc8")
+    );
+    let recording = set.path("recording.mcap").display().to_string();
+    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
+    address
+}
+
+fn start_output(set: &mut Set, address: &str) {
+    set.start(
+        "denso-output",
+        "dynreg-denso-output",
+        &["--mode", "variable", "--address", address],
+    );
+}
+
+fn start_safety(set: &mut Set) {
+    set.start("safety", "dynreg-safety", &[]);
+}
+
+fn signal(set: &Set, name: &str, sig: i32) {
+    let pid = set.pid(name).expect("a running stage") as i32;
+    // SAFETY: kill(2) on our own child.
+    assert_eq!(unsafe { libc::kill(pid, sig) }, 0, "kill {name}");
+}
+
+/// Every command seen so far, in arrival order, and a way to wait on them.
+struct Watch {
+    sub: TopicSubscriber<Command>,
+    feedback: TopicSubscriber<Feedback>,
+    commands: Vec<Command>,
+    fbs: Vec<Feedback>,
+}
+
+impl Watch {
+    fn poll(&mut self) {
+        self.sub.drain(|c| self.commands.push(*c)).unwrap();
+        self.feedback.drain(|f| self.fbs.push(*f)).unwrap();
+    }
+
+    /// Waits until `cond` holds for the commands seen, up to `limit`; fails with `what`.
+    fn until(&mut self, limit: Duration, what: &str, mut cond: impl FnMut(&[Command]) -> bool) {
+        let deadline = Instant::now() + limit;
+        loop {
+            self.poll();
+            if cond(&self.commands) {
+                return;
+            }
+            assert!(Instant::now() < deadline, "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Waits until the gate has tracked for `n` consecutive fresh commands sent after `t_ns`.
+    fn tracking_after(&mut self, t_ns: u64, n: usize, limit: Duration, what: &str) -> u64 {
+        self.until(limit, what, |all| {
+            let recent: Vec<&Command> = all
+                .iter()
+                .filter(|c| c.header.timeline.t_gate_send_ns > t_ns)
+                .collect();
+            recent.len() >= n && recent[recent.len() - n..].iter().all(|c| is_tracking(c))
+        });
+        self.commands
+            .iter()
+            .find(|c| c.header.timeline.t_gate_send_ns > t_ns && is_tracking(c))
+            .map(|c| c.header.timeline.t_gate_send_ns)
+            .expect("a tracking command")
+    }
+
+    /// When the gate first left Tracking after `t_ns` (its command's send time).
+    fn left_tracking_after(&self, t_ns: u64) -> Option<(u64, Reasons)> {
+        self.commands
+            .iter()
+            .find(|c| c.header.timeline.t_gate_send_ns > t_ns && !is_tracking(c))
+            .map(|c| (c.header.timeline.t_gate_send_ns, Reasons(c.reasons)))
+    }
+}
+
+fn is_tracking(c: &Command) -> bool {
+    c.state == GateState::Tracking.code()
+}
+
+fn ms(ns: u64) -> f64 {
+    ns as f64 * 1e-6
+}
+
+#[test]
+fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes() {
+    let mut set = Set::new("lasthop", |t| t);
+    let cell = CellConfig::load(&set.config).unwrap();
+    let max_step_mm = cell.gate.max_step_mm;
+    let max_step_rad = cell.gate.max_step_deg.to_radians();
+    let output_timeout_ns = (cell.gate.output_timeout_ms * 1e6) as u64;
+    let store = set.path("registration.json").display().to_string();
+    let address = start_robot(&mut set);
+    start_output(&mut set, &address);
+    start_safety(&mut set);
+    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start(
+        "acquisition",
+        "dynreg-acquisition",
+        &["--source", "sim", "--profile", "sinusoid"],
+    );
+    let ports = Ports::new(set.instance(), "lasthoptest").unwrap();
+    let mut watch = Watch {
+        sub: ports.subscriber::<Command>(Topic::Command, 8192).unwrap(),
+        feedback: ports.subscriber::<Feedback>(Topic::Feedback, 8192).unwrap(),
+        commands: Vec::new(),
+        fbs: Vec::new(),
+    };
+    set.register();
+    set.arm();
+    let t_armed = now_ns();
+    watch.tracking_after(
+        t_armed,
+        250,
+        Duration::from_secs(10),
+        "tracking after arming",
+    );
+
+    // 1. The output stalls for 300 ms.
+    let witness = HostWitness::start();
+    let t_stop = now_ns();
+    signal(&set, "denso-output", libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&set, "denso-output", libc::SIGCONT);
+    let t_cont = now_ns();
+    let resumed_stall = watch.tracking_after(
+        t_cont,
+        100,
+        Duration::from_secs(10),
+        "tracking after the stall",
+    );
+    let late = witness.max_late_ns_within(t_stop, t_stop + output_timeout_ns + 10_000_000);
+    let (t_hold, why) = watch
+        .left_tracking_after(t_stop)
+        .expect("the gate never left Tracking while the output was stopped");
+    assert!(
+        why.contains(Reasons::OUTPUT_LOST),
+        "the hold named {why}, not output-lost"
+    );
+    let hold_after_stall = t_hold.saturating_sub(t_stop);
+    assert!(
+        hold_after_stall <= output_timeout_ns + 2_000_000 + late,
+        "the gate held {:.1} ms after the output stopped (output_timeout_ms {:.0} + a period; \
+         the host woke a witness up to {:.1} ms late)",
+        ms(hold_after_stall),
+        ms(output_timeout_ns),
+        ms(late)
+    );
+    println!(
+        "output stalled 300 ms: hold after {:.1} ms (host lateness {:.1} ms), tracking again {:.1} ms after SIGCONT",
+        ms(hold_after_stall),
+        ms(late),
+        ms(resumed_stall - t_cont)
+    );
+
+    // 2. The output is killed; restarted as the supervisor would.
+    let witness = HostWitness::start();
+    let t_kill = now_ns();
+    set.kill("denso-output");
+    watch.until(
+        Duration::from_secs(5),
+        "a hold after the output died",
+        |all| {
+            all.iter()
+                .any(|c| c.header.timeline.t_gate_send_ns > t_kill && !is_tracking(c))
+        },
+    );
+    let late = witness.max_late_ns_within(t_kill, t_kill + output_timeout_ns + 10_000_000);
+    let (t_hold, _) = watch.left_tracking_after(t_kill).unwrap();
+    let hold_after_kill = t_hold.saturating_sub(t_kill);
+    assert!(
+        hold_after_kill <= output_timeout_ns + 2_000_000 + late,
+        "the gate held {:.1} ms after the output died (host lateness {:.1} ms)",
+        ms(hold_after_kill),
+        ms(late)
+    );
+    start_output(&mut set, &address);
+    let t_restart = now_ns();
+    let resumed_kill = watch.tracking_after(
+        t_restart,
+        100,
+        Duration::from_secs(15),
+        "tracking after the output restarted",
+    );
+    println!(
+        "output killed: hold after {:.1} ms (host lateness {:.1} ms), tracking again {:.1} ms after the restart",
+        ms(hold_after_kill),
+        ms(late),
+        ms(resumed_kill - t_restart)
+    );
+
+    // 3. The gate is killed; restarted, it is disarmed until the operator arms again.
+    set.kill("safety");
+    let t_gate_dead = now_ns();
+    start_safety(&mut set);
+    set.arm();
+    let resumed_gate = watch.tracking_after(
+        t_gate_dead,
+        100,
+        Duration::from_secs(15),
+        "tracking after the gate restarted and was armed",
+    );
+    println!(
+        "gate killed: tracking again {:.1} ms after the kill (restart and arm included)",
+        ms(resumed_gate - t_gate_dead)
+    );
+    watch.poll();
+    set.stop_all();
+
+    // What the robot received: no step between consecutive targets beyond the gate's.
+    let wire = motion_log(&set);
+    assert!(
+        wire.len() > 500,
+        "only {} targets reached the arm",
+        wire.len()
+    );
+    let mut largest = (0.0f64, 0.0f64, 0u64);
+    for pair in wire.windows(2) {
+        let a = denso_p_to_pose(&pair[0].p).unwrap();
+        let b = denso_p_to_pose(&pair[1].p).unwrap();
+        let (mm, rad) = (
+            translation_distance_mm(&a, &b),
+            rotation_distance_rad(&a, &b),
+        );
+        if mm > largest.0 {
+            largest = (mm, rad, pair[1].t_ns);
+        }
+        // P values are stored as f32 (about 0.1 µm at these distances).
+        assert!(
+            mm <= max_step_mm + 1e-3 && rad <= max_step_rad + 1e-5,
+            "a {mm:.3} mm / {:.3} deg step reached the arm at t = {} ns (limit {max_step_mm} mm)",
+            rad.to_degrees(),
+            pair[1].t_ns
+        );
+    }
+    println!(
+        "largest step on the wire: {:.3} mm ({:.3} deg) over {} targets",
+        largest.0,
+        largest.1.to_degrees(),
+        wire.len()
+    );
+
+    // The recording tells the same story: every refusal moved nothing and was answered.
+    let recording = Recording::read(&set.path("recording.mcap")).expect("recording");
+    let refused = recording
+        .feedback
+        .iter()
+        .filter(|f| f.payload.refusal != 0)
+        .inspect(|f| {
+            assert!(
+                OutputRefusal::from_code(f.payload.refusal).is_some(),
+                "unknown refusal code {}",
+                f.payload.refusal
+            );
+            assert_eq!(
+                f.payload.header.timeline.t_out_sent_ns, 0,
+                "a refused command was stamped sent"
+            );
+        })
+        .count();
+    println!("refusals by the output: {refused}");
+    let _ = HeaderFlags::SUPERSEDED;
+}
+
+#[test]
+fn a_second_command_publisher_cannot_open_and_a_second_gate_exits() {
+    let mut set = Set::new("onepub", |t| t);
+    let address = start_robot(&mut set);
+    start_output(&mut set, &address);
+    start_safety(&mut set);
+    // The gate opens its publisher before its heartbeat: wait for the heartbeat.
+    let ports = Ports::new(set.instance(), "onepubtest").unwrap();
+    let status = ports
+        .subscriber::<dynreg_messages::StageStatus>(Topic::Status, 256)
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut gate_up = false;
+    while !gate_up {
+        status
+            .drain(|s| gate_up |= s.stage == dynreg_messages::Stage::Safety.code())
+            .unwrap();
+        assert!(Instant::now() < deadline, "no heartbeat from the gate");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    match ports.publisher::<Command>(Topic::Command) {
+        Err(PortsError::Taken { port, holders, .. }) => {
+            assert_eq!(port, "publisher");
+            assert!(
+                holders.contains("safety"),
+                "the holder named is not the gate: {holders}"
+            );
+        }
+        Err(other) => panic!("the second publisher failed for another reason: {other}"),
+        Ok(_) => panic!("a second publisher opened on the command topic"),
+    }
+    // A second gate process fails to start, says why, and exits with the IPC code.
+    set.start("safety2", "dynreg-safety", &[]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while set.running("safety2") {
+        assert!(Instant::now() < deadline, "the second gate kept running");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let log = set.log("safety2");
+    assert!(
+        log.contains("publisher") && log.contains("command"),
+        "the second gate's log does not say why:\n{log}"
+    );
+    assert_eq!(set.stop("safety2"), Some(3), "the second gate's exit code");
+    assert!(set.running("safety"), "the first gate stopped");
+    set.stop_all();
+    // Nothing was ever armed: whatever the controller accepted (the output's final hold
+    // writes P0 where the arm stands) is the arm's home pose: it never moved.
+    let cell = CellConfig::load(&set.config).unwrap();
+    let home = cell.robot_chain().fk(&cell.robot_home_rad()).unwrap();
+    for target in motion_log(&set) {
+        let at = denso_p_to_pose(&target.p).unwrap();
+        let off = translation_distance_mm(&at, &home);
+        assert!(
+            off < 0.05,
+            "a target {off:.3} mm from home reached the arm with nothing armed"
+        );
+    }
+}
