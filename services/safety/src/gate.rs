@@ -450,7 +450,7 @@ impl Gate {
     /// holds, and the detail of the latest fault or refusal.
     pub fn summary(&self, now_ns: u64) -> String {
         let mut s = format!(
-            "{} ({}), mode {}, registration {}, holds {} ({:.1} s)",
+            "{} ({}), mode {}, registration {:016x}, holds {} ({:.1} s)",
             self.state,
             self.reasons,
             self.mode,

@@ -277,7 +277,7 @@ impl fmt::Display for GateReply {
                 approach_mm,
                 holding,
             } => {
-                write!(f, "armed with registration {registration_id}")?;
+                write!(f, "armed with registration {registration_id:016x}")?;
                 if !holding.is_empty() {
                     write!(f, "; holding: target {holding}")
                 } else if let Some(mm) = approach_mm {
@@ -287,7 +287,7 @@ impl fmt::Display for GateReply {
                 }
             }
             GateReply::AlreadyArmed { registration_id } => {
-                write!(f, "already armed with registration {registration_id}")
+                write!(f, "already armed with registration {registration_id:016x}")
             }
             GateReply::Released {
                 released,
@@ -296,21 +296,21 @@ impl fmt::Display for GateReply {
             } => {
                 write!(
                     f,
-                    "released {released}; armed with registration {registration_id}"
+                    "released {released}; armed with registration {registration_id:016x}"
                 )?;
                 if previous_registration != registration_id {
-                    write!(f, " (was {previous_registration})")?;
+                    write!(f, " (was {previous_registration:016x})")?;
                 }
                 Ok(())
             }
             GateReply::Held { registration_id } => write!(
                 f,
-                "holding at the last safe pose until arm (registration {registration_id})"
+                "holding at the last safe pose until arm (registration {registration_id:016x})"
             ),
             GateReply::Disarmed { registration_id } => {
                 write!(
                     f,
-                    "disarmed (was armed with registration {registration_id})"
+                    "disarmed (was armed with registration {registration_id:016x})"
                 )
             }
             GateReply::AlreadyDisarmed => f.write_str("already disarmed"),
@@ -330,7 +330,7 @@ impl fmt::Display for GateReply {
             GateReply::NotRegistered => f.write_str("not registered: register first"),
             GateReply::RegistrationMismatch { requested, newest } => write!(
                 f,
-                "registration {requested} asked, the target carries {newest}: check status"
+                "registration {requested:016x} asked, the target carries {newest:016x}: check status"
             ),
             GateReply::RobotPoseUnknown(why) => write!(f, "robot pose unknown: {why}"),
             GateReply::UnsafeStart { reasons } => {

@@ -49,7 +49,7 @@ impl Gate {
         let message = if reply.names_registration() {
             reply.to_string()
         } else if armed != 0 {
-            format!("{reply}; armed: registration {armed}")
+            format!("{reply}; armed: registration {armed:016x}")
         } else {
             format!("{reply}; not armed")
         };
