@@ -2,10 +2,9 @@
 # The test command: builds every binary (the system tests start the real processes), runs
 # every test of the workspace, then the system tests one binary at a time.
 #
-# The system tests assert timing on real processes (a hold within a few periods, no loss at
-# 500 Hz) on whatever machine runs them; on a shared two-core machine a run can be disturbed
-# by the scheduler, so each system-test binary gets up to three attempts. Each attempt runs
-# the real assertions; three failures in a row fail the run.
+# The system tests run once each: a test that needs a retry is a bug in the test or in
+# dynreg. Timing bounds are judged against a host witness (tests/src/lib.rs, HostWitness),
+# so a stall of the shared machine is told apart from dynreg's own lateness.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --workspace --bins
@@ -14,14 +13,5 @@ cargo test --workspace --exclude dynreg-system-tests "$@"
 system_tests=$(sed -n 's/^name = "\(.*\)"$/\1/p' tests/Cargo.toml | grep -v '^dynreg-system-tests$')
 [ -n "$system_tests" ] || { echo "test.sh: no system tests found in tests/Cargo.toml" >&2; exit 1; }
 for t in $system_tests; do
-  for attempt in 1 2 3; do
-    if cargo test -p dynreg-system-tests --test "$t" "$@"; then
-      break
-    fi
-    if [ "$attempt" = 3 ]; then
-      echo "test.sh: system test $t failed three times" >&2
-      exit 1
-    fi
-    echo "test.sh: system test $t failed (attempt $attempt); retrying" >&2
-  done
+  cargo test -p dynreg-system-tests --test "$t" "$@"
 done

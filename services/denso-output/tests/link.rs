@@ -607,3 +607,79 @@ fn null_link_reads_back_what_it_mirrors_and_holds_there() {
     ));
     assert_eq!(link.actual().unwrap().p, at);
 }
+
+#[test]
+fn the_variable_link_holds_the_program_where_the_arm_stands_when_it_connects() {
+    // The PAC program runs with a stale P0 (a previous session's, a pendant edit): the arm
+    // is on its way there when the output connects.
+    let sim = sim();
+    let srv = sim.serve_tcp(local()).unwrap();
+    let home = sim.current_p();
+    let stale = shifted(&home, 0.0, 60.0, 0.0);
+    let mut other = dynreg_bcap::Client::connect(
+        srv.local_addr(),
+        dynreg_bcap::ClientOptions {
+            transport: Transport::Tcp,
+            timeout: Duration::from_millis(1000),
+            ..dynreg_bcap::ClientOptions::default()
+        },
+    )
+    .unwrap();
+    other.service_start("").unwrap();
+    let hc = other
+        .controller_connect("", "CaoProv.DENSO.VRC", "localhost", "")
+        .unwrap();
+    let hp0 = other.controller_get_variable(hc, "P0", "").unwrap();
+    other
+        .variable_put_value(
+            hp0,
+            dynreg_bcap::Variant::R8Array(stale.to_array().to_vec()),
+        )
+        .unwrap();
+    let moving = Instant::now();
+    while dist_mm(&sim.current_p(), &home) < 1.0 {
+        assert!(
+            moving.elapsed() < Duration::from_secs(2),
+            "the program never moved"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    let mut link = variable_link(srv.local_addr(), Transport::Tcp);
+    link.connect(monotonic_ns()).unwrap();
+    wait_connected(&mut link, Duration::from_secs(3));
+    let at_connect = link.actual().expect("the pose read at connect").p;
+    let p0 = other.variable_get_value(hp0).unwrap();
+    let p0 = p0.as_f64_vec().unwrap();
+    let written = DensoP {
+        x_mm: p0[0],
+        y_mm: p0[1],
+        z_mm: p0[2],
+        ..at_connect
+    };
+    assert!(
+        dist_mm(&written, &at_connect) < 0.01,
+        "P0 is {written:?}, the arm stood at {at_connect:?}"
+    );
+    // The arm settles near where it stood, far from the stale target.
+    let settle = Instant::now();
+    let mut last = sim.current_p();
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        let now = sim.current_p();
+        if dist_mm(&now, &last) < 1e-3 {
+            break;
+        }
+        assert!(
+            settle.elapsed() < Duration::from_secs(3),
+            "the arm never settled"
+        );
+        last = now;
+    }
+    assert!(
+        dist_mm(&last, &stale) > 40.0,
+        "the arm went on to the stale P0: {:.1} mm from it",
+        dist_mm(&last, &stale)
+    );
+    link.shutdown();
+}

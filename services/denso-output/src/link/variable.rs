@@ -81,12 +81,19 @@ fn open(s: &VariableSettings) -> Result<VarSession, LinkError> {
         .robot_get_variable(robot, "@CURRENT_POSITION", "")
         .map_err(step("Robot_GetVariable(@CURRENT_POSITION)"))?;
     let t = (s.bcap.clock)();
-    let initial = Some(read_position(
+    let here = read_position(
         &mut client,
         position,
         t,
         "Variable_GetValue(@CURRENT_POSITION)",
-    )?);
+    )?;
+    // A hold at connect: the program's `MOVE P, P0` may be running with whatever P0 held
+    // before (a previous session, a pendant edit); P0 = where the arm stands stops it there
+    // until the first vetted command.
+    client
+        .variable_put_value(target, Variant::R8Array(here.p.to_array().to_vec()))
+        .map_err(step("Variable_PutValue (hold at connect)"))?;
+    let initial = Some(here);
     Ok(VarSession {
         client,
         controller,
