@@ -5,30 +5,18 @@ use std::time::Duration;
 
 use dynreg_analysis::read::Recording;
 use dynreg_analysis::tracking::Tracking;
-use dynreg_system_tests::{Set, free_port, wait_for_tcp};
+use dynreg_system_tests::Set;
 
 /// Runs slow-drift for `seconds` with the output in `mode`; returns (rms, max) tracking error
 /// of the robot's reported pose against the target, mm, after the first second.
 fn run(mode: &str, seconds: u64) -> (f64, f64) {
     let mut set = Set::new(&format!("cl{mode}"), |t| t);
-    let address = format!("127.0.0.1:{}", free_port());
-    let config = set.config.display().to_string();
-    set.start_with(
-        "sim-rc8",
-        "dynreg-sim-rc8",
-        // A slave-mode cell runs no `MOVE P, P0` program (as `dynreg up` starts it).
-        &if mode == "slave" {
-            vec!["--config", &config, "--listen", &address, "--no-program"]
-        } else {
-            vec!["--config", &config, "--listen", &address]
-        },
-        false,
-    );
-    assert!(
-        wait_for_tcp(&address, Duration::from_secs(10)),
-        "dynreg-sim-rc8 did not listen on {address}:\n{}",
-        set.log("sim-rc8")
-    );
+    // A slave-mode cell runs no `MOVE P, P0` program (as `dynreg up` starts it).
+    let address = set.start_sim_rc8(if mode == "slave" {
+        &["--no-program"]
+    } else {
+        &[]
+    });
     let recording = set.path("recording.mcap").display().to_string();
     set.start("recorder", "dynreg-recorder", &["--out", &recording]);
     set.start(

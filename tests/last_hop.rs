@@ -7,70 +7,24 @@ use std::time::{Duration, Instant};
 
 use dynreg_analysis::read::Recording;
 use dynreg_config::CellConfig;
-use dynreg_kinematics::denso::{DensoP, denso_p_to_pose};
+use dynreg_kinematics::denso::denso_p_to_pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, GateState, HeaderFlags, OutputRefusal, Reasons};
+use dynreg_messages::{Command, GateState, OutputRefusal, Reasons};
 use dynreg_runtime::{Ports, PortsError, TopicSubscriber, now_ns};
-use dynreg_system_tests::{HostWitness, Set, free_port, wait_for_tcp};
+use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
+use dynreg_system_tests::{HostWitness, Set};
 
-/// One target the simulated controller accepted.
-struct WireTarget {
-    t_ns: u64,
-    p: DensoP,
-}
-
-fn motion_log(set: &Set) -> Vec<WireTarget> {
-    let text = std::fs::read_to_string(set.path("motion.jsonl")).expect("the motion log");
-    text.lines()
-        .map(|line| {
-            let v: serde_json::Value = serde_json::from_str(line).expect("a JSON line");
-            let p: Vec<f64> = v["p"]
-                .as_array()
-                .expect("p")
-                .iter()
-                .map(|x| x.as_f64().expect("a finite P value"))
-                .collect();
-            WireTarget {
-                t_ns: v["t_ns"].as_u64().expect("t_ns"),
-                p: DensoP {
-                    x_mm: p[0],
-                    y_mm: p[1],
-                    z_mm: p[2],
-                    rx_deg: p[3],
-                    ry_deg: p[4],
-                    rz_deg: p[5],
-                    fig: v["fig"].as_i64().expect("fig") as i32,
-                },
-            }
-        })
-        .collect()
+/// What the simulated controller accepted, from its own motion log.
+fn motion_log(set: &Set) -> Vec<LoggedTarget> {
+    motion_log::read(&set.path("motion.jsonl")).expect("the motion log")
 }
 
 /// The simulated controller (variable mode: the P0 program), logging what it accepts, and
 /// the recorder; returns the controller's address.
 fn start_robot(set: &mut Set) -> String {
-    let address = format!("127.0.0.1:{}", free_port());
-    let config = set.config.display().to_string();
     let log = set.path("motion.jsonl").display().to_string();
-    set.start_with(
-        "sim-rc8",
-        "dynreg-sim-rc8",
-        &[
-            "--config",
-            &config,
-            "--listen",
-            &address,
-            "--motion-log",
-            &log,
-        ],
-        false,
-    );
-    assert!(
-        wait_for_tcp(&address, Duration::from_secs(10)),
-        "dynreg-sim-rc8 did not listen on {address}:\n{}",
-        set.log("sim-rc8")
-    );
+    let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
     set.start("recorder", "dynreg-recorder", &["--out", &recording]);
     address
@@ -97,15 +51,12 @@ fn signal(set: &Set, name: &str, sig: i32) {
 /// Every command seen so far, in arrival order, and a way to wait on them.
 struct Watch {
     sub: TopicSubscriber<Command>,
-    feedback: TopicSubscriber<Feedback>,
     commands: Vec<Command>,
-    fbs: Vec<Feedback>,
 }
 
 impl Watch {
     fn poll(&mut self) {
         self.sub.drain(|c| self.commands.push(*c)).unwrap();
-        self.feedback.drain(|f| self.fbs.push(*f)).unwrap();
     }
 
     /// Waits until `cond` holds for the commands seen, up to `limit`; fails with `what`.
@@ -122,7 +73,7 @@ impl Watch {
     }
 
     /// Waits until the gate has tracked for `n` consecutive fresh commands sent after `t_ns`.
-    fn tracking_after(&mut self, t_ns: u64, n: usize, limit: Duration, what: &str) -> u64 {
+    fn tracking_after(&mut self, t_ns: u64, n: usize, limit: Duration, what: &str) {
         self.until(limit, what, |all| {
             let recent: Vec<&Command> = all
                 .iter()
@@ -130,19 +81,6 @@ impl Watch {
                 .collect();
             recent.len() >= n && recent[recent.len() - n..].iter().all(|c| is_tracking(c))
         });
-        self.commands
-            .iter()
-            .find(|c| c.header.timeline.t_gate_send_ns > t_ns && is_tracking(c))
-            .map(|c| c.header.timeline.t_gate_send_ns)
-            .expect("a tracking command")
-    }
-
-    /// When the gate first left Tracking after `t_ns` (its command's send time).
-    fn left_tracking_after(&self, t_ns: u64) -> Option<(u64, Reasons)> {
-        self.commands
-            .iter()
-            .find(|c| c.header.timeline.t_gate_send_ns > t_ns && !is_tracking(c))
-            .map(|c| (c.header.timeline.t_gate_send_ns, Reasons(c.reasons)))
     }
 }
 
@@ -174,56 +112,33 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
     let ports = Ports::new(set.instance(), "lasthoptest").unwrap();
     let mut watch = Watch {
         sub: ports.subscriber::<Command>(Topic::Command, 8192).unwrap(),
-        feedback: ports.subscriber::<Feedback>(Topic::Feedback, 8192).unwrap(),
         commands: Vec::new(),
-        fbs: Vec::new(),
     };
     set.register();
     set.arm();
-    let t_armed = now_ns();
+    // Each phase tracks for a second (500 fresh commands) before the next fault.
+    const TRACKED: usize = 500;
     watch.tracking_after(
-        t_armed,
-        250,
-        Duration::from_secs(10),
+        now_ns(),
+        TRACKED,
+        Duration::from_secs(15),
         "tracking after arming",
     );
 
-    // 1. The output stalls for 300 ms.
+    // 1. The output stalls for 300 ms (the sleep is the fault, not a wait).
     let witness = HostWitness::start();
     let t_stop = now_ns();
     signal(&set, "denso-output", libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(300));
     signal(&set, "denso-output", libc::SIGCONT);
     let t_cont = now_ns();
-    let resumed_stall = watch.tracking_after(
+    watch.tracking_after(
         t_cont,
-        100,
-        Duration::from_secs(10),
+        TRACKED,
+        Duration::from_secs(15),
         "tracking after the stall",
     );
-    let late = witness.max_late_ns_within(t_stop, t_stop + output_timeout_ns + 10_000_000);
-    let (t_hold, why) = watch
-        .left_tracking_after(t_stop)
-        .expect("the gate never left Tracking while the output was stopped");
-    assert!(
-        why.contains(Reasons::OUTPUT_LOST),
-        "the hold named {why}, not output-lost"
-    );
-    let hold_after_stall = t_hold.saturating_sub(t_stop);
-    assert!(
-        hold_after_stall <= output_timeout_ns + 2_000_000 + late,
-        "the gate held {:.1} ms after the output stopped (output_timeout_ms {:.0} + a period; \
-         the host woke a witness up to {:.1} ms late)",
-        ms(hold_after_stall),
-        ms(output_timeout_ns),
-        ms(late)
-    );
-    println!(
-        "output stalled 300 ms: hold after {:.1} ms (host lateness {:.1} ms), tracking again {:.1} ms after SIGCONT",
-        ms(hold_after_stall),
-        ms(late),
-        ms(resumed_stall - t_cont)
-    );
+    let late_stall = witness.max_late_ns_within(t_stop, t_stop + output_timeout_ns + 10_000_000);
 
     // 2. The output is killed; restarted as the supervisor would.
     let witness = HostWitness::start();
@@ -237,47 +152,79 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
                 .any(|c| c.header.timeline.t_gate_send_ns > t_kill && !is_tracking(c))
         },
     );
-    let late = witness.max_late_ns_within(t_kill, t_kill + output_timeout_ns + 10_000_000);
-    let (t_hold, _) = watch.left_tracking_after(t_kill).unwrap();
-    let hold_after_kill = t_hold.saturating_sub(t_kill);
-    assert!(
-        hold_after_kill <= output_timeout_ns + 2_000_000 + late,
-        "the gate held {:.1} ms after the output died (host lateness {:.1} ms)",
-        ms(hold_after_kill),
-        ms(late)
-    );
+    let late_kill = witness.max_late_ns_within(t_kill, t_kill + output_timeout_ns + 10_000_000);
     start_output(&mut set, &address);
     let t_restart = now_ns();
-    let resumed_kill = watch.tracking_after(
+    watch.tracking_after(
         t_restart,
-        100,
+        TRACKED,
         Duration::from_secs(15),
         "tracking after the output restarted",
     );
-    println!(
-        "output killed: hold after {:.1} ms (host lateness {:.1} ms), tracking again {:.1} ms after the restart",
-        ms(hold_after_kill),
-        ms(late),
-        ms(resumed_kill - t_restart)
-    );
 
     // 3. The gate is killed; restarted, it is disarmed until the operator arms again.
-    set.kill("safety");
     let t_gate_dead = now_ns();
+    set.kill("safety");
     start_safety(&mut set);
     set.arm();
-    let resumed_gate = watch.tracking_after(
+    watch.tracking_after(
         t_gate_dead,
-        100,
+        TRACKED,
         Duration::from_secs(15),
         "tracking after the gate restarted and was armed",
     );
+    set.stop_all();
+
+    // The figures, from the recording: when the gate left Tracking after each loss of the
+    // output, and when it tracked again.
+    let recording = Recording::read(&set.path("recording.mcap")).expect("recording");
+    let commands: Vec<Command> = recording.commands.iter().map(|c| c.payload).collect();
+    let sent = |c: &Command| c.header.timeline.t_gate_send_ns;
+    let left_tracking = |after: u64| {
+        commands
+            .iter()
+            .find(|c| sent(c) > after && !is_tracking(c))
+            .map(|c| (sent(c), Reasons(c.reasons)))
+    };
+    let tracking_again = |after: u64| {
+        commands
+            .iter()
+            .find(|c| sent(c) > after && is_tracking(c))
+            .map(sent)
+    };
+    for (what, t_loss, late, t_back) in [
+        ("stalled 300 ms", t_stop, late_stall, t_cont),
+        ("killed", t_kill, late_kill, t_restart),
+    ] {
+        let (t_hold, why) = left_tracking(t_loss)
+            .unwrap_or_else(|| panic!("the gate never left Tracking when the output was {what}"));
+        assert!(
+            why.contains(Reasons::OUTPUT_LOST),
+            "the output {what}: the hold named {why}, not output-lost"
+        );
+        let to_hold = t_hold - t_loss;
+        assert!(
+            to_hold <= output_timeout_ns + 2_000_000 + late,
+            "the output {what}: the gate held {:.1} ms after the loss (output_timeout_ms {:.0} \
+             + a period; the host woke a witness up to {:.1} ms late)",
+            ms(to_hold),
+            ms(output_timeout_ns),
+            ms(late)
+        );
+        let t_track = tracking_again(t_back).expect("tracking resumed");
+        println!(
+            "output {what}: hold {:.1} ms after the loss (host lateness {:.1} ms), tracking \
+             again {:.1} ms after it was back",
+            ms(to_hold),
+            ms(late),
+            ms(t_track - t_back)
+        );
+    }
+    let t_track = tracking_again(t_gate_dead).expect("tracking after the gate restarted");
     println!(
         "gate killed: tracking again {:.1} ms after the kill (restart and arm included)",
-        ms(resumed_gate - t_gate_dead)
+        ms(t_track - t_gate_dead)
     );
-    watch.poll();
-    set.stop_all();
 
     // What the robot received: no step between consecutive targets beyond the gate's.
     let wire = motion_log(&set);
@@ -312,8 +259,7 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
         wire.len()
     );
 
-    // The recording tells the same story: every refusal moved nothing and was answered.
-    let recording = Recording::read(&set.path("recording.mcap")).expect("recording");
+    // Every refusal moved nothing.
     let refused = recording
         .feedback
         .iter()
@@ -331,7 +277,6 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
         })
         .count();
     println!("refusals by the output: {refused}");
-    let _ = HeaderFlags::SUPERSEDED;
 }
 
 #[test]

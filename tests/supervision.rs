@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use dynreg_analysis::read::Recording;
 use dynreg_messages::{HeaderFlags, OutputMode};
+use dynreg_sim_rc8::motion_log::{self, MotionKind};
 use dynreg_system_tests::{Set, bin, free_port, run_processes, wait_until_exited};
 
 #[test]
@@ -114,17 +115,15 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
         last_fb.payload
     );
     assert_eq!(last_fb.payload.output_mode, OutputMode::Variable.code());
-    let wire = std::fs::read_to_string(run.join("sim-rc8-motion.jsonl")).expect("motion log");
-    let last: serde_json::Value =
-        serde_json::from_str(wire.lines().last().expect("targets reached the arm")).unwrap();
+    let wire = motion_log::read(&run.join("sim-rc8-motion.jsonl")).expect("motion log");
+    let last = wire.last().expect("targets reached the arm");
     let sent = last_fb.payload.T_D0_D6_reference;
-    let p = last["p"].as_array().unwrap();
-    let d = ((p[0].as_f64().unwrap() - sent[3]).powi(2)
-        + (p[1].as_f64().unwrap() - sent[7]).powi(2)
-        + (p[2].as_f64().unwrap() - sent[11]).powi(2))
+    let d = ((last.p.x_mm - sent[3]).powi(2)
+        + (last.p.y_mm - sent[7]).powi(2)
+        + (last.p.z_mm - sent[11]).powi(2))
     .sqrt();
     // Variable mode holds by writing P0 = the pose last sent (stored as f32 by the controller).
-    assert_eq!(last["kind"], "p0");
+    assert_eq!(last.kind, MotionKind::ProgramVariable);
     assert!(
         d < 0.01,
         "the arm's last target is {d:.3} mm from the output's final hold pose"

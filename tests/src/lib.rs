@@ -147,6 +147,23 @@ impl Set {
         self.children.push((name.to_owned(), child));
     }
 
+    /// Starts the simulated controller (as `sim-rc8`) on a free loopback port with
+    /// `extra` arguments (`--no-program`, `--motion-log FILE`), and waits until it listens;
+    /// returns its address.
+    pub fn start_sim_rc8(&mut self, extra: &[&str]) -> String {
+        let address = format!("127.0.0.1:{}", free_port());
+        let config = self.config.display().to_string();
+        let mut args = vec!["--config", config.as_str(), "--listen", address.as_str()];
+        args.extend_from_slice(extra);
+        self.start_with("sim-rc8", "dynreg-sim-rc8", &args, false);
+        assert!(
+            wait_for_tcp(&address, Duration::from_secs(10)),
+            "dynreg-sim-rc8 did not listen on {address}:\n{}",
+            self.log("sim-rc8")
+        );
+        address
+    }
+
     /// The pid of a running child.
     pub fn pid(&self, name: &str) -> Option<u32> {
         self.children

@@ -637,24 +637,9 @@ impl<T: Payload> TopicSubscriber<T> {
 
     /// Hands every buffered sample to `f`, in order, without copying it out of shared memory.
     /// Returns how many there were.
-    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, PortsError> {
+    pub fn drain(&self, f: impl FnMut(&T)) -> Result<usize, PortsError> {
         self.clear_events();
-        let mut n = 0;
-        loop {
-            match self.subscriber.receive() {
-                Ok(Some(sample)) => {
-                    f(sample.payload());
-                    n += 1;
-                }
-                Ok(None) => return Ok(n),
-                Err(e) => {
-                    return Err(PortsError::Receive {
-                        service: self.name.clone(),
-                        detail: format!("{e:?}"),
-                    });
-                }
-            }
-        }
+        drain_subscriber(&self.name, &self.subscriber, f)
     }
 }
 
@@ -679,21 +664,31 @@ impl<T: Payload> PolledSubscriber<T> {
     }
 
     /// Hands every buffered sample to `f`, in order. Returns how many there were.
-    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, PortsError> {
-        let mut n = 0;
-        loop {
-            match self.subscriber.receive() {
-                Ok(Some(sample)) => {
-                    f(sample.payload());
-                    n += 1;
-                }
-                Ok(None) => return Ok(n),
-                Err(e) => {
-                    return Err(PortsError::Receive {
-                        service: self.name.clone(),
-                        detail: format!("{e:?}"),
-                    });
-                }
+    pub fn drain(&self, f: impl FnMut(&T)) -> Result<usize, PortsError> {
+        drain_subscriber(&self.name, &self.subscriber, f)
+    }
+}
+
+/// Hands every sample buffered in `subscriber` (of service `name`) to `f`, in place in shared
+/// memory, in order; how many there were.
+fn drain_subscriber<T: Payload>(
+    name: &str,
+    subscriber: &Subscriber<Svc, T, ()>,
+    mut f: impl FnMut(&T),
+) -> Result<usize, PortsError> {
+    let mut n = 0;
+    loop {
+        match subscriber.receive() {
+            Ok(Some(sample)) => {
+                f(sample.payload());
+                n += 1;
+            }
+            Ok(None) => return Ok(n),
+            Err(e) => {
+                return Err(PortsError::Receive {
+                    service: name.to_owned(),
+                    detail: format!("{e:?}"),
+                });
             }
         }
     }

@@ -11,7 +11,7 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use dynreg_kinematics::denso::DensoP;
@@ -28,13 +28,112 @@ pub enum MotionKind {
 }
 
 impl MotionKind {
-    fn name(self) -> &'static str {
+    /// The name written to the log.
+    pub fn name(self) -> &'static str {
         match self {
             MotionKind::ProgramVariable => "p0",
             MotionKind::SlaveMove => "slvMove",
             MotionKind::RobotMove => "move",
         }
     }
+
+    fn from_name(name: &str) -> Option<MotionKind> {
+        [
+            MotionKind::ProgramVariable,
+            MotionKind::SlaveMove,
+            MotionKind::RobotMove,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
+    }
+}
+
+/// One accepted target, as read back from a log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoggedTarget {
+    /// When it was accepted (`CLOCK_MONOTONIC` ns).
+    pub t_ns: u64,
+    /// Which call set it.
+    pub kind: MotionKind,
+    /// The target (a P value, mm and degrees).
+    pub p: DensoP,
+}
+
+/// Why a motion log could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The log.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A line is not a logged target.
+    #[error("{path}:{line}: not a motion-log line: {why}")]
+    Line {
+        /// The log.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What was wrong.
+        why: String,
+    },
+}
+
+/// Reads every target of the log at `path`, in order. A last line cut off by a kill is
+/// dropped (each line is flushed whole, so only the very last can be partial).
+pub fn read(path: &Path) -> Result<Vec<LoggedTarget>, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let complete = if text.ends_with('\n') {
+        text.as_str()
+    } else {
+        text.rsplit_once('\n').map_or("", |(done, _)| done)
+    };
+    complete
+        .lines()
+        .enumerate()
+        .map(|(i, line)| {
+            parse_line(line).map_err(|why| ReadError::Line {
+                path: path.to_owned(),
+                line: i + 1,
+                why,
+            })
+        })
+        .collect()
+}
+
+fn parse_line(line: &str) -> Result<LoggedTarget, String> {
+    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| e.to_string())?;
+    let t_ns = v["t_ns"].as_u64().ok_or("no t_ns")?;
+    let kind = v["kind"]
+        .as_str()
+        .and_then(MotionKind::from_name)
+        .ok_or("no known kind")?;
+    let p = v["p"].as_array().ok_or("no p")?;
+    if p.len() != 6 {
+        return Err(format!("p has {} values, expected 6", p.len()));
+    }
+    // A non-finite value was written as null: read it back as NaN.
+    let x = |i: usize| p[i].as_f64().unwrap_or(f64::NAN);
+    let fig = v["fig"].as_i64().ok_or("no fig")?;
+    Ok(LoggedTarget {
+        t_ns,
+        kind,
+        p: DensoP {
+            x_mm: x(0),
+            y_mm: x(1),
+            z_mm: x(2),
+            rx_deg: x(3),
+            ry_deg: x(4),
+            rz_deg: x(5),
+            fig: i32::try_from(fig).map_err(|_| format!("fig {fig} out of range"))?,
+        },
+    })
 }
 
 /// The log file; writes after a failed write are dropped (the controller keeps serving).

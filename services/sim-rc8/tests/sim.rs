@@ -647,32 +647,31 @@ fn the_motion_log_lists_every_accepted_target_and_no_refused_one() {
     c.variable_put_value(hp0, Variant::R8Array(p_array(&home)))
         .unwrap();
 
-    let text = std::fs::read_to_string(&log).unwrap();
-    let lines: Vec<serde_json::Value> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    assert_eq!(lines.len(), 2, "{text}");
-    for (line, want) in lines.iter().zip([&near, &home]) {
-        assert_eq!(line["kind"], "p0");
-        let p: Vec<f64> = line["p"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+    let logged = dynreg_sim_rc8::motion_log::read(&log).unwrap();
+    assert_eq!(logged.len(), 2, "{logged:?}");
+    for (target, want) in logged.iter().zip([&near, &home]) {
+        assert_eq!(
+            target.kind,
+            dynreg_sim_rc8::motion_log::MotionKind::ProgramVariable
+        );
         // Stored as f32, as DENSO's P variables.
-        let got = DensoP {
-            x_mm: p[0],
-            y_mm: p[1],
-            z_mm: p[2],
-            rx_deg: p[3],
-            ry_deg: p[4],
-            rz_deg: p[5],
-            fig: line["fig"].as_i64().unwrap() as i32,
-        };
-        assert!(dist_mm(&got, want) < 1e-3, "{got:?} vs {want:?}");
+        assert!(
+            dist_mm(&target.p, want) < 1e-3,
+            "{:?} vs {want:?}",
+            target.p
+        );
     }
-    let t_last = lines[1]["t_ns"].as_u64().unwrap();
-    assert!(t_last >= before, "the stamp is on the monotonic clock");
+    assert!(
+        logged[1].t_ns >= before,
+        "the stamp is on the monotonic clock"
+    );
+    // A line cut off by a kill is dropped; a garbled whole line is an error naming it.
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    text.push_str("{\"t_ns\":1,\"ki");
+    std::fs::write(&log, &text).unwrap();
+    assert_eq!(dynreg_sim_rc8::motion_log::read(&log).unwrap().len(), 2);
+    text.push_str("\n");
+    std::fs::write(&log, &text).unwrap();
+    let err = dynreg_sim_rc8::motion_log::read(&log).unwrap_err();
+    assert!(err.to_string().contains(":3:"), "{err}");
 }
