@@ -408,7 +408,10 @@ fn arm_arms_exactly_the_registration_named() {
     assert_eq!(reply.code, ReplyCode::UnknownMode.code());
     assert_eq!(reply.registration_id, 8);
     assert!(
-        reply.message.as_str().contains("registration 0000000000000008"),
+        reply
+            .message
+            .as_str()
+            .contains("registration 0000000000000008"),
         "{}",
         reply.message
     );
