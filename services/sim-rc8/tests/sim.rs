@@ -670,7 +670,7 @@ fn the_motion_log_lists_every_accepted_target_and_no_refused_one() {
     text.push_str("{\"t_ns\":1,\"ki");
     std::fs::write(&log, &text).unwrap();
     assert_eq!(dynreg_sim_rc8::motion_log::read(&log).unwrap().len(), 2);
-    text.push_str("\n");
+    text.push('\n');
     std::fs::write(&log, &text).unwrap();
     let err = dynreg_sim_rc8::motion_log::read(&log).unwrap_err();
     assert!(err.to_string().contains(":3:"), "{err}");
