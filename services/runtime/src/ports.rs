@@ -509,7 +509,11 @@ impl Ports {
                 detail: format!("{e:?}"),
             },
         })?;
-        Ok(ControlServer { name, server })
+        Ok(ControlServer {
+            name,
+            server,
+            factory,
+        })
     }
 
     /// The client side of a control service (the `dynreg` CLI).
@@ -698,6 +702,7 @@ fn drain_subscriber<T: Payload>(
 pub struct ControlServer {
     name: String,
     server: Server<Svc, ControlRequest, (), ControlReply, ()>,
+    factory: ControlFactory,
 }
 
 impl Debug for ControlServer {
@@ -724,7 +729,22 @@ impl ControlServer {
             let Some(request) = request else {
                 return Ok(n);
             };
-            let mut reply = handle(request.payload());
+            let mut payload = *request.payload();
+            // The pid comes from iceoryx2's record of the client's node, not from what the
+            // client wrote; a disagreement is logged (the uid stays as reported: only the
+            // owner can open a set's shared memory).
+            if let Some(pid) = self.client_pid(request.origin()) {
+                if payload.pid != 0 && payload.pid != pid {
+                    tracing::warn!(
+                        service = %self.name,
+                        reported = payload.pid,
+                        pid,
+                        "a control request reported another pid than its node's"
+                    );
+                }
+                payload.pid = pid;
+            }
+            let mut reply = handle(&payload);
             reply.token = request.payload().token;
             request.send_copy(reply).map_err(|e| PortsError::Send {
                 service: self.name.clone(),
@@ -732,6 +752,23 @@ impl ControlServer {
             })?;
             n += 1;
         }
+    }
+}
+
+impl ControlServer {
+    /// The pid of the process whose client sent a request, as iceoryx2 records the client's
+    /// node; `None` when the client or its node is gone.
+    fn client_pid(&self, origin: iceoryx2::identifiers::UniqueClientId) -> Option<u32> {
+        let mut node = None;
+        self.factory.dynamic_config().list_clients(|d| {
+            if d.client_id == origin {
+                node = Some(d.node_id);
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        holders_of(&self.factory, &[node?]).first()?.pid
     }
 }
 

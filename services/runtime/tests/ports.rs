@@ -124,6 +124,44 @@ fn control_request_is_answered_by_the_server() {
 }
 
 #[test]
+fn the_server_sees_the_pid_iceoryx2_records_not_the_one_the_client_claims() {
+    let inst = instance("pid");
+    let client_ports = Ports::new(inst.clone(), "client").unwrap();
+    let client = client_ports.control_client(ControlService::Gate).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop2 = stop.clone();
+    let handle = std::thread::spawn(move || {
+        let server_ports = Ports::new(inst, "server").unwrap();
+        let server = server_ports.control_server(ControlService::Gate).unwrap();
+        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
+            // The reply carries the pid the handler was given, in `registration_id`.
+            server
+                .serve(|req| ControlReply {
+                    accepted: 1,
+                    registration_id: u64::from(req.pid),
+                    ..ControlReply::default()
+                })
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    let reply = client
+        .request(
+            ControlRequest {
+                op: ControlOp::Query.code(),
+                token: 5,
+                pid: 1,
+                ..Default::default()
+            },
+            Duration::from_secs(3),
+        )
+        .unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    handle.join().unwrap();
+    assert_eq!(reply.registration_id, u64::from(std::process::id()));
+}
+
+#[test]
 fn a_request_without_a_server_fails_with_a_clear_error() {
     let inst = instance("ns");
     let client_ports = Ports::new(inst, "client").unwrap();
