@@ -39,8 +39,10 @@ export DYNREG_INSTANCE=$instance
 
 echo "== building"
 # DYNREG_PROFILE=debug uses the dev build (faster to build, what the tests use).
+# DYNREG_NO_BUILD=1 uses the binaries as they are (the system tests build them first).
 build=${DYNREG_PROFILE:-release}
-if [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
+if [ -n "${DYNREG_NO_BUILD:-}" ]; then :
+elif [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
 else cargo build --quiet --workspace --bins; fi
 bin=target/$build
 emu_pid=""
@@ -70,16 +72,16 @@ DYNREG_NO_BUILD=1 scripts/start.sh --config "$config" --instance "$instance" --r
 echo "== registering and arming"
 # Arm exactly the registration just captured: `dynreg register` prints its id.
 registration=""
-out=""
+reply=""
 for _ in $(seq 1 50); do
-  if out=$("$bin/dynreg" register); then
-    echo "$out"
-    registration=$(printf '%s\n' "$out" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
+  if reply=$("$bin/dynreg" register); then
+    echo "$reply"
+    registration=$(printf '%s\n' "$reply" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
     break
   fi
   sleep 0.2
 done
-[ -n "$registration" ] || { echo "demo.sh: registration was refused: $out" >&2; exit 1; }
+[ -n "$registration" ] || { echo "demo.sh: registration was refused: $reply" >&2; exit 1; }
 "$bin/dynreg" arm --registration "$registration"
 
 echo "== running for $seconds s"

@@ -190,3 +190,42 @@ fn any_source_swaps_for_any_other_while_the_rest_keeps_running() {
         assert_eq!(pids.len(), 1, "{stage} restarted: pids {pids:?}");
     }
 }
+
+#[test]
+fn the_demo_runs_the_set_armed_and_reports_from_its_recording() {
+    // The README's main job, as a user runs it (short, against the simulated controller on
+    // a free port rather than the configured 5007).
+    let port = dynreg_system_tests::free_port();
+    let set = Set::new("demo", |t| {
+        t.replace("127.0.0.1:5007", &format!("127.0.0.1:{port}"))
+    });
+    let out = set.path("demo");
+    let out_s = out.display().to_string();
+    let config_s = set.config.display().to_string();
+    let said = script(
+        "demo.sh",
+        &["--seconds", "2", "--out", &out_s, "--config", &config_s],
+    );
+    assert!(
+        said.contains("arm: ok (armed)"),
+        "the demo did not arm:\n{said}"
+    );
+    assert!(
+        said.contains("no process of the run is alive"),
+        "the demo did not stop its set:\n{said}"
+    );
+    let lag: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("lag.json")).unwrap()).unwrap();
+    assert!(
+        lag["e2e_us"]["count"].as_u64().unwrap_or(0) > 500,
+        "the demo's lag report measured too few samples end to end: {lag}"
+    );
+    let recording = Recording::read(&out.join("recording.mcap")).unwrap();
+    assert!(
+        recording
+            .commands
+            .iter()
+            .any(|c| c.payload.state == dynreg_messages::GateState::Tracking.code()),
+        "the gate never tracked in the demo"
+    );
+}
