@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod config_cmd;
 mod host_jitter;
+mod instance_args;
 mod kin;
 mod lag;
 mod ops;

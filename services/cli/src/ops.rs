@@ -7,24 +7,11 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::bail;
-use dynreg_messages::service::{ControlService, Instance};
+use dynreg_messages::service::ControlService;
 use dynreg_messages::{ControlOp, GateMode};
 
+use crate::instance_args::InstanceArgs;
 use crate::{request, supervisor};
-
-/// Options every operator command shares.
-#[derive(Debug, Clone, clap::Args)]
-pub struct Target {
-    /// The instance (prefix of every service); default `$DYNREG_INSTANCE` or `dynreg`.
-    #[arg(long, global = true)]
-    pub instance: Option<String>,
-}
-
-impl Target {
-    fn instance(&self) -> anyhow::Result<Instance> {
-        Ok(Instance::resolve(self.instance.as_deref())?)
-    }
-}
 
 #[derive(Debug, clap::Subcommand)]
 pub enum OpsCommand {
@@ -42,11 +29,11 @@ pub enum OpsCommand {
     /// Arm the gate with the registration named: Disarmed (or Holding) → Tracking.
     Arm(ArmArgs),
     /// Hold the robot at its last safe pose.
-    Hold(Target),
+    Hold(InstanceArgs),
     /// Leave Faulted (refused while the cause persists).
-    Reset(Target),
+    Reset(InstanceArgs),
     /// Disarm the gate.
-    Disarm(Target),
+    Disarm(InstanceArgs),
     /// Capture the registration from the current jaw pose and the robot's reported pose.
     Register(RegisterArgs),
     /// Set the gate mode: `track` or `stop-and-replan`.
@@ -66,7 +53,7 @@ pub struct DownArgs {
 #[derive(Debug, clap::Args)]
 pub struct ArmArgs {
     #[command(flatten)]
-    pub target: Target,
+    pub target: InstanceArgs,
     /// The registration to arm, as `dynreg register` and `dynreg status` print it (16 hex
     /// digits). The gate refuses when its newest target carries another; without it,
     /// nothing is armed and the registration in use is named.
@@ -77,7 +64,7 @@ pub struct ArmArgs {
 #[derive(Debug, clap::Args)]
 pub struct RegisterArgs {
     #[command(flatten)]
-    pub target: Target,
+    pub target: InstanceArgs,
     /// The treatment-plan step to use (0 = keep the captured relation).
     #[arg(long, default_value_t = 0)]
     pub plan_step: u32,
@@ -86,7 +73,7 @@ pub struct RegisterArgs {
 #[derive(Debug, clap::Args)]
 pub struct ModeArgs {
     #[command(flatten)]
-    pub target: Target,
+    pub target: InstanceArgs,
     /// `track` or `stop-and-replan`.
     pub mode: String,
 }
@@ -125,7 +112,7 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
 }
 
 fn control(
-    target: &Target,
+    target: &InstanceArgs,
     service: ControlService,
     op: ControlOp,
     arg: u32,

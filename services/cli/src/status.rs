@@ -32,7 +32,7 @@ use crate::request::registration_text;
 #[derive(Debug, clap::Args)]
 pub struct StatusArgs {
     #[command(flatten)]
-    pub target: crate::ops::Target,
+    pub target: crate::instance_args::InstanceArgs,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
