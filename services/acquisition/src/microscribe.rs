@@ -226,9 +226,9 @@ impl MicroscribeSource {
 
     /// The next sample: fresh, or after `stale_after` of silence the last one flagged
     /// [`SampleQuality::DEVICE_STALE`] (`None` only before any sample arrived).
-    pub fn next(&mut self) -> Result<Option<JointSample>, SourceError> {
+    pub fn poll(&mut self) -> Result<Option<JointSample>, SourceError> {
         if let Some(first) = self.first.take() {
-            let sample = self.to_joint_sample(&first, false);
+            let sample = self.joint_sample_from(&first, false);
             self.last = Some(sample);
             self.stats.samples += 1;
             return Ok(Some(sample));
@@ -238,7 +238,7 @@ impl MicroscribeSource {
             let wait = deadline.saturating_duration_since(Instant::now());
             match self.events.recv_timeout(wait) {
                 Ok(Event::Sample(s, reconnected)) => {
-                    let sample = self.to_joint_sample(&s, reconnected);
+                    let sample = self.joint_sample_from(&s, reconnected);
                     self.last = Some(sample);
                     self.stats.samples += 1;
                     return Ok(Some(sample));
@@ -284,7 +284,7 @@ impl MicroscribeSource {
         }
     }
 
-    fn to_joint_sample(&mut self, s: &ArmSample, reconnected: bool) -> JointSample {
+    fn joint_sample_from(&mut self, s: &ArmSample, reconnected: bool) -> JointSample {
         let mut out = JointSample::default();
         let n = self.options.n_joints.min(MAX_JOINTS);
         out.n_joints = n as u32;
@@ -329,10 +329,10 @@ impl SampleSource for MicroscribeSource {
     }
 
     fn next_sample(&mut self) -> Result<Option<JointSample>, SourceError> {
-        // `open` delivered a first sample, so there is always one to repeat: `next` gives
+        // `open` delivered a first sample, so there is always one to repeat: `poll` gives
         // `None` only before that, which cannot happen here.
         loop {
-            if let Some(s) = self.next()? {
+            if let Some(s) = self.poll()? {
                 return Ok(Some(s));
             }
         }

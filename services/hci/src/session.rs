@@ -401,7 +401,7 @@ impl<T: Transport> Microscribe<T> {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some((packet, t)) = self.ready.pop_front() {
-                return Ok(self.to_sample(&packet, t));
+                return Ok(self.sample_from(&packet, t));
             }
             let now = Instant::now();
             if now >= deadline {
@@ -450,7 +450,7 @@ impl<T: Transport> Microscribe<T> {
             decoder.feed(&buf[..n], |p| found = found.or(Some((p, t))));
         }
         let (packet, t) = found.ok_or(HciError::NotStreaming)?;
-        Ok(self.to_sample(&packet, t))
+        Ok(self.sample_from(&packet, t))
     }
 
     /// Stops streaming: Insert Marker, then everything up to the marker's echo is discarded.
@@ -501,7 +501,7 @@ impl<T: Transport> Microscribe<T> {
         Ok(self.link)
     }
 
-    fn to_sample(&mut self, packet: &DataPacket, t_complete_ns: u64) -> ArmSample {
+    fn sample_from(&mut self, packet: &DataPacket, t_complete_ns: u64) -> ArmSample {
         let cpr = self.info.counts_per_rev();
         let n = packet.request.angles.count();
         let mut sample = ArmSample {

@@ -59,15 +59,15 @@ fn polled_and_streamed_samples_carry_the_pose() {
         .request_sample(DataRequest::TIMESTAMPED_SIX, Duration::from_millis(100))
         .expect("polled");
     assert_eq!(s.n_angles, 6);
-    for i in 0..5 {
-        let expected = (pose()[i] * cpr[i] / std::f64::consts::TAU).round();
+    for (i, &cpr_i) in cpr.iter().enumerate() {
+        let expected = (pose()[i] * cpr_i / std::f64::consts::TAU).round();
         let raw = (expected as i64).rem_euclid(16384);
         assert_eq!(i64::from(s.raw_counts[i]), raw, "joint {i}");
         // one count of the angle, modulo the register's winding
-        let turn = 16384.0 * std::f64::consts::TAU / cpr[i];
+        let turn = 16384.0 * std::f64::consts::TAU / cpr_i;
         let d = (s.angles_rad[i] - pose()[i]).rem_euclid(turn);
         assert!(
-            d.min(turn - d) <= std::f64::consts::TAU / cpr[i],
+            d.min(turn - d) <= std::f64::consts::TAU / cpr_i,
             "joint {i}: {d}"
         );
     }

@@ -426,11 +426,11 @@ impl Emulator {
                 out.push(c);
                 let (_, latched) = Self::latch(now);
                 let q = self.motion.joints_at(latched.as_secs_f64());
-                for i in 0..N_ANGLES {
+                for (i, &q_i) in q.iter().enumerate().take(N_ANGLES) {
                     let cpr = self.spec.counts_per_rev.get(i).copied().unwrap_or(0);
                     // the registers now read what they read at power-up (time 0)
                     if cpr != 0 {
-                        let now_count = (q[i] * f64::from(cpr) / TAU).round() as i64;
+                        let now_count = (q_i * f64::from(cpr) / TAU).round() as i64;
                         let q0 = self.motion.joints_at(0.0)[i];
                         let power_up = (q0 * f64::from(cpr) / TAU).round() as i64;
                         self.home_offset[i] = power_up - now_count;

@@ -103,12 +103,12 @@ fn serves_the_configured_arm_moved_by_a_profile() {
         let truth = generator
             .joints_at(s.device_time_ns as f64 * 1e-9)
             .expect("truth");
-        for i in 0..6 {
-            if cpr[i] == 0 {
+        for (i, &cpr_i) in cpr.iter().enumerate().take(6) {
+            if cpr_i == 0 {
                 assert_eq!(s.q_rad[i], cell.digitizer_home_rad()[i], "fixed joint {i}");
                 continue;
             }
-            let count = std::f64::consts::TAU / f64::from(cpr[i]);
+            let count = std::f64::consts::TAU / f64::from(cpr_i);
             let turn = 16384.0 * count;
             let d = (s.q_rad[i] - truth.q_rad[i]).rem_euclid(turn);
             assert!(

@@ -351,7 +351,8 @@ impl Profile {
                 check.range(&format!("{k}.spread_hz"), t.spread_hz, 0.0, 10.0);
                 check.require(
                     &format!("{k}.spread_hz"),
-                    !(t.spread_hz >= t.frequency_hz),
+                    // A NaN is refused once, by the range checks above.
+                    t.spread_hz < t.frequency_hz || t.spread_hz.is_nan() || t.frequency_hz.is_nan(),
                     format!(
                         "expected less than frequency_hz ({}), found {}",
                         t.frequency_hz, t.spread_hz

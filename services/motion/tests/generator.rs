@@ -189,19 +189,19 @@ fn quantisation_is_within_half_a_count() {
     let cpr = config().counts_per_rev().to_vec();
     for i in 0..400 {
         let r = g.joints_at(i as f64 * 0.01).expect("sample");
-        for j in 0..r.n {
-            if cpr[j] == 0 {
+        for (j, &cpr_j) in cpr.iter().enumerate().take(r.n) {
+            if cpr_j == 0 {
                 assert_eq!(r.counts[j], 0);
                 continue;
             }
-            let exact = r.q_rad[j] * f64::from(cpr[j]) / TAU;
+            let exact = r.q_rad[j] * f64::from(cpr_j) / TAU;
             assert!(
                 (exact - r.counts[j] as f64).abs() <= 0.5,
                 "joint {j}: {exact} vs {}",
                 r.counts[j]
             );
             let read = g.angles_from_counts(&r.counts)[j];
-            assert!((read - r.q_rad[j]).abs() <= 0.5 * TAU / f64::from(cpr[j]) + 1e-15);
+            assert!((read - r.q_rad[j]).abs() <= 0.5 * TAU / f64::from(cpr_j) + 1e-15);
         }
     }
 }
