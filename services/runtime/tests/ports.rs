@@ -20,20 +20,35 @@ fn a_published_sample_wakes_the_subscriber_and_arrives_intact() {
         .subscriber::<JointSample>(Topic::Joints, 16)
         .unwrap();
 
+    // The consumer says when it has read everything: the publisher stays alive until then.
+    let (read_all, publisher_may_go) = std::sync::mpsc::channel::<()>();
     // iceoryx2 ipc ports are not Send: the producer lives entirely in its thread.
     let sender = std::thread::spawn(move || {
         let producer = Ports::new(inst, "producer").unwrap();
         let publisher = producer.publisher::<JointSample>(Topic::Joints).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-        for seq in 1..=5u64 {
+        let sample = |seq: u64| {
             let mut s = JointSample::default();
             s.header.seq = seq;
             s.q_rad[2] = seq as f64 * 0.5;
             s.header.timeline.t_sample_ns = now_ns();
-            publisher.send(s).unwrap();
+            s
+        };
+        // The subscriber existed before the publisher: the first send reaches it. Should
+        // iceoryx2 connect later, a send that reached nobody is simply sent again (nobody
+        // received it, so nothing is doubled).
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        while publisher.send(sample(1)).unwrap() == 0 {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the publisher never saw the subscriber"
+            );
+            std::thread::sleep(Duration::from_millis(1));
         }
-        // Keep the publisher alive until the consumer has read everything.
-        std::thread::sleep(Duration::from_millis(300));
+        for seq in 2..=5u64 {
+            assert_eq!(publisher.send(sample(seq)).unwrap(), 1, "sample {seq}");
+        }
+        // Err: the consumer gave up (its assertions say why).
+        let _ = publisher_may_go.recv_timeout(Duration::from_secs(10));
     });
 
     let shutdown = Shutdown::manual();
@@ -56,6 +71,7 @@ fn a_published_sample_wakes_the_subscriber_and_arrives_intact() {
         },
     )
     .unwrap();
+    let _ = read_all.send(());
     sender.join().unwrap();
     let seqs: Vec<u64> = got.iter().map(|s| s.header.seq).collect();
     assert_eq!(seqs, vec![1, 2, 3, 4, 5]);
