@@ -1,6 +1,6 @@
 //! DENSO b-CAP: frames, VARIANTs, HRESULTs, a TCP/UDP client and a server core.
 //!
-//! The wire facts are in `shared/reference/bcap.md`; this crate implements them:
+//! The wire facts it relies on are in docs/bcap.md; this crate implements them:
 //! - [`Variant`]: every VARIANT type (scalars, arrays, BSTR as UTF-16LE, `VT_ARRAY|VT_VARIANT`),
 //!   decoded without a panic or an unbounded allocation on any input;
 //! - [`Frame`]: the packet, [`encode_packet`], [`packet_length`] for streams;

@@ -1,4 +1,4 @@
-//! The b-CAP VARIANT: `u16 vt`, `u32 count`, then the data (see reference/bcap.md).
+//! The b-CAP VARIANT: `u16 vt`, `u32 count`, then the data (docs/bcap.md).
 //!
 //! Decoding never trusts a count: every length is checked against the bytes that remain
 //! before anything is allocated, and nesting of `VT_ARRAY | VT_VARIANT` is bounded, so any

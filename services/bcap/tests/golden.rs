@@ -1,4 +1,4 @@
-//! The captured Service_Start("") exchange from reference/bcap.md, byte for byte.
+//! The captured Service_Start("") exchange (docs/bcap.md, "Frame"), byte for byte.
 
 use dynreg_bcap::{Frame, FunctionId, Hresult, Variant, encode_packet};
 

@@ -80,7 +80,7 @@ fn fk_at_theta_zero_is_the_papers_pose() {
 
 #[test]
 fn fk_matches_the_papers_second_check_and_the_library() {
-    // reference/kinematics.md: θ = (10, 20, 30, 40, 50, 60)° gives this pose.
+    // docs/frames.md ("The robot chain"): θ = (10, 20, 30, 40, 50, 60)° gives this pose.
     let c = config();
     let v = ok_json(&[
         "kin",

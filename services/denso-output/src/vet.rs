@@ -461,7 +461,7 @@ mod tests {
         let reference = sent(&at(0.0, 0.0), now - 300 * MS, now - 300 * MS);
         let ok = cmd(&at(0.999, 0.0), now - MS);
         assert!(vet(&ok, &reference, &limits(), None, now).is_ok());
-        // The 300 ms stall of issue 9: 4 mm accumulated. Refused, not sent in one jump.
+        // A 300 ms stall (docs/output.md): 4 mm accumulated. Refused, not sent in one jump.
         let jump = cmd(&at(4.1, 0.0), now - MS);
         let e = vet(&jump, &reference, &limits(), None, now).unwrap_err();
         assert_eq!(e.code, OutputRefusal::StepFromSent);

@@ -1,12 +1,13 @@
 //! The DENSO P-type position `(X, Y, Z, RX, RY, RZ, FIG)` and its conversion to and from a
 //! flange pose.
 //!
-//! The angle convention lives in ONE place, [`DENSO_P_ANGLE_CONVENTION`]. reference/bcap.md:
-//! DENSO's manual says RX, RY, RZ are rotations about the base X, Y, Z axes with "the rotation
-//! order RZ, RY, RX" always kept, read here as `R = Rz(RZ)·Ry(RY)·Rx(RX)`, Craig's X-Y-Z fixed
-//! angles (the seed paper's equations 11-13). That reading is **not yet checked on a
-//! controller**; if a controller disagrees, flip the constant to
-//! [`AngleConvention::ZyxFixed`] (`R = Rx(RX)·Ry(RY)·Rz(RZ)`) and every user follows.
+//! The angle convention lives in ONE place, [`DENSO_P_ANGLE_CONVENTION`] (docs/bcap.md,
+//! "P, J and T values"): DENSO's manual says RX, RY, RZ are rotations about the base X, Y, Z
+//! axes with "the rotation order RZ, RY, RX" always kept, read here as
+//! `R = Rz(RZ)·Ry(RY)·Rx(RX)`, Craig's X-Y-Z fixed angles (the seed paper's equations 11-13).
+//! That reading is **not yet checked on a controller**; if a controller disagrees, flip the
+//! constant to [`AngleConvention::ZyxFixed`] (`R = Rx(RX)·Ry(RY)·Rz(RZ)`) and every user
+//! follows.
 
 use crate::Pose;
 use crate::angles::{rotation_from_xyz_fixed, xyz_fixed_from_rotation};

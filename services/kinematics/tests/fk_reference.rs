@@ -1,5 +1,5 @@
-//! Forward kinematics: hand-checked values from reference/kinematics.md and agreement with an
-//! independent modified-DH implementation under proptest.
+//! Forward kinematics: hand-checked values (docs/frames.md, "The robot chain") and agreement
+//! with an independent modified-DH implementation under proptest.
 
 mod common;
 

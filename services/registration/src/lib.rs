@@ -1,5 +1,5 @@
 //! Registration: digitizer joints → the flange target that keeps the captured
-//! tool-in-implant relation (DESIGN.md "Frames, units, math").
+//! tool-in-implant relation (docs/frames.md).
 //!
 //! - [`registration`]: the mathematics, pure functions;
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);

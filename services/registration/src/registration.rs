@@ -1,4 +1,4 @@
-//! Registration mathematics, pure functions (DESIGN.md "Frames, units, math").
+//! Registration mathematics, pure functions (docs/frames.md).
 //!
 //! Frames: `D0` robot base, `D6` robot flange, `tool` drill tip, `M0` digitizer base, `M6`
 //! digitizer tip, `implant` implant site on the jaw. `T_a_b` is the pose of frame b in frame
