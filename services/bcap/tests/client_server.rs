@@ -196,12 +196,15 @@ fn udp_oversized_request_is_refused_locally() {
         "{err}"
     );
     assert_eq!(err.hresult(), Some(Hresult::E_TOO_MUCH_DATA));
-    std::thread::sleep(Duration::from_millis(20));
-    assert!(
-        proxy.requests.lock().unwrap().is_empty(),
-        "nothing was sent"
+    // A small request after it, answered, went through the same proxy: had the big one been
+    // sent, the proxy would have logged it first.
+    assert!(c.call(ECHO, &["y".into()]).is_ok());
+    assert_eq!(
+        proxy.requests.lock().unwrap().len(),
+        1,
+        "the oversized request was sent"
     );
-    assert_eq!(h.count(ECHO), 0);
+    assert_eq!(h.count(ECHO), 1);
     // The same request fits TCP.
     let tsrv = server::serve_tcp(h.clone(), local()).unwrap();
     let mut t = Client::connect(tsrv.local_addr(), opts(Transport::Tcp, 1000)).unwrap();
@@ -250,11 +253,14 @@ fn raw_tcp_server(replies: impl FnOnce(u16) -> Vec<Vec<u8>> + Send + 'static) ->
         let mut buf = [0u8; 256];
         let n = s.read(&mut buf).unwrap();
         let req = Frame::decode(&buf[..n]).unwrap();
+        // Each packet in its own segment: the client must reassemble nothing across them.
         for r in replies(req.serial) {
             s.write_all(&r).unwrap();
             std::thread::sleep(Duration::from_millis(5));
         }
-        std::thread::sleep(Duration::from_millis(300));
+        // Open until the client hangs up (or sends again): a close now would race its reads.
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let _ = s.read(&mut buf);
     });
     addr
 }

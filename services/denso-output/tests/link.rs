@@ -299,15 +299,14 @@ fn variable_link_survives_a_dropped_server_without_resending_a_stale_target() {
         Outcome::Skipped(Skip::NotConnected)
     );
     // Attempts fail while the controller is away (with backoff), then it comes back.
-    std::thread::sleep(Duration::from_millis(50));
-    let mut failures = 0;
-    for _ in 0..100 {
-        if link.poll(monotonic_ns()).is_err() {
-            failures += 1;
-        }
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while link.poll(monotonic_ns()).is_ok() {
+        assert!(
+            Instant::now() < deadline,
+            "no reconnect attempt failed while the controller was away"
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
-    assert!(failures >= 1);
     assert!(link.next_wake_ns().is_some());
     let srv2 = sim.serve_tcp(addr).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));

@@ -175,8 +175,13 @@ fn an_unreachable_p0_is_refused_and_the_arm_stays() {
         c.variable_put_value(hp0, Variant::R8Array(vec![f64::NAN; 7]))
             .is_err()
     );
-    let q0 = sim.joints();
-    std::thread::sleep(Duration::from_millis(50));
+    // Ten controller cycles later the arm has not moved (nor been told to).
+    let (q0, goal0, cycles0) = (sim.joints(), sim.goal_joints(), sim.cycles());
+    assert!(
+        eventually(Duration::from_secs(5), || sim.cycles() >= cycles0 + 10),
+        "the controller stopped cycling"
+    );
+    assert_eq!(sim.goal_joints(), goal0);
     assert_eq!(sim.joints(), q0);
 }
 
@@ -208,11 +213,24 @@ fn slave_mode_p_targets_every_8_ms_converge_and_replies_follow_recv_format() {
     let hr = slave_setup(&mut c, 0x201, 0x14); // P values; reply P + J + timestamp
     let home = sim.current_p();
     let target = shifted(&home, 30.0, 0.0, -20.0);
-    let mut last = Variant::Empty;
-    for _ in 0..150 {
+    // Streamed every cycle (8 ms) until the reply reports the arm at the target.
+    let reached = |reply: &Variant| match reply {
+        Variant::VariantArray(parts) => matches!(
+            parts.first(),
+            Some(p @ Variant::R8Array(v)) if v.len() == 7 && dist_mm(&p_of(p), &target) < 0.01
+        ),
+        _ => false,
+    };
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut last;
+    loop {
         last = c
             .robot_execute(hr, "slvMove", Variant::R8Array(p_array(&target)))
             .unwrap();
+        if reached(&last) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "never at the target: {last:?}");
         std::thread::sleep(Duration::from_millis(8));
     }
     let Variant::VariantArray(parts) = &last else {
@@ -227,7 +245,8 @@ fn slave_mode_p_targets_every_8_ms_converge_and_replies_follow_recv_format() {
         dist_mm(&reported, &target) < 0.01,
         "{reported:?} vs {target:?}"
     );
-    assert!(sim.cycles() > 100);
+    // The controller's cycles moved it there.
+    assert!(sim.cycles() > 0);
     // Leave slave mode, give the arm back.
     c.robot_execute(hr, "slvChangeMode", Variant::I4(0))
         .unwrap();
@@ -248,11 +267,21 @@ fn slave_mode_j_targets_and_a_bare_r8_reply() {
     let mut j: Vec<f64> = sim.joints().iter().map(|q| q.to_degrees()).collect();
     j[0] += 3.0;
     j[5] -= 4.0;
-    let mut reply = Variant::Empty;
-    for _ in 0..100 {
+    // Streamed every 4 ms until the reply reports the arm at the target.
+    let reached = |reply: &Variant| match reply {
+        Variant::R8Array(got) => got.len() >= 6 && (0..6).all(|i| (got[i] - j[i]).abs() < 1e-6),
+        _ => false,
+    };
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut reply;
+    loop {
         reply = c
             .robot_execute(hr, "slvMove", Variant::R8Array(j.clone()))
             .unwrap(); // 6 values: zero-padded to 8
+        if reached(&reply) {
+            break;
+        }
+        assert!(Instant::now() < deadline, "never at the target: {reply:?}");
         std::thread::sleep(Duration::from_millis(4));
     }
     let Variant::R8Array(got) = reply else {
