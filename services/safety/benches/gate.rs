@@ -9,10 +9,11 @@
 mod common;
 
 use common::*;
-use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::measurement::Measurement;
+use criterion::{BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use dynreg_messages::{ControlOp, Feedback, GateState, OutputStatus, Reasons, Target};
 use dynreg_safety::gate::{Decision, GateConfig};
+use dynreg_testkit::cpu::ThreadCpuTime;
 use std::hint::black_box;
 
 /// A target stream that moves without allocating: a triangle wave of `amplitude_mm` at
@@ -93,75 +94,11 @@ fn step(rig: &mut Rig, wave: &mut Wave) -> Decision {
     rig.gate.on_target(black_box(&t), now)
 }
 
-/// CPU time of the calling thread, ns.
-struct ThreadCpu;
-
-fn thread_cpu_now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec to write to; the clock id is a Linux constant.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-struct Nanos;
-
-impl ValueFormatter for Nanos {
-    fn scale_values(&self, typical: f64, values: &mut [f64]) -> &'static str {
-        let (scale, unit) = if typical >= 1e3 {
-            (1e-3, "µs")
-        } else {
-            (1.0, "ns")
-        };
-        for v in values.iter_mut() {
-            *v *= scale;
-        }
-        unit
-    }
-    fn scale_throughputs(
-        &self,
-        _typical: f64,
-        _t: &Throughput,
-        _values: &mut [f64],
-    ) -> &'static str {
-        "per call"
-    }
-    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
-        "ns"
-    }
-}
-
-impl Measurement for ThreadCpu {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_now_ns()
-    }
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_now_ns().saturating_sub(start)
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &Nanos
-    }
-}
-
 fn bench(c: &mut Criterion) {
     cases(&mut c.benchmark_group("on_target"));
 }
 
-fn bench_cpu(c: &mut Criterion<ThreadCpu>) {
+fn bench_cpu(c: &mut Criterion<ThreadCpuTime>) {
     cases(&mut c.benchmark_group("on_target_cpu"));
 }
 
@@ -217,7 +154,7 @@ fn cases<M: Measurement>(group: &mut BenchmarkGroup<'_, M>) {
 criterion_group!(wall, bench);
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(ThreadCpu);
+    config = Criterion::default().with_measurement(ThreadCpuTime);
     targets = bench_cpu
 }
 criterion_main!(wall, cpu);
