@@ -4,7 +4,7 @@
 
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_kinematics::pose::{from_rows, rotation_distance_rad, to_rows, translation_distance_mm};
-use dynreg_kinematics::{Chain, DhRow, JointLimits, Pose};
+use dynreg_kinematics::{Chain, Pose};
 use dynreg_messages::{
     Command, ControlOp, ControlRequest, Feedback, GateState, Header, OutputMode, OutputRefusal,
     OutputStatus, Reasons, Target, TargetFlags, Timeline,
@@ -16,42 +16,13 @@ pub const MS: u64 = 1_000_000;
 /// The acquisition period.
 pub const PERIOD: u64 = 2 * MS;
 
-/// The seed paper's Table I (α_{i-1} deg, a_{i-1} mm, d_i mm).
-pub const TABLE: [(f64, f64, f64); 6] = [
-    (0.0, 0.0, 475.0),
-    (90.0, 180.0, 0.0),
-    (0.0, 520.0, 0.0),
-    (-90.0, -100.0, 590.0),
-    (90.0, 0.0, 0.0),
-    (-90.0, 0.0, 0.0),
-];
-/// DENSO's mapping θ2 = 90° − J2, θ3 = −90° − J3, θ5 = −J5.
-pub const OFFSETS_DEG: [f64; 6] = [0.0, 90.0, -90.0, 0.0, 0.0, 0.0];
-pub const SIGNS: [f64; 6] = [1.0, -1.0, -1.0, 1.0, -1.0, 1.0];
-pub const LIMITS_DEG: [(f64, f64); 6] = [
-    (-170.0, 170.0),
-    (-90.0, 135.0),
-    (-80.0, 168.0),
-    (-185.0, 185.0),
-    (-120.0, 120.0),
-    (-360.0, 360.0),
-];
 /// A comfortable home: flange at about (859, 0, 879) mm, tool pointing down, 60° from every
 /// joint limit, conditioning 0.26.
 pub const HOME_Q_DEG: [f64; 6] = [0.0, 10.0, 100.0, 0.0, 60.0, 0.0];
 
+/// The VM-60B1 with DENSO's joint mapping and limits (`dynreg-testkit`).
 pub fn chain() -> Chain {
-    Chain::new(
-        (0..6)
-            .map(|i| DhRow {
-                theta_offset_rad: OFFSETS_DEG[i].to_radians(),
-                sign: SIGNS[i],
-                limits: Some(JointLimits::from_deg(LIMITS_DEG[i].0, LIMITS_DEG[i].1)),
-                ..DhRow::from_deg_mm(TABLE[i].0, TABLE[i].1, TABLE[i].2)
-            })
-            .collect(),
-    )
-    .expect("valid table")
+    dynreg_testkit::chains::denso_chain()
 }
 
 pub fn robot() -> RobotIk {
