@@ -1,4 +1,5 @@
-//! `dynreg-recorder --out FILE.mcap`: every sample of every service to an MCAP file.
+//! `dynreg-recorder --out FILE.mcap`: every sample of every service to an MCAP file, or,
+//! when FILE exists (a restarted recorder), to its next segment (`FILE-001.mcap`, ...).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,7 +10,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{
     Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, qos,
 };
-use dynreg_recorder::writer::{RecordError, Recorder, RecorderOptions};
+use dynreg_recorder::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, event_loop};
 use dynreg_runtime::{
@@ -22,10 +23,11 @@ use dynreg_runtime::{
 struct Args {
     #[command(flatten)]
     stage: dynreg_runtime::args::StageArgs,
-    /// The MCAP file to write (refused if it exists, unless --overwrite).
+    /// The MCAP file to write; when it exists, the recording continues in the next free
+    /// segment (`recording-001.mcap`, `recording-002.mcap`, ...), unless --overwrite.
     #[arg(long)]
     out: PathBuf,
-    /// Replace an existing file.
+    /// Replace an existing file instead of starting a new segment.
     #[arg(long)]
     overwrite: bool,
 }
@@ -133,22 +135,34 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     };
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
+    let mut options = RecorderOptions::default();
     if let Ok(cell) = dynreg_config::CellConfig::load(&args.stage.config) {
         let rows = dynreg_kinematics::pose::to_rows(&cell.cell.T_D6_tool.pose());
         let text: Vec<String> = rows.iter().map(|v| format!("{v:?}")).collect();
         arm.insert("T_D6_tool".to_owned(), format!("[{}]", text.join(",")));
+        // `[recorder]`, validated by the config (flush_interval_ms 10..=1000).
+        options.flush_interval_ns = cell.recorder.flush_interval_ns();
+        options.chunk_max_bytes = cell.recorder.chunk_bytes();
+        options.compression = match cell.recorder.compression {
+            dynreg_config::recorder::RecorderCompression::Zstd => RecordCompression::Zstd,
+            dynreg_config::recorder::RecorderCompression::None => RecordCompression::None,
+        };
     }
     let options = RecorderOptions {
         instance,
         overwrite: args.overwrite,
         config,
         arm,
-        ..RecorderOptions::default()
+        ..options
     };
-    let mut recorder =
-        Recorder::create(&args.out, options).map_err(|e| Failure::new(ExitReason::Input, e))?;
     let mut heartbeat = Heartbeat::new(&ports, Stage::Recorder)?;
-    tracing::info!(file = %args.out.display(), "recording");
+    let created = if args.overwrite {
+        Recorder::create(&args.out, options)
+    } else {
+        Recorder::create_segment(&args.out, options)
+    };
+    let mut recorder = created.map_err(|e| fail(&mut heartbeat, e))?;
+    tracing::info!(file = %recorder.path().display(), "recording");
 
     let listeners = [
         inputs.joints.listener(),
@@ -195,9 +209,14 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             tail = drain_all(&inputs, &mut recorder);
         }
     }
-    let summary = recorder
-        .finish()
-        .map_err(|e| Failure::new(ExitReason::Input, e))?;
+    if let Err(dynreg_runtime::wake::LoopError::Step(StepError::Record(e))) = &result
+        && e.is_storage()
+    {
+        // Finishing would fail the same way; the file holds what was flushed.
+        drop(recorder);
+        return Err(storage_failure(&mut heartbeat, e));
+    }
+    let summary = recorder.finish().map_err(|e| fail(&mut heartbeat, e))?;
     tracing::info!(
         file = %summary.path.display(),
         messages = summary.messages,
@@ -205,6 +224,27 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         summary.gaps
     );
     result.map_err(|e| Failure::new(ExitReason::Internal, e))?;
-    tail.map_err(|e| Failure::new(ExitReason::Internal, e))?;
+    tail.map_err(|e| match e {
+        StepError::Record(e) => fail(&mut heartbeat, e),
+        other => Failure::new(ExitReason::Internal, other),
+    })?;
     Ok(ExitReason::Stopped)
+}
+
+/// A recording error as the process's failure: a storage fault (disk full, folder
+/// unwritable) is reported as a Failed heartbeat and exit 7, which the supervisor does not
+/// restart; anything else is internal.
+fn fail(heartbeat: &mut Heartbeat, e: RecordError) -> Failure {
+    if e.is_storage() {
+        storage_failure(heartbeat, &e)
+    } else {
+        Failure::new(ExitReason::Internal, e)
+    }
+}
+
+fn storage_failure(heartbeat: &mut Heartbeat, e: &RecordError) -> Failure {
+    // `dynreg status` shows the last heartbeat's health and detail.
+    heartbeat.set_health(Health::Failed, &e.to_string());
+    let _ = heartbeat.send_now(now_ns());
+    Failure::new(ExitReason::Storage, e)
 }

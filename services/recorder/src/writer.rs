@@ -22,11 +22,19 @@
 //! [`Recorder::maybe_flush`]) or every `flush_every_messages` messages, so a killed recorder
 //! leaves a file readable up to its last flush; it lacks only the summary and footer, which a
 //! streaming reader (e.g. `dynreg_analysis`) does not need. An existing file is never
-//! overwritten unless [`RecorderOptions::overwrite`] says so.
+//! overwritten unless [`RecorderOptions::overwrite`] says so. Every flush is followed by
+//! `fdatasync`, so a power loss, too, takes at most what came since the last flush.
+//!
+//! # Segments
+//! A recorder restarted with the same path (killed, then restarted by its supervisor) must
+//! neither refuse nor overwrite: [`Recorder::create_segment`] continues the run's recording
+//! in the next segment, `recording.mcap`, `recording-001.mcap`, `recording-002.mcap`, ...
+//! (see [`segment_path`]). Readers put the segments back together in that order.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
+use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::service::{Instance, Topic};
@@ -86,6 +94,8 @@ pub struct RecorderOptions {
     pub arm: BTreeMap<String, String>,
     /// The monotonic/wall-clock anchor to write; `None` reads both clocks at creation.
     pub clock: Option<ClockAnchor>,
+    /// The segment number written to `dynreg.recording` (0: the first or only one).
+    pub segment: u32,
 }
 
 impl Default for RecorderOptions {
@@ -100,6 +110,7 @@ impl Default for RecorderOptions {
             config: None,
             arm: BTreeMap::new(),
             clock: None,
+            segment: 0,
         }
     }
 }
@@ -140,6 +151,105 @@ pub enum RecordError {
     /// The options are unusable.
     #[error("invalid recorder options: {0}")]
     Options(String),
+    /// Every segment name of a base path is taken.
+    #[error("{base}: all {MAX_SEGMENT} segment names are taken")]
+    SegmentsExhausted {
+        /// The base path (`recording.mcap`).
+        base: PathBuf,
+    },
+    /// The data could not be synced to the disk.
+    #[error("{path}: cannot sync to disk: {source}")]
+    Sync {
+        /// The path.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+impl RecordError {
+    /// True when the storage itself failed: the folder cannot be created or written, the
+    /// disk is full or gone. Restarting the recorder cannot cure that; an operator must.
+    pub fn is_storage(&self) -> bool {
+        match self {
+            RecordError::Create { .. }
+            | RecordError::Sync { .. }
+            | RecordError::SegmentsExhausted { .. } => true,
+            RecordError::Write { source, .. } => matches!(source, mcap::McapError::Io(_)),
+            RecordError::Exists { .. } | RecordError::Encode { .. } | RecordError::Options(_) => {
+                false
+            }
+        }
+    }
+}
+
+/// The highest segment number: `recording-999.mcap`.
+pub const MAX_SEGMENT: u32 = 999;
+
+/// The path of segment `n` of the recording `base`: `n` = 0 is `base` itself
+/// (`recording.mcap`), then `recording-001.mcap`, `recording-002.mcap`, ... (three digits, so
+/// the names sort in segment order up to [`MAX_SEGMENT`]).
+pub fn segment_path(base: &Path, n: u32) -> PathBuf {
+    if n == 0 {
+        return base.to_owned();
+    }
+    let stem = base.file_stem().unwrap_or_default().to_string_lossy();
+    let name = match base.extension() {
+        Some(ext) => format!("{stem}-{n:03}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{n:03}"),
+    };
+    base.with_file_name(name)
+}
+
+/// The segment number of the file called `name` if it is a segment of a recording whose
+/// base name is `base_name` (`recording.mcap` → 0, `recording-007.mcap` → 7).
+pub fn segment_number(base_name: &str, name: &str) -> Option<u32> {
+    if name == base_name {
+        return Some(0);
+    }
+    let (stem, ext) = match base_name.rsplit_once('.') {
+        Some((stem, ext)) => (stem, Some(ext)),
+        None => (base_name, None),
+    };
+    let rest = name.strip_prefix(stem)?.strip_prefix('-')?;
+    let digits = match ext {
+        Some(ext) => rest.strip_suffix(ext)?.strip_suffix('.')?,
+        None => rest,
+    };
+    if digits.len() < 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    digits.parse().ok().filter(|n| *n >= 1 && *n <= MAX_SEGMENT)
+}
+
+/// The segment to write next for `base`: one past the highest existing segment (the first
+/// free name on a normal run), so a later segment never sorts before an earlier one even if
+/// an operator removed `recording.mcap`.
+pub fn next_segment(base: &Path) -> Result<u32, std::io::Error> {
+    let dir = match base.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(d) => d,
+        None => Path::new("."),
+    };
+    let Some(base_name) = base.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return Ok(0);
+    };
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    let mut next = 0;
+    for entry in entries {
+        let entry = entry?;
+        let name = entry.file_name();
+        let Ok(name) = std::str::from_utf8(name.as_bytes()) else {
+            continue;
+        };
+        if let Some(n) = segment_number(&base_name, name) {
+            next = next.max(n + 1);
+        }
+    }
+    Ok(next)
 }
 
 /// The MCAP error with its I/O cause, which the MCAP error's own message leaves out.
@@ -165,6 +275,8 @@ pub struct RecordingSummary {
 pub struct Recorder {
     path: PathBuf,
     writer: Option<mcap::Writer<BufWriter<File>>>,
+    /// The same file, for `fdatasync` after each flush (the writer owns the other handle).
+    sync: File,
     channel_ids: [u16; Topic::ALL.len()],
     topics: [String; Topic::ALL.len()],
     gaps: GapCounter,
@@ -188,6 +300,35 @@ impl std::fmt::Debug for Recorder {
 }
 
 impl Recorder {
+    /// Creates the next segment of the recording `base` (see [`segment_path`]): `base`
+    /// itself when no segment exists, else the one after the highest. Never overwrites: a
+    /// name taken meanwhile (another recorder) moves on to the next. The segment number
+    /// goes into `dynreg.recording` (`segment`).
+    pub fn create_segment(base: &Path, options: RecorderOptions) -> Result<Recorder, RecordError> {
+        let create_err = |source| RecordError::Create {
+            path: base.to_owned(),
+            source,
+        };
+        if let Some(dir) = base.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(create_err)?;
+        }
+        let mut n = next_segment(base).map_err(create_err)?;
+        while n <= MAX_SEGMENT {
+            let options = RecorderOptions {
+                overwrite: false,
+                segment: n,
+                ..options.clone()
+            };
+            match Recorder::create(&segment_path(base, n), options) {
+                Err(RecordError::Exists { .. }) => n += 1,
+                other => return other,
+            }
+        }
+        Err(RecordError::SegmentsExhausted {
+            base: base.to_owned(),
+        })
+    }
+
     /// Creates the file at `path` (refusing an existing one unless `options.overwrite`),
     /// writes the schemas, channels and start metadata, and flushes them to disk.
     pub fn create(path: &Path, options: RecorderOptions) -> Result<Recorder, RecordError> {
@@ -225,6 +366,8 @@ impl Recorder {
                 create_err(e)
             }
         })?;
+
+        let sync = file.try_clone().map_err(create_err)?;
 
         let compression = match options.compression {
             RecordCompression::Zstd => Some(mcap::Compression::Zstd),
@@ -280,6 +423,7 @@ impl Recorder {
         let mut recorder = Recorder {
             path: path.to_owned(),
             writer: Some(writer),
+            sync,
             channel_ids,
             topics,
             gaps: GapCounter::new(),
@@ -302,6 +446,7 @@ impl Recorder {
                     format!("dynreg-recorder {}", env!("CARGO_PKG_VERSION")),
                 ),
                 ("message_encoding".into(), schema::MESSAGE_ENCODING.into()),
+                ("segment".into(), options.segment.to_string()),
             ]),
         )?;
         recorder.add_metadata(CLOCK_METADATA, anchor.to_metadata())?;
@@ -479,9 +624,9 @@ impl Recorder {
         }
     }
 
-    /// Closes the open chunk, writes a gap snapshot if the counts changed, and hands all of
-    /// it to the operating system: a recorder killed after this leaves a file readable up to
-    /// here.
+    /// Closes the open chunk, writes a gap snapshot if the counts changed, hands all of it
+    /// to the operating system and waits until it is on the disk (`fdatasync`): a recorder
+    /// killed, or a host losing power, after this leaves a file readable up to here.
     pub fn flush(&mut self) -> Result<(), RecordError> {
         if self.gaps_changed() {
             let snapshot = self.gaps.report().clone();
@@ -490,6 +635,12 @@ impl Recorder {
         }
         let result = self.writer().flush();
         result.map_err(|e| self.write_err(e))?;
+        // The data, not the metadata (mtime): the file's length is among what fdatasync
+        // writes, so the flushed chunks are readable after a power loss.
+        self.sync.sync_data().map_err(|source| RecordError::Sync {
+            path: self.path.clone(),
+            source,
+        })?;
         self.since_flush = 0;
         self.last_flush_ns = Some(self.latest_ns);
         Ok(())

@@ -18,6 +18,9 @@ pub enum ExitReason {
     Input = 5,
     /// The stage reached the end of its input (a replay finished).
     EndOfInput = 6,
+    /// The recording's storage failed: its folder cannot be created or written, or the
+    /// disk is full. A restart cannot cure it; an operator must.
+    Storage = 7,
     /// Anything else.
     Internal = 10,
 }
@@ -88,6 +91,7 @@ impl ExitReason {
             4 => ExitReason::Device,
             5 => ExitReason::Input,
             6 => ExitReason::EndOfInput,
+            7 => ExitReason::Storage,
             10 => ExitReason::Internal,
             _ => return None,
         })
@@ -102,6 +106,7 @@ impl ExitReason {
             ExitReason::Device => "device or controller link failure",
             ExitReason::Input => "input file unusable",
             ExitReason::EndOfInput => "end of input",
+            ExitReason::Storage => "recording storage failure (disk full or unwritable)",
             ExitReason::Internal => "internal error",
         }
     }

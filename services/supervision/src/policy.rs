@@ -3,8 +3,9 @@
 //!
 //! - A stage that exits is restarted after a backoff: `backoff_min_ms`, doubling per
 //!   restart up to `backoff_max_ms`; a run of [`HEALTHY_AFTER`] or more resets it.
-//! - Exit 2 (configuration or command line refused) and 6 (end of input, a finished
-//!   replay) are not restarted: a restart cannot cure them. The stage is parked until its
+//! - Exit 2 (configuration or command line refused), 6 (end of input, a finished
+//!   replay) and 7 (the recording's storage failed: disk full, folder unwritable) are not
+//!   restarted: a restart cannot cure them. The stage is parked until its
 //!   arguments change (the acquisition's `acquisition.args`).
 //! - Exit 3 (shared memory refused) is restarted, but `ipc_failures_to_stop` of them in a row
 //!   (each run shorter than [`HEALTHY_AFTER`]) stop the whole set: the usual cause is
@@ -258,7 +259,7 @@ impl StageLife {
             self.ipc_failures = 0;
         }
         match exit.reason() {
-            Some(reason @ (ExitReason::Config | ExitReason::EndOfInput)) => {
+            Some(reason @ (ExitReason::Config | ExitReason::EndOfInput | ExitReason::Storage)) => {
                 self.state = State::Parked;
                 AfterExit::Park { reason }
             }
@@ -383,8 +384,12 @@ mod tests {
     }
 
     #[test]
-    fn configuration_refused_and_end_of_input_park_the_stage_until_rearmed() {
-        for (code, reason) in [(2, ExitReason::Config), (6, ExitReason::EndOfInput)] {
+    fn refused_config_end_of_input_and_failed_storage_park_the_stage() {
+        for (code, reason) in [
+            (2, ExitReason::Config),
+            (6, ExitReason::EndOfInput),
+            (7, ExitReason::Storage),
+        ] {
             let mut s = life();
             s.started(7, 0);
             assert_eq!(s.exited(Exit::Code(code), MS), AfterExit::Park { reason });
