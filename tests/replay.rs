@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use dynreg_analysis::read::Recording;
-use dynreg_messages::TargetFlags;
+use dynreg_messages::{Stage, TargetFlags};
 use dynreg_system_tests::Set;
 
 /// Registered targets keyed by the exact digitizer joints they were computed from.
@@ -45,7 +45,8 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
         &["--source", "sim", "--profile", "sinusoid"],
     );
     original.register();
-    std::thread::sleep(Duration::from_secs(2));
+    // Two seconds of registered targets: 1000 samples handled after the capture.
+    original.wait_for_samples(Stage::Registration, 1000, Duration::from_secs(20));
     original.stop_all();
     drop(original);
     let before = registered_targets(&first_path);
@@ -64,7 +65,11 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
         "dynreg-registration",
         &["--store", &store_arg],
     );
-    std::thread::sleep(Duration::from_millis(500));
+    // Their subscribers are open before the first replayed sample is published.
+    replay.wait_until_up(
+        &[Stage::Recorder, Stage::Registration],
+        Duration::from_secs(10),
+    );
     replay.start(
         "acquisition",
         "dynreg-acquisition",
@@ -76,13 +81,17 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
         std::thread::sleep(Duration::from_millis(50));
     }
     assert!(!replay.running("acquisition"), "the replay did not end");
-    std::thread::sleep(Duration::from_millis(200));
+    // Registration has handled every replayed sample (the recorder drains what it was sent
+    // when it stops, last).
+    let original_joints = Recording::read(&first_path).unwrap().joints.len();
+    replay.wait_for_heartbeat(Stage::Registration, Duration::from_secs(10), |s| {
+        s.samples >= original_joints as u64
+    });
     replay.stop_all();
     let after = registered_targets(&replay.path("second.mcap"));
 
     // Every recorded joint sample was replayed, so the registered targets of the original
     // appear again, in order, identical.
-    let original_joints = Recording::read(&first_path).unwrap().joints.len();
     let replay_joints = Recording::read(&replay.path("second.mcap"))
         .unwrap()
         .joints

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dynreg_messages::service::{ControlService, Instance};
-use dynreg_messages::{ControlOp, ControlReply, ControlRequest};
+use dynreg_messages::service::{ControlService, Instance, Topic};
+use dynreg_messages::{ControlOp, ControlReply, ControlRequest, Stage, StageStatus};
 use dynreg_runtime::Ports;
 use dynreg_supervision::StageKind;
 
@@ -227,6 +227,61 @@ impl Set {
             }
         }
         out
+    }
+
+    /// Waits until a heartbeat of `stage` satisfies `done`, and returns it; fails the test
+    /// with the stage's log at `timeout`. A stage sends its first heartbeat once every port
+    /// it opens is open (its subscribers too), then one every 100 ms, counting the samples
+    /// it handled: this is how a test waits for a stage to be ready or to have done work.
+    pub fn wait_for_heartbeat(
+        &self,
+        stage: Stage,
+        timeout: Duration,
+        done: impl Fn(&StageStatus) -> bool,
+    ) -> StageStatus {
+        let ports =
+            Ports::new(self.instance(), &format!("test{}beat", std::process::id())).unwrap();
+        let status = ports.subscriber::<StageStatus>(Topic::Status, 256).unwrap();
+        let deadline = Instant::now() + timeout;
+        let mut last = None;
+        loop {
+            let mut found = None;
+            status
+                .drain(|s| {
+                    if s.stage == stage.code() {
+                        last = Some(*s);
+                        if found.is_none() && done(s) {
+                            found = Some(*s);
+                        }
+                    }
+                })
+                .unwrap();
+            if let Some(s) = found {
+                return s;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{stage}: no heartbeat as awaited within {timeout:?} (last heard: {last:?}):\n{}",
+                self.log(&stage.to_string())
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Waits until `stage` has handled `n` samples more than its next heartbeat counts (the
+    /// run lasts that long, whatever the host's speed), and returns the heartbeat that
+    /// showed it.
+    pub fn wait_for_samples(&self, stage: Stage, n: u64, timeout: Duration) -> StageStatus {
+        let from = self.wait_for_heartbeat(stage, timeout, |_| true).samples;
+        self.wait_for_heartbeat(stage, timeout, |s| s.samples >= from + n)
+    }
+
+    /// Waits for the first heartbeat of each of `stages` (see [`Set::wait_for_heartbeat`]):
+    /// their ports are open, so nothing published from now on misses their subscribers.
+    pub fn wait_until_up(&self, stages: &[Stage], timeout: Duration) {
+        for &stage in stages {
+            self.wait_for_heartbeat(stage, timeout, |_| true);
+        }
     }
 
     /// A path inside the run folder.
