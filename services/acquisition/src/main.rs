@@ -43,7 +43,7 @@ struct Args {
     /// For `replay`: speed factor (1 = recorded timing).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
-    /// For `replay`: the recording.
+    /// For `replay`: the recording, or a run folder whose segments play in order as one.
     input: Option<PathBuf>,
 }
 

@@ -5,7 +5,8 @@ use std::path::Path;
 
 use std::collections::HashMap;
 
-use dynreg_analysis::replay::{JointStream, recorded_models};
+use dynreg_analysis::replay::{JointStream, recorded_models_of};
+use dynreg_analysis::segments::recording_files;
 use dynreg_messages::{DigitizerModel, JointSample, ModelOrigin, Source};
 use dynreg_runtime::clock::sleep_until_ns;
 use dynreg_runtime::now_ns;
@@ -34,7 +35,9 @@ impl std::fmt::Debug for ReplaySource {
 }
 
 impl ReplaySource {
-    /// Opens `path`; `speed` 1.0 replays in real time, 2.0 twice as fast.
+    /// Opens `path`, a recording or a run folder (its segments `recording.mcap`,
+    /// `recording-001.mcap`, ... played in order as one); `speed` 1.0 replays in real time,
+    /// 2.0 twice as fast.
     pub fn open(path: &Path, speed: f64) -> Result<Self, SourceError> {
         if !(speed.is_finite() && speed > 0.0) {
             return Err(SourceError::Setup(format!(
@@ -42,10 +45,11 @@ impl ReplaySource {
             )));
         }
         let setup = |e| SourceError::Setup(format!("{}: {e}", path.display()));
-        let stream = JointStream::open(path).map_err(setup)?;
+        let files = recording_files(&[path.to_owned()]).map_err(setup)?;
+        let stream = JointStream::open_segments(&files).map_err(setup)?;
         // The same table as the recorded run (so its registration applies); the id is the
         // rows', so only the origin says it was replayed.
-        let models = recorded_models(path)
+        let models = recorded_models_of(&files)
             .map_err(setup)?
             .into_iter()
             .map(|(session, mut m)| {

@@ -163,8 +163,12 @@ pub struct Lost {
     /// Samples first seen within the edge window of the recording's start or end, not
     /// counted above (still in flight, or a subscription not yet connected).
     pub at_edges: u64,
+    /// Samples not recorded while the recorder was down between two segments, per channel:
+    /// the seqs of a session missing between its last in one segment and its first in the
+    /// next (see [`LagReport::between_segments`]); not counted above.
+    pub between_segments: ChannelCounts,
     /// Sequence numbers the recorder itself saw skipped on the pipeline channels
-    /// (`dynreg.gaps`), if it wrote that record. Its subscriber's own overflow drops are
+    /// (`dynreg.gaps`, summed over the segments), if it wrote that record. Its subscriber's own overflow drops are
     /// among them: iceoryx2 drops the oldest sample silently, so a drop shows as a gap.
     pub recorder_seq_gaps: Option<u64>,
 }
@@ -255,6 +259,35 @@ pub struct RecorderGaps {
     pub status_lost: u64,
 }
 
+/// One segment of the recording.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentInfo {
+    /// The file.
+    pub file: String,
+    /// True when it was cut off (a killed recorder).
+    pub truncated: bool,
+    /// Pipeline messages (joints, target, command, feedback) in it.
+    pub messages: u64,
+    /// Its first and last pipeline message's log time (CLOCK_MONOTONIC ns).
+    pub first_log_ns: Option<u64>,
+    /// The last.
+    pub last_log_ns: Option<u64>,
+}
+
+/// The recorder's absence between two segments.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentGap {
+    /// The earlier segment.
+    pub after: String,
+    /// The later one.
+    pub before: String,
+    /// From the earlier segment's last pipeline message to the later one's first, µs.
+    pub down_us: Option<f64>,
+    /// Per channel, the samples not recorded in between (summed over sessions present in
+    /// both segments).
+    pub not_recorded: ChannelCounts,
+}
+
 /// The whole report (`dynreg lag --json` prints exactly this; see docs/recording.md).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LagReport {
@@ -286,8 +319,12 @@ pub struct LagReport {
     pub non_monotonic: u64,
     /// The same per channel.
     pub non_monotonic_by_channel: ChannelCounts,
-    /// The recorder's own gap report, when the file has one.
+    /// The recorder's own gap report, when the file has one (summed over the segments).
     pub recorder: Option<RecorderGaps>,
+    /// The files read, in order (one, or a run's segments).
+    pub segments: Vec<SegmentInfo>,
+    /// What fell between consecutive segments (empty for one file).
+    pub between_segments: Vec<SegmentGap>,
     /// Hints for a person (an empty channel, a garbled record).
     pub notes: Vec<String>,
 }
@@ -394,6 +431,30 @@ pub struct LagAnalyzer {
     /// First and last (t_ns, cpu_ns) per (stage, pid).
     cpu: HashMap<(u32, u32), CpuAcc>,
     notes: Vec<String>,
+    /// The segments seen so far; the last is being read.
+    segments: Vec<SegmentAcc>,
+}
+
+/// What one segment holds: its log-time span, and per (channel bit, session) its first and
+/// last seq, from which the gaps between segments are computed.
+#[derive(Debug, Clone, Default)]
+struct SegmentAcc {
+    file: String,
+    tail: Option<Tail>,
+    messages: u64,
+    first_log: Option<u64>,
+    last_log: u64,
+    seqs: HashMap<(u8, u64), (u64, u64)>,
+    gaps: Option<BTreeGaps>,
+}
+
+impl SegmentAcc {
+    fn named(file: &str) -> Self {
+        Self {
+            file: file.to_owned(),
+            ..Self::default()
+        }
+    }
 }
 
 type BTreeGaps = std::collections::BTreeMap<String, String>;
@@ -421,7 +482,35 @@ impl LagAnalyzer {
             cpu: HashMap::new(),
             models: HashMap::new(),
             notes: Vec::new(),
+            segments: vec![SegmentAcc::default()],
         })
+    }
+
+    /// The entries pushed from now on are from the next segment, `file` (the first call
+    /// names the first segment). Samples missing between the last of one segment and the
+    /// first of the next are the recorder's absence, reported apart.
+    pub fn start_segment(&mut self, file: &str) {
+        match self.segments.last_mut() {
+            Some(s) if s.messages == 0 && s.gaps.is_none() && s.tail.is_none() => {
+                s.file = file.to_owned();
+            }
+            _ => self.segments.push(SegmentAcc::named(file)),
+        }
+    }
+
+    /// The current segment ended as `tail`.
+    pub fn end_segment(&mut self, tail: &Tail) {
+        if let Some(s) = self.segments.last_mut() {
+            s.tail = Some(tail.clone());
+        }
+    }
+
+    fn segment(&mut self) -> &mut SegmentAcc {
+        if self.segments.is_empty() {
+            self.segments.push(SegmentAcc::default());
+        }
+        let last = self.segments.len() - 1;
+        &mut self.segments[last]
     }
 
     fn session(&mut self, session: u64, source: u32, seq: u64) -> &mut SessionAcc {
@@ -445,6 +534,13 @@ impl LagAnalyzer {
     }
 
     fn seen(&mut self, session: u64, seq: u64, bit: u8, log: u64) {
+        let seg = self.segment();
+        seg.messages += 1;
+        seg.first_log = Some(seg.first_log.map_or(log, |f| f.min(log)));
+        seg.last_log = seg.last_log.max(log);
+        let span = seg.seqs.entry((bit, session)).or_insert((seq, seq));
+        span.0 = span.0.min(seq);
+        span.1 = span.1.max(seq);
         let p = self.presence.entry((session, seq)).or_insert(Presence {
             bits: 0,
             first_log: log,
@@ -575,8 +671,10 @@ impl LagAnalyzer {
             }
             Entry::Metadata { name, map } => {
                 if name == GAPS_METADATA {
-                    // The last record wins: snapshots are superseded by the final one.
+                    // The last record of a segment wins: snapshots are superseded by the
+                    // final one.
                     self.gaps = Some(map.clone());
+                    self.segment().gaps = Some(map.clone());
                 }
             }
         }
@@ -592,11 +690,65 @@ impl LagAnalyzer {
         }
     }
 
+    /// Per pair of consecutive segments: the gap, and per session the seqs no channel saw
+    /// between them.
+    fn gaps_between(&self) -> (Vec<SegmentGap>, u64) {
+        let mut gaps = Vec::new();
+        let mut unseen = 0u64;
+        for pair in self.segments.windows(2) {
+            let (a, b) = (&pair[0], &pair[1]);
+            let mut not_recorded = ChannelCounts::default();
+            let mut spans: HashMap<u64, (u64, u64)> = HashMap::new();
+            for (&(bit, session), &(_, last)) in &a.seqs {
+                let Some(&(first, _)) = b.seqs.get(&(bit, session)) else {
+                    continue;
+                };
+                let missing = first.saturating_sub(last).saturating_sub(1);
+                match bit {
+                    J => not_recorded.joints += missing,
+                    T => not_recorded.target += missing,
+                    C => not_recorded.command += missing,
+                    _ => not_recorded.feedback += missing,
+                }
+                let s = spans.entry(session).or_insert((last, first));
+                s.0 = s.0.max(last);
+                s.1 = s.1.min(first);
+            }
+            unseen += spans
+                .values()
+                .map(|(last, first)| first.saturating_sub(*last).saturating_sub(1))
+                .sum::<u64>();
+            gaps.push(SegmentGap {
+                after: a.file.clone(),
+                before: b.file.clone(),
+                down_us: match (a.first_log, b.first_log) {
+                    (Some(_), Some(first)) => {
+                        Some(first.saturating_sub(a.last_log) as f64 / 1000.0)
+                    }
+                    _ => None,
+                },
+                not_recorded,
+            });
+        }
+        (gaps, unseen)
+    }
+
     fn losses(&mut self) -> Lost {
         let mut lost = Lost::default();
-        let start = self.first_log.unwrap_or(0);
-        let end = self.last_log;
         let w = self.options.edge_window_ns;
+        // Each segment's start and end is an edge: a restarted recorder subscribes anew and
+        // a killed one loses what was in flight.
+        let edges: Vec<(u64, u64)> = self
+            .segments
+            .iter()
+            .filter_map(|s| s.first_log.map(|f| (f, s.last_log)))
+            .collect();
+        let near_edge = |log: u64| {
+            edges.iter().any(|(start, end)| {
+                log <= start.saturating_add(w) && log.saturating_add(w) >= *start
+                    || log.saturating_add(w) >= *end && log <= end.saturating_add(w)
+            })
+        };
         for p in self.presence.values() {
             let furthest = if p.bits & F != 0 {
                 F
@@ -614,9 +766,7 @@ impl LagAnalyzer {
             if !incomplete && !any_unrecorded {
                 continue;
             }
-            let near_start = p.first_log <= start.saturating_add(w);
-            let near_end = p.first_log.saturating_add(w) >= end;
-            if near_start || near_end {
+            if near_edge(p.first_log) {
                 lost.at_edges += 1;
                 continue;
             }
@@ -639,6 +789,15 @@ impl LagAnalyzer {
             let span = s.last_seq.saturating_sub(s.first_seq).saturating_add(1);
             let seen = seen_per_session.get(id).copied().unwrap_or(0);
             lost.acquisition += span.saturating_sub(seen);
+        }
+        let (between, unseen) = self.gaps_between();
+        lost.acquisition = lost.acquisition.saturating_sub(unseen);
+        for g in &between {
+            let n = &g.not_recorded;
+            lost.between_segments.joints += n.joints;
+            lost.between_segments.target += n.target;
+            lost.between_segments.command += n.command;
+            lost.between_segments.feedback += n.feedback;
         }
         lost
     }
@@ -701,7 +860,21 @@ impl LagAnalyzer {
 
     /// The report. `file` and `tail` describe the source for the report's header.
     pub fn finish(mut self, file: &str, tail: &Tail) -> LagReport {
+        if self.segment().tail.is_none() {
+            self.end_segment(tail);
+        }
+        // The recording is cut off where any of its segments is.
+        let cut = self
+            .segments
+            .iter()
+            .find_map(|s| match &s.tail {
+                Some(t @ Tail::Truncated(_)) => Some(t.clone()),
+                _ => None,
+            })
+            .unwrap_or_else(|| tail.clone());
+        let tail = &cut;
         let mut lost = self.losses();
+        let (between_segments, _) = self.gaps_between();
         let jitter = self.jitter();
         let mut notes = std::mem::take(&mut self.notes);
         if let Some(mean) = jitter.mean_period_us {
@@ -716,29 +889,49 @@ impl LagAnalyzer {
                 ));
             }
         }
-        let recorder = match self.gaps.as_ref().map(GapReport::from_metadata) {
-            None => None,
-            Some(Err(e)) => {
-                notes.push(format!("the recorder's gap record is unreadable: {e}"));
-                None
-            }
-            Some(Ok((g, complete))) => {
-                use dynreg_messages::service::Topic;
-                let per = |f: fn(&dynreg_recorder::writer::ChannelGaps) -> u64| ChannelCounts {
-                    joints: f(g.channel(Topic::Joints)),
-                    target: f(g.channel(Topic::Target)),
-                    command: f(g.channel(Topic::Command)),
-                    feedback: f(g.channel(Topic::Feedback)),
-                };
-                let recorder_lost = per(|c| c.lost);
-                lost.recorder_seq_gaps = Some(recorder_lost.total());
-                Some(RecorderGaps {
-                    complete,
-                    lost: recorder_lost,
-                    overflow: per(|c| c.overflow),
-                    status_lost: g.channel(Topic::Status).lost,
-                })
-            }
+        let parsed: Vec<_> = self
+            .segments
+            .iter()
+            .filter_map(|s| s.gaps.as_ref())
+            .map(GapReport::from_metadata)
+            .collect();
+        let recorder = if parsed.is_empty() {
+            None
+        } else if let Some(Err(e)) = parsed.iter().find(|p| p.is_err()) {
+            notes.push(format!("the recorder's gap record is unreadable: {e}"));
+            None
+        } else {
+            use dynreg_messages::service::Topic;
+            let reports: Vec<&(GapReport, bool)> = parsed.iter().flatten().collect();
+            let per = |f: fn(&dynreg_recorder::writer::ChannelGaps) -> u64| ChannelCounts {
+                joints: reports
+                    .iter()
+                    .map(|(g, _)| f(g.channel(Topic::Joints)))
+                    .sum(),
+                target: reports
+                    .iter()
+                    .map(|(g, _)| f(g.channel(Topic::Target)))
+                    .sum(),
+                command: reports
+                    .iter()
+                    .map(|(g, _)| f(g.channel(Topic::Command)))
+                    .sum(),
+                feedback: reports
+                    .iter()
+                    .map(|(g, _)| f(g.channel(Topic::Feedback)))
+                    .sum(),
+            };
+            let recorder_lost = per(|c| c.lost);
+            lost.recorder_seq_gaps = Some(recorder_lost.total());
+            Some(RecorderGaps {
+                complete: reports.iter().all(|(_, complete)| *complete),
+                lost: recorder_lost,
+                overflow: per(|c| c.overflow),
+                status_lost: reports
+                    .iter()
+                    .map(|(g, _)| g.channel(Topic::Status).lost)
+                    .sum(),
+            })
         };
         if self.counts.joints > 0 || self.counts.target > 0 {
             for (n, name, why) in [
@@ -753,7 +946,16 @@ impl LagAnalyzer {
                 }
             }
         }
-        if let Tail::Truncated(why) = tail {
+        if self.segments.len() > 1 {
+            for seg in &self.segments {
+                if let Some(Tail::Truncated(why)) = &seg.tail {
+                    notes.push(format!(
+                        "{} is cut off ({why}); the report covers what was read",
+                        seg.file
+                    ));
+                }
+            }
+        } else if let Tail::Truncated(why) = tail {
             notes.push(format!(
                 "the file is cut off ({why}); the report covers what was read"
             ));
@@ -807,6 +1009,18 @@ impl LagAnalyzer {
             non_monotonic,
             non_monotonic_by_channel: self.non_monotonic.clone(),
             recorder,
+            segments: self
+                .segments
+                .iter()
+                .map(|seg| SegmentInfo {
+                    file: seg.file.clone(),
+                    truncated: matches!(seg.tail, Some(Tail::Truncated(_))),
+                    messages: seg.messages,
+                    first_log_ns: seg.first_log,
+                    last_log_ns: seg.first_log.map(|_| seg.last_log),
+                })
+                .collect(),
+            between_segments,
             notes,
         }
     }
@@ -814,24 +1028,37 @@ impl LagAnalyzer {
 
 /// Reads `path` and reports on it.
 pub fn analyze_file(path: &Path, options: LagOptions) -> Result<LagReport, LagError> {
+    analyze_files(&[path.to_owned()], options)
+}
+
+/// Reads `inputs` (files, or run folders standing for their segments, see
+/// [`crate::segments::recording_files`]) in order as one recording and reports on it.
+pub fn analyze_files(inputs: &[PathBuf], options: LagOptions) -> Result<LagReport, LagError> {
+    let files = crate::segments::recording_files(inputs)?;
     let mut analyzer = LagAnalyzer::new(options)?;
-    let mut reader = RecordingReader::open(path)?;
-    while let Some(entry) = reader.next_entry()? {
-        analyzer.push(&entry);
+    let mut tail = Tail::Reading;
+    for path in &files {
+        analyzer.start_segment(&path.display().to_string());
+        let mut reader = RecordingReader::open(path)?;
+        while let Some(entry) = reader.next_entry()? {
+            analyzer.push(&entry);
+        }
+        analyzer.undecodable(
+            reader.undecodable(),
+            reader
+                .first_problem()
+                .map(|p| format!("{}: {}", p.topic, p.message)),
+        );
+        tail = reader.tail().clone();
+        analyzer.end_segment(&tail);
     }
-    analyzer.undecodable(
-        reader.undecodable(),
-        reader
-            .first_problem()
-            .map(|p| format!("{}: {}", p.topic, p.message)),
-    );
     let c = &analyzer.counts;
     if c.joints + c.target + c.command + c.feedback == 0 {
         return Err(LagError::NoSamples {
-            path: path.to_owned(),
+            path: inputs.first().cloned().unwrap_or_default(),
         });
     }
-    Ok(analyzer.finish(&path.display().to_string(), reader.tail()))
+    Ok(analyzer.finish(&crate::segments::describe(inputs), &tail))
 }
 
 fn fmt_us(v: Option<f64>) -> String {
@@ -938,6 +1165,32 @@ impl LagReport {
                 None => "  (no recorder gap record)".into(),
             }
         );
+        if self.segments.len() > 1 {
+            let b = &l.between_segments;
+            let _ = writeln!(
+                s,
+                "segments   {}; not recorded between them: joints {}  target {}  command {}  feedback {}",
+                self.segments.len(),
+                b.joints,
+                b.target,
+                b.command,
+                b.feedback
+            );
+            for g in &self.between_segments {
+                let n = &g.not_recorded;
+                let _ = writeln!(
+                    s,
+                    "  {} -> {}: down {}, joints {}  target {}  command {}  feedback {}",
+                    g.after,
+                    g.before,
+                    fmt_time(g.down_us),
+                    n.joints,
+                    n.target,
+                    n.command,
+                    n.feedback
+                );
+            }
+        }
         let _ = writeln!(s, "timelines  {} non-monotonic", self.non_monotonic);
         let _ = writeln!(s, "sessions   {}", self.sessions.len());
         for ss in &self.sessions {

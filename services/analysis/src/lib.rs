@@ -11,8 +11,9 @@ pub mod host;
 pub mod lag;
 pub mod read;
 pub mod replay;
+pub mod segments;
 pub mod synthetic;
 pub mod tracking;
 
-pub use lag::{LagError, LagOptions, LagReport, analyze_file};
+pub use lag::{LagError, LagOptions, LagReport, analyze_file, analyze_files};
 pub use read::{Entry, ReadError, Recording, RecordingReader, Stamped, Tail};

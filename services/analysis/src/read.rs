@@ -39,6 +39,12 @@ pub enum ReadError {
         /// Why.
         source: std::io::Error,
     },
+    /// A run folder holds no segment of a recording.
+    #[error("{path}: no recording in this folder (recording.mcap, recording-NNN.mcap)")]
+    NoSegments {
+        /// The folder.
+        path: PathBuf,
+    },
     /// The file does not start with the MCAP magic.
     #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
     NotMcap {
@@ -404,6 +410,31 @@ impl Recording {
         r.tail = Some(reader.tail().clone());
         r.undecodable = reader.undecodable();
         r.first_problem = reader.first_problem().cloned();
+        Ok(r)
+    }
+
+    /// Reads the segments `files` in order as one recording (see
+    /// [`crate::segments::recording_files`]): entries concatenated, `tail` the first cut-off
+    /// segment's (else the last one's), the undecodable messages summed.
+    pub fn read_segments(files: &[PathBuf]) -> Result<Recording, ReadError> {
+        let mut r = Recording::default();
+        for path in files {
+            let part = Recording::read(path)?;
+            r.joints.extend(part.joints);
+            r.targets.extend(part.targets);
+            r.commands.extend(part.commands);
+            r.feedback.extend(part.feedback);
+            r.status.extend(part.status);
+            r.digitizer.extend(part.digitizer);
+            r.metadata.extend(part.metadata);
+            if !r.is_truncated() {
+                r.tail = part.tail;
+            }
+            r.undecodable += part.undecodable;
+            if r.first_problem.is_none() {
+                r.first_problem = part.first_problem;
+            }
+        }
         Ok(r)
     }
 

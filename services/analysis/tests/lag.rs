@@ -409,8 +409,12 @@ fn unreadable_inputs_are_clear_errors() {
     let e = analyze_file(&only_status, LagOptions::default()).unwrap_err();
     assert!(e.to_string().contains("no samples"), "{e}");
 
+    // A folder stands for its segments (recording.mcap, ...): this one has none.
     let e = analyze_file(d.path(), LagOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("directory"), "{e}");
+    assert!(
+        matches!(e, LagError::Read(ReadError::NoSegments { .. })),
+        "{e}"
+    );
 }
 
 #[test]

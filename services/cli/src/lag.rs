@@ -1,15 +1,18 @@
-//! `dynreg lag FILE [--json] [--period-us N]`: the lag report of a recording, from the
-//! recording alone (see docs/recording.md for every field of `--json`).
+//! `dynreg lag FILE|RUN_FOLDER... [--json] [--period-us N]`: the lag report of a recording,
+//! its segments read as one, from the recording alone (see docs/recording.md for every
+//! field of `--json`).
 
 use std::process::ExitCode;
 
-use dynreg_analysis::lag::{LagOptions, analyze_file};
+use dynreg_analysis::lag::{LagOptions, analyze_files};
 
 /// Arguments of `dynreg lag`.
 #[derive(Debug, clap::Args)]
 pub struct LagArgs {
-    /// The recording (.mcap), complete or cut off by a killed recorder.
-    pub file: std::path::PathBuf,
+    /// The recording (.mcap), complete or cut off by a killed recorder; a run folder (its
+    /// `recording.mcap`, `recording-001.mcap`, ...) or several files are read in order as one.
+    #[arg(required = true, num_args = 1..)]
+    pub files: Vec<std::path::PathBuf>,
     /// Print the report as one JSON object (fields documented in docs/recording.md).
     #[arg(long)]
     pub json: bool,
@@ -24,7 +27,7 @@ pub fn run(args: LagArgs) -> anyhow::Result<ExitCode> {
         period_ns: args.period_us * 1000,
         ..LagOptions::default()
     };
-    let report = analyze_file(&args.file, options)?;
+    let report = analyze_files(&args.files, options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

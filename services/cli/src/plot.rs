@@ -22,8 +22,10 @@ use plotters::prelude::*;
 /// Arguments of `dynreg plot`.
 #[derive(Debug, clap::Args)]
 pub struct PlotArgs {
-    /// The recording (.mcap), complete or cut off by a killed recorder.
-    pub file: PathBuf,
+    /// The recording (.mcap), complete or cut off by a killed recorder; a run folder (its
+    /// `recording.mcap`, `recording-001.mcap`, ...) or several files are read in order as one.
+    #[arg(required = true, num_args = 1..)]
+    pub files: Vec<PathBuf>,
     /// Where to write the PNGs (default: beside the recording).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -341,25 +343,26 @@ fn draw_lag(lags_us: &[f64], period_us: f64, out: &Path, text: bool) -> anyhow::
 
 /// Runs `dynreg plot`.
 pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
-    let recording = Recording::read(&args.file)?;
+    let files = dynreg_analysis::segments::recording_files(&args.files)?;
+    let recording = Recording::read_segments(&files)?;
+    let described = dynreg_analysis::segments::describe(&args.files);
     if recording.pipeline_messages() == 0 {
         anyhow::bail!(
-            "{}: the recording holds no samples (no joints, target, command or feedback messages)",
-            args.file.display()
+            "{described}: the recording holds no samples (no joints, target, command or feedback messages)"
         );
     }
+    // Beside the (first) recording: in a run folder given as such, in the folder.
+    let first = &files[0];
     let out_dir = match &args.out {
         Some(d) => d.clone(),
-        None => args
-            .file
+        None => first
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
     };
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("{}: cannot create the output folder", out_dir.display()))?;
-    let stem = args
-        .file
+    let stem = first
         .file_stem()
         .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
 
@@ -369,8 +372,8 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
     }
     if recording.is_truncated() {
         eprintln!(
-            "dynreg: warning: {}: the file is cut off; plotting what was recorded",
-            args.file.display()
+            "dynreg: warning: {}: cut off; plotting what was recorded",
+            described
         );
     }
     let text = register_font();
