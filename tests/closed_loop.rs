@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use dynreg_analysis::read::Recording;
 use dynreg_analysis::tracking::Tracking;
+use dynreg_messages::Stage;
 use dynreg_system_tests::Set;
 
 /// Runs slow-drift for `seconds` with the output in `mode`; returns (rms, max) tracking error
@@ -33,7 +34,12 @@ fn run(mode: &str, seconds: u64) -> (f64, f64) {
     );
     set.register();
     set.arm();
-    std::thread::sleep(Duration::from_secs(seconds));
+    // `seconds` of 500 Hz commands reached the output after arming.
+    set.wait_for_samples(
+        Stage::Output,
+        seconds * 500,
+        Duration::from_secs(10 + 5 * seconds),
+    );
     set.stop_all();
 
     let recording = Recording::read(&set.path("recording.mcap")).expect("recording");

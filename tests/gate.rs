@@ -39,13 +39,44 @@ fn a_jerk_holds_within_one_period_and_stop_and_replan_resumes_after_stillness() 
         "setting up took too long for the jerk at 3 s"
     );
 
-    let mut all_targets = Vec::new();
-    let mut all_commands = Vec::new();
-    let until = Instant::now() + Duration::from_millis(5500);
-    while Instant::now() < until {
+    // Collected until the story is told: a hold on the jaw's motion, tracking again, and the
+    // last 20 commands tracking within 0.5 mm of their targets.
+    let mut all_targets: Vec<Target> = Vec::new();
+    let mut all_commands: Vec<Command> = Vec::new();
+    let told = |commands: &[Command], targets: &[Target]| {
+        let Some(hold) = commands.iter().position(|c| {
+            c.state == GateState::Holding.code() && Reasons(c.reasons).contains(Reasons::JAW_MOTION)
+        }) else {
+            return false;
+        };
+        let tail = &commands[hold..];
+        tail.len() > 20
+            && tail.iter().rev().take(20).all(|c| {
+                c.state == GateState::Tracking.code()
+                    && targets
+                        .iter()
+                        .rev()
+                        .find(|t| t.header.seq == c.header.seq)
+                        .is_some_and(|t| {
+                            let commanded = pose::from_rows(&c.T_D0_D6).unwrap();
+                            let wanted = pose::from_rows(&t.T_D0_D6).unwrap();
+                            pose::translation_distance_mm(&commanded, &wanted) < 0.5
+                        })
+            })
+    };
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
         targets.drain(|t| all_targets.push(*t)).unwrap();
         commands.drain(|c| all_commands.push(*c)).unwrap();
-        std::thread::sleep(Duration::from_millis(1));
+        if told(&all_commands, &all_targets) {
+            break;
+        }
+        assert!(
+            Instant::now() < until,
+            "no hold on the jerk and recovery within 20 s ({} commands)",
+            all_commands.len()
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
     set.stop_all();
 

@@ -286,19 +286,8 @@ fn a_second_command_publisher_cannot_open_and_a_second_gate_exits() {
     start_output(&mut set, &address);
     start_safety(&mut set);
     // The gate opens its publisher before its heartbeat: wait for the heartbeat.
+    set.wait_until_up(&[dynreg_messages::Stage::Safety], Duration::from_secs(10));
     let ports = Ports::new(set.instance(), "onepubtest").unwrap();
-    let status = ports
-        .subscriber::<dynreg_messages::StageStatus>(Topic::Status, 256)
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let mut gate_up = false;
-    while !gate_up {
-        status
-            .drain(|s| gate_up |= s.stage == dynreg_messages::Stage::Safety.code())
-            .unwrap();
-        assert!(Instant::now() < deadline, "no heartbeat from the gate");
-        std::thread::sleep(Duration::from_millis(5));
-    }
     match ports.publisher::<Command>(Topic::Command) {
         Err(PortsError::Taken { port, holders, .. }) => {
             assert_eq!(port, "publisher");

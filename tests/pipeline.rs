@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use dynreg_messages::qos::SAMPLE_PERIOD_NS;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, HeaderFlags, Reasons, Target};
+use dynreg_messages::{Command, GateState, HeaderFlags, Reasons, Stage, Target};
 use dynreg_runtime::{Ports, TopicSubscriber};
 use dynreg_system_tests::{HostWitness, Set, bin};
 
@@ -54,6 +54,25 @@ fn collect_commands(sub: &TopicSubscriber<Command>, duration: Duration) -> Vec<C
     all
 }
 
+/// Collects commands until `done` holds for the ones collected, or `limit` passes (the
+/// assertions on what was collected then say what is missing).
+fn collect_until(
+    sub: &TopicSubscriber<Command>,
+    limit: Duration,
+    done: impl Fn(&[Command]) -> bool,
+) -> Vec<Command> {
+    let mut all = Vec::new();
+    let until = Instant::now() + limit;
+    while Instant::now() < until {
+        sub.drain(|c| all.push(*c)).unwrap();
+        if done(&all) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    all
+}
+
 /// Collects commands until the last 20 are Tracking (the gate tracks once it has half a
 /// jaw-speed window of samples after arming) or 3 s pass.
 fn settle_tracking(sub: &TopicSubscriber<Command>) -> Vec<Command> {
@@ -80,7 +99,8 @@ fn state(c: &Command) -> GateState {
 #[test]
 fn the_chain_delivers_every_sample_at_500_hz_without_loss() {
     let mut set = start_tracking("chain", "slow-drift");
-    std::thread::sleep(Duration::from_secs(4));
+    // Four seconds' worth: 2000 commands reached the output after arming.
+    set.wait_for_samples(Stage::Output, 2000, Duration::from_secs(30));
     set.stop_all();
 
     let report = lag_json(&set);
@@ -161,13 +181,22 @@ fn a_swapped_acquisition_is_a_new_session_held_through_the_gap_then_tracked() {
     );
 
     set.stop("acquisition");
+    // The gap is the fault: 100 ms without samples.
     std::thread::sleep(Duration::from_millis(100));
     set.start(
         "acquisition",
         "dynreg-acquisition",
         &["--source", "sim", "--profile", "still"],
     );
-    let after = collect_commands(&commands, Duration::from_secs(3));
+    // Until the new session tracks.
+    let after = collect_until(&commands, Duration::from_secs(10), |all| {
+        all.iter().any(|c| {
+            c.header.session != first_session
+                && c.header.session != 0
+                && state(c) == GateState::Tracking
+                && HeaderFlags(c.header.flags).is_empty()
+        })
+    });
 
     let gap_holds: Vec<&Command> = after
         .iter()
@@ -219,7 +248,15 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
 
     let witness = HostWitness::start();
     set.kill("registration");
-    let during = collect_commands(&commands, Duration::from_millis(300));
+    // Until the gate holds on the stale input (how soon is checked below) and has sent 50
+    // commands since (none of which may track).
+    let during = collect_until(&commands, Duration::from_secs(5), |all| {
+        all.iter()
+            .position(|c| {
+                state(c) == GateState::Holding && Reasons(c.reasons).contains(Reasons::STALE_INPUT)
+            })
+            .is_some_and(|hold| all.len() >= hold + 50)
+    });
     // The last target registration published before it died, and the gate's answer to it.
     let mut last_target: Option<Target> = None;
     targets.drain(|t| last_target = Some(*t)).unwrap();
@@ -276,7 +313,10 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
 
     let store = set.path("registration.json").display().to_string();
     set.start("registration", "dynreg-registration", &["--store", &store]);
-    let after = collect_commands(&commands, Duration::from_secs(3));
+    let after = collect_until(&commands, Duration::from_secs(15), |all| {
+        all.iter()
+            .any(|c| state(c) == GateState::Tracking && HeaderFlags(c.header.flags).is_empty())
+    });
     let resumed = after
         .iter()
         .find(|c| state(c) == GateState::Tracking && HeaderFlags(c.header.flags).is_empty())

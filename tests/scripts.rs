@@ -47,6 +47,20 @@ impl Drop for Supervised {
     }
 }
 
+/// Waits until acquisition runs `source` and registration has handled 200 of its samples
+/// (the recording must hold more than 100 targets of each session).
+fn wait_for_session(set: &Set, source: Source) {
+    let limit = Duration::from_secs(20);
+    let acquisition = set.wait_for_heartbeat(Stage::Acquisition, limit, |s| {
+        s.mode == source.code() && s.samples > 0
+    });
+    let session = acquisition.session;
+    let seen = set.wait_for_heartbeat(Stage::Registration, limit, |s| s.session == session);
+    set.wait_for_heartbeat(Stage::Registration, limit, |s| {
+        s.session == session && s.samples >= seen.samples + 200
+    });
+}
+
 fn wait_for(path: &Path, what: &str) {
     let until = Instant::now() + Duration::from_secs(10);
     while !path.exists() {
@@ -86,7 +100,7 @@ fn any_source_swaps_for_any_other_while_the_rest_keeps_running() {
     );
     let supervised = Supervised(run.clone());
     set.register();
-    std::thread::sleep(Duration::from_millis(800));
+    wait_for_session(&set, Source::Sim);
 
     // sim → microscribe
     let link = set.path("arm");
@@ -110,22 +124,34 @@ fn any_source_swaps_for_any_other_while_the_rest_keeps_running() {
         &["--run", &run_s, "microscribe", "--port", &link_s],
     );
     assert!(said.contains("acquisition swapped"), "{said}");
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_session(&set, Source::Microscribe);
 
     // microscribe → replay of what was recorded so far (cut off mid-file: readable up to the
-    // last flush)
+    // last flush), once a flush holds samples of both sessions.
     let copy = set.path("so-far.mcap");
-    std::fs::copy(run.join("recording.mcap"), &copy).unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        std::fs::copy(run.join("recording.mcap"), &copy).unwrap();
+        let sources: Vec<u32> = Recording::read(&copy)
+            .map(|r| r.joints.iter().map(|j| j.payload.header.source).collect())
+            .unwrap_or_default();
+        let of = |s: Source| sources.iter().filter(|&&c| c == s.code()).count();
+        if of(Source::Sim) > 200 && of(Source::Microscribe) > 200 {
+            break;
+        }
+        assert!(Instant::now() < until, "the recording was never flushed");
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let copy_s = copy.display().to_string();
     script("swap-acquisition.sh", &["--run", &run_s, "replay", &copy_s]);
-    std::thread::sleep(Duration::from_millis(1000));
+    wait_for_session(&set, Source::Replay);
 
     // replay → sim
     script(
         "swap-acquisition.sh",
         &["--run", &run_s, "sim", "--profile", "still"],
     );
-    std::thread::sleep(Duration::from_millis(800));
+    wait_for_session(&set, Source::Sim);
     script("stop.sh", &["--run", &run_s]);
     std::mem::forget(supervised);
 
