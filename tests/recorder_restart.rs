@@ -188,3 +188,80 @@ fn a_killed_recorder_continues_in_the_next_segment_and_lag_reports_exactly_the_g
     }
     assert_eq!(lost["recorder_seq_gaps"], 0, "{r:#}");
 }
+
+#[test]
+fn an_unwritable_recording_folder_is_a_fault_the_operator_sees_not_a_restart_loop() {
+    let set = Set::new("recfault", |t| t);
+    let run = set.path("run");
+    // A folder that cannot be made, for whoever runs the test (root too): its parent is a
+    // file.
+    let blocker = set.path("not-a-folder");
+    std::fs::write(&blocker, b"x").unwrap();
+    let up_log = set.path("up.log");
+    let log = std::fs::File::create(&up_log).unwrap();
+    let mut up = Up(Command::new(bin("dynreg"))
+        .arg("up")
+        .arg("--config")
+        .arg(&set.config)
+        .arg("--instance")
+        .arg(&set.instance)
+        .arg("--run")
+        .arg(&run)
+        .arg("--record")
+        .arg(blocker.join("recording.mcap"))
+        .args(["--output", "null", "--", "--source", "sim"])
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .expect("dynreg up"));
+
+    // The supervisor logs exit 7 and leaves it down.
+    let events = run.join("events.log");
+    let parked = |text: &str| {
+        text.lines()
+            .any(|l| l.contains("recorder: exited with code 7") && l.contains("not restarted"))
+    };
+    wait_for(
+        "the recorder parked",
+        Duration::from_secs(20),
+        &up_log,
+        || parked(&std::fs::read_to_string(&events).unwrap_or_default()),
+    );
+    // Other stages keep running; the recorder is not started again: 500 more samples of
+    // the acquisition (1 s) span several restart back-offs (200 ms, 400 ms).
+    set.wait_for_samples(Stage::Acquisition, 500, Duration::from_secs(20));
+    let text = std::fs::read_to_string(&events).unwrap();
+    let recorder_starts = text
+        .lines()
+        .filter(|l| l.contains(" recorder: started pid"))
+        .count();
+    assert_eq!(recorder_starts, 1, "started once, never restarted:\n{text}");
+    assert!(recorder_pid(&run).is_none(), "a recorder runs:\n{text}");
+    let log = std::fs::read_to_string(run.join("logs/recorder.log")).unwrap_or_default();
+    assert!(log.contains("not-a-folder: cannot create"), "{log}");
+    // `dynreg status` shows it: the recorder not running, why, and that it stays down.
+    let st = Command::new(bin("dynreg"))
+        .arg("status")
+        .arg("--instance")
+        .arg(&set.instance)
+        .arg("--run")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let said =
+        String::from_utf8_lossy(&st.stdout).into_owned() + &String::from_utf8_lossy(&st.stderr);
+    let recorder_row = said
+        .lines()
+        .find(|l| l.starts_with("recorder "))
+        .unwrap_or_else(|| panic!("no recorder row: {said}"));
+    assert!(recorder_row.contains("not running"), "{said}");
+    assert!(
+        said.contains("exited with code 7 (recording storage failure")
+            && said.contains("not restarted")
+            && said.contains("not-a-folder: cannot create"),
+        "{said}"
+    );
+    up.stop();
+}

@@ -244,7 +244,7 @@ fn fail(heartbeat: &mut Heartbeat, e: RecordError) -> Failure {
 
 fn storage_failure(heartbeat: &mut Heartbeat, e: &RecordError) -> Failure {
     // `dynreg status` shows the last heartbeat's health and detail.
-    heartbeat.set_health(Health::Failed, &e.to_string());
+    heartbeat.set_health(Health::Failed, &e.brief());
     let _ = heartbeat.send_now(now_ns());
     Failure::new(ExitReason::Storage, e)
 }

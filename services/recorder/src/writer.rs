@@ -183,6 +183,35 @@ impl RecordError {
     }
 }
 
+impl RecordError {
+    /// The error with the file's name instead of its whole path, the cause first kept: for
+    /// a heartbeat's 64-byte `detail` (the log line has the full path).
+    pub fn brief(&self) -> String {
+        let name = |p: &Path| {
+            p.file_name().map_or_else(
+                || p.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            )
+        };
+        match self {
+            RecordError::Exists { path } => format!("{}: already exists", name(path)),
+            RecordError::Create { path, source } => {
+                format!("{}: cannot create: {source}", name(path))
+            }
+            RecordError::Write { path, source } => {
+                format!("{}: cannot write: {}", name(path), describe_mcap(source))
+            }
+            RecordError::Sync { path, source } => {
+                format!("{}: cannot sync: {source}", name(path))
+            }
+            RecordError::SegmentsExhausted { base } => {
+                format!("{}: all segment names taken", name(base))
+            }
+            other => other.to_string(),
+        }
+    }
+}
+
 /// The highest segment number: `recording-999.mcap`.
 pub const MAX_SEGMENT: u32 = 999;
 
@@ -305,14 +334,17 @@ impl Recorder {
     /// name taken meanwhile (another recorder) moves on to the next. The segment number
     /// goes into `dynreg.recording` (`segment`).
     pub fn create_segment(base: &Path, options: RecorderOptions) -> Result<Recorder, RecordError> {
-        let create_err = |source| RecordError::Create {
-            path: base.to_owned(),
+        // A folder that cannot be made is named as such (its own error, e.g. "File exists"
+        // when a component is a file, says little with the file's path).
+        let dir = base.parent().filter(|d| !d.as_os_str().is_empty());
+        let folder_err = |source| RecordError::Create {
+            path: dir.unwrap_or(base).to_owned(),
             source,
         };
-        if let Some(dir) = base.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(create_err)?;
+        if let Some(dir) = dir {
+            std::fs::create_dir_all(dir).map_err(folder_err)?;
         }
-        let mut n = next_segment(base).map_err(create_err)?;
+        let mut n = next_segment(base).map_err(folder_err)?;
         while n <= MAX_SEGMENT {
             let options = RecorderOptions {
                 overwrite: false,

@@ -116,8 +116,15 @@ fn an_unwritable_folder_is_a_storage_fault() {
     // root included, unlike a permission bit.
     let e = Recorder::create_segment(&file.join("recording.mcap"), RecorderOptions::default())
         .unwrap_err();
-    assert!(matches!(e, RecordError::Create { .. }), "{e}");
+    assert!(
+        matches!(&e, RecordError::Create { path, .. } if *path == file),
+        "the folder is named: {e}"
+    );
     assert!(e.is_storage(), "{e}");
+    // The heartbeat's 64-byte detail keeps the cause, not the folder's path.
+    let brief = e.brief();
+    assert!(brief.starts_with("a-file: cannot create: "), "{brief}");
+    assert!(brief.len() <= 64, "{brief}");
 }
 
 #[test]
