@@ -423,7 +423,6 @@ pub struct LagAnalyzer {
     deadline_misses: u64,
     first_log: Option<u64>,
     last_log: u64,
-    gaps: Option<BTreeGaps>,
     /// The newest digitizer model (origin, id) per session.
     models: HashMap<u64, (u32, u64)>,
     /// Highest `late_periods` an acquisition process reported, per (pid, session).
@@ -477,7 +476,6 @@ impl LagAnalyzer {
             deadline_misses: 0,
             first_log: None,
             last_log: 0,
-            gaps: None,
             acquisition_late: HashMap::new(),
             cpu: HashMap::new(),
             models: HashMap::new(),
@@ -534,11 +532,11 @@ impl LagAnalyzer {
     }
 
     fn seen(&mut self, session: u64, seq: u64, bit: u8, log: u64) {
-        let seg = self.segment();
-        seg.messages += 1;
-        seg.first_log = Some(seg.first_log.map_or(log, |f| f.min(log)));
-        seg.last_log = seg.last_log.max(log);
-        let span = seg.seqs.entry((bit, session)).or_insert((seq, seq));
+        let span = self
+            .segment()
+            .seqs
+            .entry((bit, session))
+            .or_insert((seq, seq));
         span.0 = span.0.min(seq);
         span.1 = span.1.max(seq);
         let p = self.presence.entry((session, seq)).or_insert(Presence {
@@ -558,6 +556,10 @@ impl LagAnalyzer {
     fn log_time(&mut self, log: u64) {
         self.first_log = Some(self.first_log.map_or(log, |f| f.min(log)));
         self.last_log = self.last_log.max(log);
+        let seg = self.segment();
+        seg.messages += 1;
+        seg.first_log = Some(seg.first_log.map_or(log, |f| f.min(log)));
+        seg.last_log = seg.last_log.max(log);
     }
 
     /// Accounts one entry.
@@ -673,7 +675,6 @@ impl LagAnalyzer {
                 if name == GAPS_METADATA {
                     // The last record of a segment wins: snapshots are superseded by the
                     // final one.
-                    self.gaps = Some(map.clone());
                     self.segment().gaps = Some(map.clone());
                 }
             }
