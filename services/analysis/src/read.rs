@@ -65,6 +65,9 @@ pub struct Stamped<T> {
 }
 
 /// One item of a recording, in file order.
+// Entries are streamed one at a time and unpacked at once (a `Recording` keeps the inner
+// payloads), so the size of the largest variant costs nothing worth a box per model.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Entry {
     /// A `dynreg/joints` message.

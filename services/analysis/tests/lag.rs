@@ -590,8 +590,10 @@ fn extreme_values_are_counted_not_panicked_on() {
             publish_time_ns: 0,
             payload: j,
         }));
-        let mut f = Feedback::default();
-        f.header = j.header;
+        let mut f = Feedback {
+            header: j.header,
+            ..Feedback::default()
+        };
         f.header.timeline.t_out_sent_ns = 1;
         a.push(&Entry::Feedback(Stamped {
             log_time_ns: u64::MAX,

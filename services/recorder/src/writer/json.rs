@@ -198,9 +198,11 @@ mod tests {
 
     #[test]
     fn negative_integers_and_extremes_round_trip() {
-        let mut f = Feedback::default();
-        f.hresult = -2147483648;
-        f.command_count = u64::MAX;
+        let mut f = Feedback {
+            hresult: -2147483648,
+            command_count: u64::MAX,
+            ..Feedback::default()
+        };
         f.header.session = u64::MAX - 7;
         let mut bytes = Vec::new();
         encode_into(&f, &mut bytes).unwrap();
