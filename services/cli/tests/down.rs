@@ -33,14 +33,26 @@ fn down(dir: &Path, timeout_s: u64) -> (Output, String) {
     (out, text)
 }
 
-/// A `dynreg` process that runs for a minute unless stopped.
+/// A `dynreg` process that runs for a minute unless stopped; returned once it runs the
+/// `dynreg` binary (a child stopped or checked before its exec would still be this test).
 fn stand_in_supervisor() -> Child {
-    Command::new(env!("CARGO_BIN_EXE_dynreg"))
+    let child = Command::new(env!("CARGO_BIN_EXE_dynreg"))
         .args(["host-jitter", "--seconds", "60"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .expect("dynreg runs")
+        .expect("dynreg runs");
+    let exe = fs::canonicalize(env!("CARGO_BIN_EXE_dynreg")).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while fs::read_link(format!("/proc/{}/exe", child.id()))
+        .ok()
+        .as_ref()
+        != Some(&exe)
+    {
+        assert!(Instant::now() < deadline, "the stand-in never ran dynreg");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    child
 }
 
 /// A pid that no process has: a child that has exited and been reaped.
@@ -112,6 +124,24 @@ fn a_supervisor_that_does_not_stop_makes_down_fail_and_name_it() {
     // Stopped: SIGTERM stays pending.
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    // Wait until it has stopped: a SIGTERM that finds SIGSTOP still pending is taken first
+    // (the lower signal number) and ends the process.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let stat = fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+        let state = stat[stat.rfind(')').unwrap() + 1..]
+            .trim_start()
+            .chars()
+            .next();
+        if state == Some('T') {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the stand-in never stopped: {stat}"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
     let (out, text) = down(&dir, 1);
     let _ = sup.kill();
     let _ = sup.wait();
