@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
-use dynreg_analysis::read::Recording;
 use dynreg_analysis::tracking::Tracking;
 use dynreg_messages::Stage;
+use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
 /// Runs slow-drift for `seconds` with the output in `mode`; returns (rms, max) tracking error

@@ -5,12 +5,12 @@
 
 use std::time::{Duration, Instant};
 
-use dynreg_analysis::read::Recording;
 use dynreg_config::CellConfig;
 use dynreg_kinematics::denso::denso_p_to_pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, GateState, OutputRefusal, Reasons};
+use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, PortsError, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
 use dynreg_system_tests::{HostWitness, Set};

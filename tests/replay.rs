@@ -2,8 +2,8 @@
 
 use std::time::Duration;
 
-use dynreg_analysis::read::Recording;
 use dynreg_messages::{Stage, TargetFlags};
+use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
 /// Registered targets keyed by the exact digitizer joints they were computed from.

@@ -6,8 +6,8 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use dynreg_analysis::read::Recording;
 use dynreg_messages::{ModelOrigin, Source, Stage};
+use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, bin_dir, repo};
 
 /// Runs a script of the repository with the test build's binaries; panics with its output

@@ -5,8 +5,8 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use dynreg_analysis::read::Recording;
 use dynreg_messages::{HeaderFlags, OutputMode};
+use dynreg_recording::read::Recording;
 use dynreg_sim_rc8::motion_log::{self, MotionKind};
 use dynreg_system_tests::{Set, bin, free_port, run_processes, wait_until_exited};
 

@@ -5,9 +5,9 @@ use std::path::Path;
 
 use std::collections::HashMap;
 
-use dynreg_analysis::replay::{JointStream, recorded_models_of};
-use dynreg_analysis::segments::recording_files;
 use dynreg_messages::{DigitizerModel, JointSample, ModelOrigin, Source};
+use dynreg_recording::replay::{JointStream, recorded_models_of};
+use dynreg_recording::segments::recording_files;
 use dynreg_runtime::clock::sleep_until_ns;
 use dynreg_runtime::now_ns;
 

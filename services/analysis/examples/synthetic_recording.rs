@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use dynreg_analysis::synthetic::{Reach, TYPICAL_HOPS_NS, record_sample, uniform_run};
 use dynreg_messages::Source;
-use dynreg_recorder::writer::{Recorder, RecorderOptions, monotonic_now_ns};
+use dynreg_recording::writer::{Recorder, RecorderOptions, monotonic_now_ns};
 
 fn main() -> ExitCode {
     let mut args = std::env::args_os().skip(1);

@@ -15,11 +15,11 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::{HeaderFlags, ModelOrigin, Source, Stage, StageStatus, Timeline};
-use dynreg_recorder::writer::{GAPS_METADATA, GapReport};
+use dynreg_recording::writer::{GAPS_METADATA, GapReport};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use crate::read::{Entry, ReadError, RecordingReader, Tail};
+use dynreg_recording::read::{Entry, ReadError, RecordingReader, Tail};
 
 /// How to analyse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -904,7 +904,7 @@ impl LagAnalyzer {
         } else {
             use dynreg_messages::service::Topic;
             let reports: Vec<&(GapReport, bool)> = parsed.iter().flatten().collect();
-            let per = |f: fn(&dynreg_recorder::writer::ChannelGaps) -> u64| ChannelCounts {
+            let per = |f: fn(&dynreg_recording::writer::ChannelGaps) -> u64| ChannelCounts {
                 joints: reports
                     .iter()
                     .map(|(g, _)| f(g.channel(Topic::Joints)))
@@ -1033,9 +1033,9 @@ pub fn analyze_file(path: &Path, options: LagOptions) -> Result<LagReport, LagEr
 }
 
 /// Reads `inputs` (files, or run folders standing for their segments, see
-/// [`crate::segments::recording_files`]) in order as one recording and reports on it.
+/// [`dynreg_recording::segments::recording_files`]) in order as one recording and reports on it.
 pub fn analyze_files(inputs: &[PathBuf], options: LagOptions) -> Result<LagReport, LagError> {
-    let files = crate::segments::recording_files(inputs)?;
+    let files = dynreg_recording::segments::recording_files(inputs)?;
     let mut analyzer = LagAnalyzer::new(options)?;
     let mut tail = Tail::Reading;
     for path in &files {
@@ -1059,7 +1059,7 @@ pub fn analyze_files(inputs: &[PathBuf], options: LagOptions) -> Result<LagRepor
             path: inputs.first().cloned().unwrap_or_default(),
         });
     }
-    Ok(analyzer.finish(&crate::segments::describe(inputs), &tail))
+    Ok(analyzer.finish(&dynreg_recording::segments::describe(inputs), &tail))
 }
 
 fn fmt_us(v: Option<f64>) -> String {

@@ -11,7 +11,7 @@ use dynreg_messages::{
     Command, Feedback, GateMode, GateState, Header, HeaderFlags, JointSample, OutputMode,
     OutputStatus, PoseRows, Source, Target, TargetFlags, Timeline,
 };
-use dynreg_recorder::writer::{RecordError, Recorder};
+use dynreg_recording::writer::{RecordError, Recorder};
 
 /// How far down the pipeline a sample got.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

@@ -15,9 +15,9 @@
 #![allow(non_snake_case)]
 
 use dynreg_messages::{HeaderFlags, PoseRows, TargetFlags};
-use dynreg_recorder::writer::ARM_METADATA;
+use dynreg_recording::writer::ARM_METADATA;
 
-use crate::read::Recording;
+use dynreg_recording::read::Recording;
 
 /// Which point the series track.
 #[derive(Debug, Clone, Copy, PartialEq)]

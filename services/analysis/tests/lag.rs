@@ -7,8 +7,6 @@ use std::path::Path;
 use approx::assert_relative_eq;
 use dynreg_analysis::LagError;
 use dynreg_analysis::lag::{LagOptions, LagReport, LagStats, analyze_file};
-use dynreg_analysis::read::{ReadError, Recording, Tail};
-use dynreg_analysis::replay::JointStream;
 use dynreg_analysis::synthetic::{
     Reach, SyntheticSample, TYPICAL_HOPS_NS, jaw_position_mm, record_sample, uniform_run,
     with_flags,
@@ -16,7 +14,9 @@ use dynreg_analysis::synthetic::{
 use dynreg_analysis::tracking::{TrackedPoint, Tracking, e2e_lags_us};
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Feedback, HeaderFlags, OutputStatus, Source, Stage, StageStatus};
-use dynreg_recorder::writer::{ClockAnchor, RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::read::{ReadError, Recording, Tail};
+use dynreg_recording::replay::JointStream;
+use dynreg_recording::writer::{ClockAnchor, RecordCompression, Recorder, RecorderOptions};
 
 const SESSION_A: u64 = 0xA000_0000_0000_000A;
 const SESSION_B: u64 = 0xB;
@@ -562,8 +562,8 @@ fn tracking_error_is_the_distance_to_the_target_at_the_same_time() {
 #[test]
 fn extreme_values_are_counted_not_panicked_on() {
     use dynreg_analysis::lag::LagAnalyzer;
-    use dynreg_analysis::read::{Entry, Stamped};
     use dynreg_messages::{Header, JointSample, Timeline};
+    use dynreg_recording::read::{Entry, Stamped};
     let mut a = LagAnalyzer::new(LagOptions::default()).unwrap();
     for (seq, t) in [
         (0, 0),

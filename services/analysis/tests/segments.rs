@@ -4,12 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use dynreg_analysis::lag::{LagOptions, analyze_file, analyze_files};
-use dynreg_analysis::read::{ReadError, Recording, Tail};
-use dynreg_analysis::replay::JointStream;
-use dynreg_analysis::segments::recording_files;
 use dynreg_analysis::synthetic::{Reach, TYPICAL_HOPS_NS, record_sample, uniform_run};
 use dynreg_messages::Source;
-use dynreg_recorder::writer::{RecordCompression, Recorder, RecorderOptions, segment_path};
+use dynreg_recording::read::{ReadError, Recording, Tail};
+use dynreg_recording::replay::JointStream;
+use dynreg_recording::segments::recording_files;
+use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions, segment_path};
 
 const SESSION: u64 = 0x5E55_0000_0000_0001;
 const LATE_SESSION: u64 = 0x5E55_0000_0000_0002;

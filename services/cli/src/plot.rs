@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use dynreg_analysis::read::Recording;
 use dynreg_analysis::tracking::{TrackPoint, Tracking, e2e_lags_us};
+use dynreg_recording::read::Recording;
 use plotters::prelude::*;
 
 /// Arguments of `dynreg plot`.
@@ -343,9 +343,9 @@ fn draw_lag(lags_us: &[f64], period_us: f64, out: &Path, text: bool) -> anyhow::
 
 /// Runs `dynreg plot`.
 pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
-    let files = dynreg_analysis::segments::recording_files(&args.files)?;
+    let files = dynreg_recording::segments::recording_files(&args.files)?;
     let recording = Recording::read_segments(&files)?;
-    let described = dynreg_analysis::segments::describe(&args.files);
+    let described = dynreg_recording::segments::describe(&args.files);
     if recording.pipeline_messages() == 0 {
         anyhow::bail!(
             "{described}: the recording holds no samples (no joints, target, command or feedback messages)"

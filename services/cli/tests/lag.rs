@@ -7,7 +7,7 @@ use dynreg_analysis::synthetic::{
     Reach, SyntheticSample, TYPICAL_HOPS_NS, record_sample, uniform_run,
 };
 use dynreg_messages::Source;
-use dynreg_recorder::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{Recorder, RecorderOptions};
 
 fn dynreg(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dynreg"))

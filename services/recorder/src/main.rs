@@ -10,7 +10,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{
     Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, qos,
 };
-use dynreg_recorder::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
+use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, event_loop};
 use dynreg_runtime::{

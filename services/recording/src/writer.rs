@@ -21,7 +21,7 @@
 //! memory and written whole, at least every `flush_interval_ns` (driven by
 //! [`Recorder::maybe_flush`]) or every `flush_every_messages` messages, so a killed recorder
 //! leaves a file readable up to its last flush; it lacks only the summary and footer, which a
-//! streaming reader (e.g. `dynreg_analysis`) does not need. An existing file is never
+//! streaming reader (e.g. [`crate::read`]) does not need. An existing file is never
 //! overwritten unless [`RecorderOptions::overwrite`] says so. Every flush is followed by
 //! `fdatasync`, so a power loss, too, takes at most what came since the last flush.
 //!

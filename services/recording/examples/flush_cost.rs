@@ -1,11 +1,11 @@
 //! The cost of one flush (chunk close + write + `fdatasync`) with a flush interval's worth
-//! of samples: `cargo run --release -p dynreg-recorder --example flush_cost -- [DIR]`.
+//! of samples: `cargo run --release -p dynreg-recording --example flush_cost -- [DIR]`.
 //! Prints the median and the largest of 40 flushes (the number in docs/recording.md).
 
 use std::time::Instant;
 
 use dynreg_messages::{Feedback, JointSample};
-use dynreg_recorder::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{Recorder, RecorderOptions};
 
 fn main() {
     let dir = std::env::args().nth(1).unwrap_or_else(|| "/tmp".into());

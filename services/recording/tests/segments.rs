@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use dynreg_analysis::read::Recording;
 use dynreg_messages::JointSample;
-use dynreg_recorder::writer::{
+use dynreg_recording::read::Recording;
+use dynreg_recording::writer::{
     MAX_SEGMENT, RecordError, Recorder, RecorderOptions, next_segment, segment_number, segment_path,
 };
 

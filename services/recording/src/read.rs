@@ -9,12 +9,12 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
-use dynreg_recorder::writer::{
+use crate::writer::{
     CHANNEL_TOPIC_KEY, ClockAnchor, GAPS_METADATA, GapReport, Recordable, json, topic_of_schema,
     topic_of_suffix,
 };
+use dynreg_messages::service::Topic;
+use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
@@ -469,7 +469,7 @@ impl Recording {
 
     /// The monotonic/wall-clock anchor written at the start.
     pub fn clock(&self) -> Option<ClockAnchor> {
-        self.metadata(dynreg_recorder::writer::CLOCK_METADATA)
+        self.metadata(crate::writer::CLOCK_METADATA)
             .and_then(ClockAnchor::from_metadata)
     }
 

@@ -4,13 +4,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use dynreg_analysis::read::{Recording, Tail};
 use dynreg_messages::service::{Instance, Topic};
 use dynreg_messages::{
     Command, Feedback, GateState, Header, HeaderFlags, JointSample, OutputStatus, Source,
     StageStatus, Target, Text, Timeline,
 };
-use dynreg_recorder::writer::{
+use dynreg_recording::read::{Recording, Tail};
+use dynreg_recording::writer::{
     ClockAnchor, GAPS_METADATA, GapReport, RecordCompression, RecordError, Recorder,
     RecorderOptions,
 };

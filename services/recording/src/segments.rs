@@ -1,11 +1,11 @@
 //! A run's recording as its segments: a restarted recorder continues in `recording-001.mcap`,
 //! `recording-002.mcap`, ... beside `recording.mcap` (the names are
-//! `dynreg_recorder::writer::segment_path`'s). The readers take a run folder or files and
+//! [`crate::writer::segment_path`]'s). The readers take a run folder or files and
 //! read the segments in order as one recording.
 
 use std::path::{Path, PathBuf};
 
-use dynreg_recorder::writer::segment_number;
+use crate::writer::segment_number;
 
 use crate::read::ReadError;
 
