@@ -5,9 +5,9 @@
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
+use dynreg_messages::model::{chain_from_model, model_from_chain};
 use dynreg_messages::{GateState, ModelOrigin, Source, Stage, TargetFlags};
 use dynreg_recording::read::Recording;
-use dynreg_registration::model::{chain_from_model, model_from_chain};
 use dynreg_registration::registration::Cell;
 use dynreg_system_tests::{Set, repo};
 

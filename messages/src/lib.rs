@@ -9,12 +9,16 @@
 //!
 //! All times are `CLOCK_MONOTONIC` nanoseconds, all lengths millimetres, all angles radians,
 //! except where a field name says otherwise (`_deg`).
+//!
+//! [`model`] turns a kinematic chain into the [`DigitizerModel`] acquisition publishes and
+//! back into the chain registration computes with, so both use one conversion.
 #![deny(missing_docs)]
 
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 mod codes;
+pub mod model;
 pub mod qos;
 pub mod service;
 mod text;

@@ -10,11 +10,11 @@ use dynreg_acquisition::replay::ReplaySource;
 use dynreg_acquisition::sim::SimSource;
 use dynreg_acquisition::{SampleSource, SourceError, Stamper};
 use dynreg_config::CellConfig;
+use dynreg_messages::model::model_from_chain;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
     DigitizerModel, Health, JointSample, ModelOrigin, SampleQuality, Source, Stage,
 };
-use dynreg_registration::model::model_from_chain;
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
 

@@ -24,10 +24,10 @@ use std::time::{Duration, Instant};
 
 use dynreg_hci::{ArmInfo, ArmSample, HciError, Microscribe, Timeouts, protocol};
 use dynreg_kinematics::DhRow;
+use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{
     DigitizerModel, JointSample, MAX_JOINTS, ModelOrigin, SampleQuality, Source,
 };
-use dynreg_registration::model::model_from_chain;
 
 use crate::{SampleSource, SourceError};
 

@@ -13,8 +13,8 @@ use dynreg_config::CellConfig;
 use dynreg_hci::protocol::{ANGLE_UNIT_RAD, LENGTH_UNIT_MM};
 use dynreg_messages::ModelOrigin;
 use dynreg_messages::SampleQuality;
+use dynreg_messages::model::chain_from_model;
 use dynreg_motion::{JointGenerator, Profile};
-use dynreg_registration::model::chain_from_model;
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")

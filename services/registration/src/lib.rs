@@ -4,13 +4,11 @@
 //! - [`registration`]: the mathematics, pure functions;
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);
 //! - [`store`]: the captured registration saved atomically and reloaded;
-//! - [`model`]: the digitizer model on the wire to and from a kinematic chain;
 //! - [`reply`]: the typed answers to operator requests;
 //! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking).
 #![deny(missing_docs)]
 
 pub mod gate_watch;
-pub mod model;
 pub mod registration;
 pub mod reply;
 pub mod stage;

@@ -5,13 +5,13 @@
 use std::path::PathBuf;
 
 use dynreg_kinematics::{Chain, Pose, pose};
+use dynreg_messages::model::{ModelError, chain_from_model};
 use dynreg_messages::{
     Command, ControlOp, ControlRequest, DigitizerModel, Feedback, JointSample, MAX_JOINTS,
     ModelOrigin, Target, TargetFlags,
 };
 
 use crate::gate_watch::{GateView, GateWatch};
-use crate::model::{ModelError, chain_from_model};
 use crate::registration::{Cell, Registration};
 use crate::reply::{Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};

@@ -5,12 +5,12 @@ use std::path::Path;
 use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_kinematics::{Chain, DhRow};
+use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{
     Command, ControlOp, ControlRequest, DigitizerModel, Feedback, GateState, JointSample,
     ModelOrigin, ReplyCode, TargetFlags,
 };
 use dynreg_registration::gate_watch::{GATE_STATE_FRESH_NS, GateView};
-use dynreg_registration::model::model_from_chain;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::{Reply, Summary};
 use dynreg_registration::stage::{ModelUpdate, Refusal, RegistrationStage};
@@ -312,7 +312,7 @@ fn targets_are_computed_with_the_arms_own_table() {
     stage.on_model(&arm).unwrap();
     let t = stage.on_joints(&sample(&home, 1), 1);
     let with_arm = Cell {
-        digitizer: dynreg_registration::model::chain_from_model(&arm).unwrap(),
+        digitizer: dynreg_messages::model::chain_from_model(&arm).unwrap(),
         ..cell(&config)
     };
     let expected = with_arm.T_D0_implant(&home).unwrap();

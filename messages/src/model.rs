@@ -5,7 +5,8 @@
 //! the model of the sample's session, and nothing without one.
 
 use dynreg_kinematics::{Chain, DhRow, JointLimits};
-use dynreg_messages::{DhRowWire, DigitizerModel, MAX_JOINTS, ModelOrigin, Text};
+
+use crate::{DhRowWire, DigitizerModel, MAX_JOINTS, ModelOrigin, Text};
 
 /// A model that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
