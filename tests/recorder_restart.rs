@@ -4,7 +4,7 @@
 //! than the restart time plus one flush interval, and no other loss.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use dynreg_messages::Stage;
@@ -66,16 +66,9 @@ fn a_killed_recorder_continues_in_the_next_segment_and_lag_reports_exactly_the_g
     let set = Set::new("recrestart", |t| t);
     let run = set.path("run");
     let up_log = set.path("up.log");
-    let log = std::fs::File::create(&up_log).unwrap();
-    let mut up = Up(Command::new(bin("dynreg"))
-        .arg("up")
-        .arg("--config")
-        .arg(&set.config)
-        .arg("--instance")
-        .arg(&set.instance)
-        .arg("--run")
-        .arg(&run)
-        .args([
+    let mut up = Up(set.spawn_up(
+        &run,
+        &[
             "--output",
             "null",
             "--",
@@ -83,13 +76,8 @@ fn a_killed_recorder_continues_in_the_next_segment_and_lag_reports_exactly_the_g
             "sim",
             "--profile",
             "sinusoid",
-        ])
-        .env("RUST_LOG", "info")
-        .stdin(Stdio::null())
-        .stdout(log.try_clone().unwrap())
-        .stderr(log)
-        .spawn()
-        .expect("dynreg up"));
+        ],
+    ));
     set.register();
     set.arm();
 
@@ -198,24 +186,13 @@ fn an_unwritable_recording_folder_is_a_fault_the_operator_sees_not_a_restart_loo
     let blocker = set.path("not-a-folder");
     std::fs::write(&blocker, b"x").unwrap();
     let up_log = set.path("up.log");
-    let log = std::fs::File::create(&up_log).unwrap();
-    let mut up = Up(Command::new(bin("dynreg"))
-        .arg("up")
-        .arg("--config")
-        .arg(&set.config)
-        .arg("--instance")
-        .arg(&set.instance)
-        .arg("--run")
-        .arg(&run)
-        .arg("--record")
-        .arg(blocker.join("recording.mcap"))
-        .args(["--output", "null", "--", "--source", "sim"])
-        .env("RUST_LOG", "info")
-        .stdin(Stdio::null())
-        .stdout(log.try_clone().unwrap())
-        .stderr(log)
-        .spawn()
-        .expect("dynreg up"));
+    let record = blocker.join("recording.mcap").display().to_string();
+    let mut up = Up(set.spawn_up(
+        &run,
+        &[
+            "--record", &record, "--output", "null", "--", "--source", "sim",
+        ],
+    ));
 
     // The supervisor logs exit 7 and leaves it down.
     let events = run.join("events.log");

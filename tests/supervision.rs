@@ -2,7 +2,7 @@
 //! the gate and the output leaving a hold on the wire, and `dynreg down` afterwards tells
 //! the truth.
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use dynreg_messages::{HeaderFlags, OutputMode};
@@ -17,16 +17,9 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
         t.replace("127.0.0.1:5007", &format!("127.0.0.1:{port}"))
     });
     let run = set.path("run");
-    let log = std::fs::File::create(set.path("up.log")).unwrap();
-    let mut up = Command::new(bin("dynreg"))
-        .arg("up")
-        .arg("--config")
-        .arg(&set.config)
-        .arg("--instance")
-        .arg(&set.instance)
-        .arg("--run")
-        .arg(&run)
-        .args([
+    let mut up = set.spawn_up(
+        &run,
+        &[
             "--output",
             "variable",
             "--",
@@ -34,13 +27,8 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
             "sim",
             "--profile",
             "sinusoid",
-        ])
-        .env("RUST_LOG", "info")
-        .stdin(Stdio::null())
-        .stdout(log.try_clone().unwrap())
-        .stderr(log)
-        .spawn()
-        .expect("dynreg up");
+        ],
+    );
     set.register();
     set.arm();
     // Tracking for a moment, so the arm is moving when the supervisor dies.

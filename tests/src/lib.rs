@@ -164,6 +164,28 @@ impl Set {
         address
     }
 
+    /// Starts `dynreg up` for this set's configuration and instance in the run folder
+    /// `run`, with `args` after them (e.g. `--output null -- --source sim`), its output in
+    /// `up.log`. The caller owns the supervisor: it stops or kills it.
+    pub fn spawn_up(&self, run: &Path, args: &[&str]) -> Child {
+        let log = fs::File::create(self.path("up.log")).unwrap();
+        Command::new(bin("dynreg"))
+            .arg("up")
+            .arg("--config")
+            .arg(&self.config)
+            .arg("--instance")
+            .arg(&self.instance)
+            .arg("--run")
+            .arg(run)
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .expect("dynreg up")
+    }
+
     /// The pid of a running child.
     pub fn pid(&self, name: &str) -> Option<u32> {
         self.children

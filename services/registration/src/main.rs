@@ -123,16 +123,15 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             }
             control.serve(|request| {
                 let reply = stage.control(request, now_ns(), unix_now_s());
-                // Who asked, as the client reports itself (pid, uid): every request is logged.
+                // Who asked (the pid as iceoryx2 records the client's node, the uid as the
+                // client reports it): every request is logged.
                 tracing::info!(
                     pid = request.pid,
                     uid = request.uid,
                     code = %reply.code(),
                     accepted = reply.is_accepted(),
-                    "operator request {} from pid {} uid {}: {reply}",
+                    "operator request {}: {reply}",
                     ControlOp::from_code(request.op).map_or("unknown", |op| op.name()),
-                    request.pid,
-                    request.uid,
                 );
                 reply.to_wire(stage.registration_id())
             })?;

@@ -100,40 +100,47 @@ fn a_stopped_subscriber_never_blocks_the_publisher() {
     assert_eq!(seqs, vec![97, 98, 99, 100]);
 }
 
-#[test]
-fn control_request_is_answered_by_the_server() {
-    let inst = instance("rr");
+/// Sends `request` from a client of instance `inst` to a gate control server that answers
+/// it with `handle` on another thread; the reply.
+fn request_served_by(
+    inst: Instance,
+    request: ControlRequest,
+    handle: fn(&ControlRequest) -> ControlReply,
+) -> ControlReply {
     let client_ports = Ports::new(inst.clone(), "client").unwrap();
     let client = client_ports.control_client(ControlService::Gate).unwrap();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let stop2 = stop.clone();
-    let handle = std::thread::spawn(move || {
+    let server = std::thread::spawn(move || {
         let server_ports = Ports::new(inst, "server").unwrap();
         let server = server_ports.control_server(ControlService::Gate).unwrap();
         while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
-            server
-                .serve(|req| ControlReply {
-                    accepted: (req.op == ControlOp::Arm.code()) as u32,
-                    message: Text::new("armed"),
-                    ..ControlReply::default()
-                })
-                .unwrap();
+            server.serve(handle).unwrap();
             std::thread::sleep(Duration::from_millis(1));
         }
     });
-    let reply = client
-        .request(
-            ControlRequest {
-                op: ControlOp::Arm.code(),
-                arg: 0,
-                token: 77,
-                ..Default::default()
-            },
-            Duration::from_secs(3),
-        )
-        .unwrap();
+    let reply = client.request(request, Duration::from_secs(3)).unwrap();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    handle.join().unwrap();
+    server.join().unwrap();
+    reply
+}
+
+#[test]
+fn control_request_is_answered_by_the_server() {
+    let reply = request_served_by(
+        instance("rr"),
+        ControlRequest {
+            op: ControlOp::Arm.code(),
+            arg: 0,
+            token: 77,
+            ..Default::default()
+        },
+        |req| ControlReply {
+            accepted: (req.op == ControlOp::Arm.code()) as u32,
+            message: Text::new("armed"),
+            ..ControlReply::default()
+        },
+    );
     assert_eq!(reply.accepted, 1);
     assert_eq!(reply.token, 77);
     assert_eq!(reply.message.as_str(), "armed");
@@ -141,39 +148,21 @@ fn control_request_is_answered_by_the_server() {
 
 #[test]
 fn the_server_sees_the_pid_iceoryx2_records_not_the_one_the_client_claims() {
-    let inst = instance("pid");
-    let client_ports = Ports::new(inst.clone(), "client").unwrap();
-    let client = client_ports.control_client(ControlService::Gate).unwrap();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let stop2 = stop.clone();
-    let handle = std::thread::spawn(move || {
-        let server_ports = Ports::new(inst, "server").unwrap();
-        let server = server_ports.control_server(ControlService::Gate).unwrap();
-        while !stop2.load(std::sync::atomic::Ordering::Relaxed) {
-            // The reply carries the pid the handler was given, in `registration_id`.
-            server
-                .serve(|req| ControlReply {
-                    accepted: 1,
-                    registration_id: u64::from(req.pid),
-                    ..ControlReply::default()
-                })
-                .unwrap();
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    });
-    let reply = client
-        .request(
-            ControlRequest {
-                op: ControlOp::Query.code(),
-                token: 5,
-                pid: 1,
-                ..Default::default()
-            },
-            Duration::from_secs(3),
-        )
-        .unwrap();
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    handle.join().unwrap();
+    // The reply carries the pid the handler was given, in `registration_id`.
+    let reply = request_served_by(
+        instance("pid"),
+        ControlRequest {
+            op: ControlOp::Query.code(),
+            token: 5,
+            pid: 1,
+            ..Default::default()
+        },
+        |req| ControlReply {
+            accepted: 1,
+            registration_id: u64::from(req.pid),
+            ..ControlReply::default()
+        },
+    );
     assert_eq!(reply.registration_id, u64::from(std::process::id()));
 }
 

@@ -74,7 +74,8 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             }
             control.serve(|request| {
                 let reply = gate.request(request, now_ns());
-                // Who asked, for the record (the CLI reports its pid and uid).
+                // Who asked, for the record (the pid as iceoryx2 records the client's node,
+                // the uid as the client reports it).
                 tracing::info!(
                     op = %op_name(request.op),
                     pid = request.pid,
