@@ -21,6 +21,8 @@ use serde::Serialize;
 
 use dynreg_recording::read::{Entry, ReadError, RecordingReader, Tail};
 
+use crate::window::{Fate, WindowAcc, Windows};
+
 /// How to analyse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LagOptions {
@@ -29,6 +31,8 @@ pub struct LagOptions {
     /// Samples first seen this close to the start or end of the recording are not counted as
     /// lost (subscriptions connect one by one; at the end samples are still in flight).
     pub edge_window_ns: u64,
+    /// Also report per window of this length, ns (see [`crate::window`]).
+    pub window_ns: Option<u64>,
 }
 
 impl Default for LagOptions {
@@ -36,6 +40,7 @@ impl Default for LagOptions {
         Self {
             period_ns: dynreg_messages::qos::SAMPLE_PERIOD_NS,
             edge_window_ns: 100_000_000,
+            window_ns: None,
         }
     }
 }
@@ -325,6 +330,8 @@ pub struct LagReport {
     pub segments: Vec<SegmentInfo>,
     /// What fell between consecutive segments (empty for one file).
     pub between_segments: Vec<SegmentGap>,
+    /// The report per time window (`--window`), `null` when not asked for.
+    pub windows: Option<Windows>,
     /// Hints for a person (an empty channel, a garbled record).
     pub notes: Vec<String>,
 }
@@ -398,6 +405,8 @@ const F: u8 = 8;
 struct Presence {
     bits: u8,
     first_log: u64,
+    /// The encoder read time its payloads carry (the first nonzero one seen).
+    t_sample: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -432,6 +441,8 @@ pub struct LagAnalyzer {
     notes: Vec<String>,
     /// The segments seen so far; the last is being read.
     segments: Vec<SegmentAcc>,
+    /// The per-window report, when asked for.
+    windows: Option<WindowAcc>,
 }
 
 /// What one segment holds: its log-time span, and per (channel bit, session) its first and
@@ -464,6 +475,9 @@ impl LagAnalyzer {
         if options.period_ns == 0 {
             return Err(LagError::Options("the period must be positive".into()));
         }
+        if options.window_ns == Some(0) {
+            return Err(LagError::Options("the window must be positive".into()));
+        }
         Ok(Self {
             options,
             counts: SampleCounts::default(),
@@ -481,6 +495,7 @@ impl LagAnalyzer {
             models: HashMap::new(),
             notes: Vec::new(),
             segments: vec![SegmentAcc::default()],
+            windows: options.window_ns.map(WindowAcc::new),
         })
     }
 
@@ -531,7 +546,10 @@ impl LagAnalyzer {
         s
     }
 
-    fn seen(&mut self, session: u64, seq: u64, bit: u8, log: u64) {
+    fn seen(&mut self, session: u64, seq: u64, bit: u8, log: u64, t_sample: u64) {
+        if let Some(w) = &mut self.windows {
+            w.saw(t_sample);
+        }
         let span = self
             .segment()
             .seqs
@@ -542,9 +560,13 @@ impl LagAnalyzer {
         let p = self.presence.entry((session, seq)).or_insert(Presence {
             bits: 0,
             first_log: log,
+            t_sample,
         });
         p.bits |= bit;
         p.first_log = p.first_log.min(log);
+        if p.t_sample == 0 {
+            p.t_sample = t_sample;
+        }
     }
 
     fn hop(&mut self, i: usize, from: u64, to: u64) {
@@ -576,7 +598,7 @@ impl LagAnalyzer {
                 let acc = self.session(h.session, h.source, h.seq);
                 acc.channels.joints += 1;
                 acc.joint_times.push((h.seq, tl.t_sample_ns));
-                self.seen(h.session, h.seq, J, s.log_time_ns);
+                self.seen(h.session, h.seq, J, s.log_time_ns, tl.t_sample_ns);
                 self.hop(0, tl.t_sample_ns, tl.t_acq_send_ns);
             }
             Entry::Target(s) => {
@@ -588,7 +610,7 @@ impl LagAnalyzer {
                     self.non_monotonic.target += 1;
                 }
                 self.session(h.session, h.source, h.seq).channels.target += 1;
-                self.seen(h.session, h.seq, T, s.log_time_ns);
+                self.seen(h.session, h.seq, T, s.log_time_ns, tl.t_sample_ns);
                 self.hop(1, tl.t_acq_send_ns, tl.t_reg_recv_ns);
                 self.hop(2, tl.t_reg_recv_ns, tl.t_reg_send_ns);
             }
@@ -605,7 +627,7 @@ impl LagAnalyzer {
                     self.non_monotonic.command += 1;
                 }
                 self.session(h.session, h.source, h.seq).channels.command += 1;
-                self.seen(h.session, h.seq, C, s.log_time_ns);
+                self.seen(h.session, h.seq, C, s.log_time_ns, tl.t_sample_ns);
                 self.hop(3, tl.t_reg_send_ns, tl.t_gate_recv_ns);
                 self.hop(4, tl.t_gate_recv_ns, tl.t_gate_send_ns);
             }
@@ -622,7 +644,7 @@ impl LagAnalyzer {
                     self.non_monotonic.feedback += 1;
                 }
                 self.session(h.session, h.source, h.seq).channels.feedback += 1;
-                self.seen(h.session, h.seq, F, s.log_time_ns);
+                self.seen(h.session, h.seq, F, s.log_time_ns, tl.t_sample_ns);
                 self.hop(5, tl.t_gate_send_ns, tl.t_out_recv_ns);
                 self.hop(6, tl.t_out_recv_ns, tl.t_out_sent_ns);
                 if tl.t_out_ack_ns != 0 {
@@ -633,6 +655,9 @@ impl LagAnalyzer {
                     && let Some(lag) = tl.end_to_end_ns()
                 {
                     self.e2e.add(lag);
+                    if let Some(w) = &mut self.windows {
+                        w.e2e(tl.t_sample_ns, lag);
+                    }
                     if lag > self.options.period_ns {
                         self.deadline_misses += 1;
                     }
@@ -750,7 +775,18 @@ impl LagAnalyzer {
                     || log.saturating_add(w) >= *end && log <= end.saturating_add(w)
             })
         };
+        let mut windows = self.windows.take();
         for p in self.presence.values() {
+            if let Some(w) = &mut windows {
+                let fate = if p.bits & F != 0 {
+                    Fate::Through
+                } else if near_edge(p.first_log) {
+                    Fate::AtEdge
+                } else {
+                    Fate::Lost
+                };
+                w.count(p.t_sample, fate);
+            }
             let furthest = if p.bits & F != 0 {
                 F
             } else if p.bits & C != 0 {
@@ -791,6 +827,19 @@ impl LagAnalyzer {
             let seen = seen_per_session.get(id).copied().unwrap_or(0);
             lost.acquisition += span.saturating_sub(seen);
         }
+        if let Some(w) = &mut windows {
+            let mut per_session: HashMap<u64, Vec<(u64, u64)>> = HashMap::new();
+            for (&(session, seq), p) in &self.presence {
+                per_session
+                    .entry(session)
+                    .or_default()
+                    .push((seq, p.t_sample));
+            }
+            for seen in per_session.values_mut() {
+                w.count_unseen(seen);
+            }
+        }
+        self.windows = windows;
         let (between, unseen) = self.gaps_between();
         lost.acquisition = lost.acquisition.saturating_sub(unseen);
         for g in &between {
@@ -1022,6 +1071,7 @@ impl LagAnalyzer {
                 })
                 .collect(),
             between_segments,
+            windows: self.windows.take().map(WindowAcc::finish),
             notes,
         }
     }
@@ -1221,6 +1271,14 @@ impl LagReport {
                     p.over_s
                 );
             }
+        }
+        if let Some(w) = &self.windows {
+            let _ = writeln!(
+                s,
+                "\nper {:.0} s window (samples by encoder read time; loss = lost + unseen, not through)",
+                w.window_s
+            );
+            s.push_str(&w.to_text());
         }
         for note in &self.notes {
             let _ = writeln!(s, "note: {note}");

@@ -1,4 +1,4 @@
-//! Analysis of recordings: the lag report ([`lag`]), the series `dynreg plot` draws
+//! Analysis of recordings: the lag report ([`lag`]) and its per-window form ([`window`]), the series `dynreg plot` draws
 //! ([`tracking`]), synthetic recordings to test them with ([`synthetic`]), and the host's own
 //! wake-up lateness to compare them with ([`host`]).
 //!
@@ -11,5 +11,6 @@ pub mod host;
 pub mod lag;
 pub mod synthetic;
 pub mod tracking;
+pub mod window;
 
 pub use lag::{LagError, LagOptions, LagReport, analyze_file, analyze_files};

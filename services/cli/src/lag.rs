@@ -1,4 +1,4 @@
-//! `dynreg lag FILE|RUN_FOLDER... [--json] [--period-us N]`: the lag report of a recording,
+//! `dynreg lag FILE|RUN_FOLDER... [--json] [--period-us N] [--window SECS]`: the lag report of a recording,
 //! its segments read as one, from the recording alone (see docs/recording.md for every
 //! field of `--json`).
 
@@ -19,12 +19,17 @@ pub struct LagArgs {
     /// The nominal acquisition period in µs: the deadline and the jitter reference.
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     pub period_us: u64,
+    /// Also report per window of this many seconds (loss and end-to-end lag per window, on
+    /// the acquisition's clock): what a soak prints.
+    #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub window: Option<u64>,
 }
 
 /// Runs `dynreg lag`.
 pub fn run(args: LagArgs) -> anyhow::Result<ExitCode> {
     let options = LagOptions {
         period_ns: args.period_us * 1000,
+        window_ns: args.window.map(|s| s * 1_000_000_000),
         ..LagOptions::default()
     };
     let report = analyze_files(&args.files, options)?;
