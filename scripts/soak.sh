@@ -1,0 +1,180 @@
+#!/usr/bin/env bash
+# A soak: the simulated set (500 Hz, variable mode against dynreg-sim-rc8), registered and
+# armed on a moving profile, for N minutes; then per window the loss and the end-to-end lag
+# (`dynreg lag --window`, from the recording), and the RSS and open file descriptors of every
+# process of the set at the start, every --every-s seconds and at the end.
+#
+#   scripts/soak.sh --minutes N [--out DIR] [--profile NAME (default sinusoid)]
+#                   [--config FILE] [--window-s S (default 300)] [--every-s S (default 300)]
+#
+# The binaries and the configuration are copied into DIR/bin and DIR/config first, so that a
+# rebuild or an edit in the working tree meanwhile cannot change the set under the soak.
+# DIR (default runs/soak-<time>) holds the run folder (logs/, pids/, events.log, recording
+# segments), procs.tsv (one line per process per snapshot), load.tsv, commit.txt, lag.txt and
+# lag.json (the windowed report) and soak.txt (the final tables).
+# DYNREG_NO_BUILD=1 uses target/$DYNREG_PROFILE (default release) as it is; CARGO_TARGET_DIR is
+# honoured.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+minutes=""
+out=""
+profile=sinusoid   # periodic for ever, slower than the gate's motion limits: the set keeps tracking
+config=config/dynreg.toml
+window_s=300
+every_s=300
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --minutes) minutes=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    --profile) profile=$2; shift 2 ;;
+    --config) config=$2; shift 2 ;;
+    --window-s) window_s=$2; shift 2 ;;
+    --every-s) every_s=$2; shift 2 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+    *) echo "soak.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+case "$minutes" in ''|*[!0-9.]*) echo "soak.sh: --minutes N is required (a number)" >&2; exit 2 ;; esac
+seconds=$(awk -v m="$minutes" 'BEGIN { printf "%d", m * 60 }')
+[ "$seconds" -gt 0 ] || { echo "soak.sh: --minutes must be positive" >&2; exit 2; }
+
+[ -n "$out" ] || out="runs/soak-$(date -u +%Y%m%d-%H%M%S)"
+mkdir -p "$out"
+out=$(cd "$out" && pwd)
+instance="soak$$"
+export DYNREG_INSTANCE=$instance
+
+build=${DYNREG_PROFILE:-release}
+if [ -z "${DYNREG_NO_BUILD:-}" ]; then
+  echo "== building ($build)"
+  if [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
+  else cargo build --quiet --workspace --bins; fi
+fi
+echo "== copying the binaries and the configuration into $out"
+mkdir -p "$out/bin"
+for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-denso-output \
+         dynreg-recorder dynreg-sim-rc8; do
+  cp "${CARGO_TARGET_DIR:-target}/$build/$b" "$out/bin/$b"
+done
+bin=$out/bin
+rm -rf "$out/config"
+cp -r "$(dirname "$config")" "$out/config"
+config=$out/config/$(basename "$config")
+{
+  echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown)"
+  git status --short --untracked-files=no 2>/dev/null | sed 's/^/modified /'
+  echo "profile $build; dynreg lag --window $window_s; snapshots every $every_s s"
+} >"$out/commit.txt"
+
+printf 'utc\telapsed_s\tlabel\tprocess\tpid\trss_kb\tfds\n' >"$out/procs.tsv"
+printf 'utc\telapsed_s\tlabel\tload1\tload5\tload15\n' >"$out/load.tsv"
+t0=$(date +%s)
+# One line per process of the set: the supervisor and every stage its pids/ files name.
+snapshot() {
+  local label=$1 now elapsed f name pid rss fds
+  now=$(date -u +%H:%M:%S)
+  elapsed=$(( $(date +%s) - t0 ))
+  for f in "$out/supervisor.pid" "$out"/pids/*.pid; do
+    [ -f "$f" ] || continue
+    name=$(basename "$f" .pid)
+    pid=$(cat "$f" 2>/dev/null || true)
+    rss=-; fds=-
+    if [ -n "$pid" ] && [ -r "/proc/$pid/status" ]; then
+      rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/$pid/status" 2>/dev/null || echo -)
+      fds=$(find "/proc/$pid/fd" -mindepth 1 -maxdepth 1 2>/dev/null | wc -l)
+    fi
+    printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$now" "$elapsed" "$label" "$name" "$pid" "${rss:--}" "$fds" \
+      >>"$out/procs.tsv"
+  done
+  read -r l1 l5 l15 _ </proc/loadavg
+  printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$now" "$elapsed" "$label" "$l1" "$l5" "$l15" >>"$out/load.tsv"
+}
+
+stop() { "$bin/dynreg" down --run "$out" >/dev/null 2>&1 || true; }
+trap stop EXIT
+
+echo "== starting the set (instance $instance, run folder $out)"
+nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$out" --bin-dir "$bin" \
+  --output variable --record "$out/recording.mcap" -- --source sim --profile "$profile" \
+  >"$out/supervisor.log" 2>&1 &
+sup=$!
+stages=$("$bin/dynreg" plan --config "$config" --instance "$instance" --output variable --heartbeats)
+up=""
+for _ in $(seq 1 150); do
+  kill -0 "$sup" 2>/dev/null || break
+  if "$bin/dynreg" status --instance "$instance" --wait-for "$stages" --timeout-s 0 >/dev/null 2>&1; then
+    up=yes; break
+  fi
+  sleep 0.2
+done
+[ -n "$up" ] || { echo "soak.sh: the set did not come up; see $out/supervisor.log:" >&2; tail -n 20 "$out/supervisor.log" >&2; exit 1; }
+
+echo "== registering and arming"
+registration=""
+reply=""
+for _ in $(seq 1 50); do
+  if reply=$("$bin/dynreg" register); then
+    registration=$(printf '%s\n' "$reply" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
+    break
+  fi
+  sleep 0.2
+done
+[ -n "$registration" ] || { echo "soak.sh: registration was refused: $reply" >&2; exit 1; }
+"$bin/dynreg" arm --registration "$registration"
+
+echo "== soaking for $minutes min ($(date -u +%H:%M:%S) UTC; snapshots every $every_s s)"
+t0=$(date +%s)
+snapshot start
+end=$(( t0 + seconds ))
+next=$(( t0 + every_s ))
+while :; do
+  now=$(date +%s)
+  [ "$now" -lt "$end" ] || break
+  if ! kill -0 "$sup" 2>/dev/null; then
+    echo "soak.sh: dynreg up exited during the soak (see $out/events.log)" >&2
+    break
+  fi
+  wake=$(( next < end ? next : end ))
+  sleep $(( wake - now > 0 ? wake - now : 1 ))
+  if [ "$(date +%s)" -ge "$next" ] && [ "$(date +%s)" -lt "$end" ]; then
+    snapshot "$(( ($(date +%s) - t0) / 60 )) min"
+    next=$(( next + every_s ))
+  fi
+done
+snapshot end
+"$bin/dynreg" status >"$out/status-end.txt" 2>&1 || true
+
+echo "== stopping"
+"$bin/dynreg" down --run "$out"
+trap - EXIT
+
+echo "== report"
+"$bin/dynreg" lag --window "$window_s" "$out" >"$out/lag.txt"
+"$bin/dynreg" lag --window "$window_s" --json "$out" >"$out/lag.json"
+restarts=$(grep -c 'restart' "$out/events.log" 2>/dev/null || true)
+{
+  echo "soak: $minutes min, $(head -n 1 "$out/commit.txt"), profile $profile, output variable, run folder $out"
+  echo
+  sed -n '/^per .* window/,/^note:/p' "$out/lag.txt" | grep -v '^note:'
+  echo "whole run:"
+  sed -n '/^lag (µs)/,/^end-to-end/p;/^lost /p;/^unrecorded/p;/^jitter/p;/^deadline/p' "$out/lag.txt"
+  echo
+  echo "process        pid (start/end)         RSS kB start -> end       fds start -> end"
+  awk -F'\t' 'NR > 1 && ($3 == "start" || $3 == "end") {
+      k = $4; if (!(k in seen)) { seen[k] = 1; order[++n] = k }
+      if ($3 == "start") { ps[k] = $5; rs[k] = $6; fs[k] = $7 } else { pe[k] = $5; re[k] = $6; fe[k] = $7 }
+    }
+    END { for (i = 1; i <= n; i++) { k = order[i]
+      printf "%-14s %-23s %8s -> %-10s %6s -> %s\n", k, ps[k] "/" pe[k], rs[k], re[k], fs[k], fe[k] } }' \
+    "$out/procs.tsv"
+  echo
+  echo "every snapshot (RSS kB / fds per process; load average 1/5/15 min):"
+  awk -F'\t' 'FNR == 1 { next }
+    FILENAME ~ /load/ { load[$3] = $4 " " $5 " " $6; next }
+    { if (!($3 in seen)) { seen[$3] = 1; order[++n] = $3 } row[$3] = row[$3] sprintf("  %s %s/%s", $4, $6, $7) }
+    END { for (i = 1; i <= n; i++) printf "%-7s load %s |%s\n", order[i], load[order[i]], row[order[i]] }' \
+    "$out/load.tsv" "$out/procs.tsv"
+  echo
+  echo "supervisor events mentioning a restart: ${restarts:-0} (see $out/events.log)"
+} | tee "$out/soak.txt"
