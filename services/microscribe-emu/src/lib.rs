@@ -220,6 +220,8 @@ pub struct Emulator {
     home_offset: [i64; N_ANGLES],
     rng: u64,
     data_bytes: u64,
+    /// Garbage bytes asked for by [`Emulator::garbage_burst`], sent before the next packet.
+    burst: usize,
     stats: EmuStats,
 }
 
@@ -247,6 +249,7 @@ impl Emulator {
             home_offset: [0; N_ANGLES],
             rng: 0x9E37_79B9_7F4A_7C15,
             data_bytes: 0,
+            burst: 0,
             stats: EmuStats::default(),
         }
     }
@@ -264,6 +267,12 @@ impl Emulator {
     /// True while Respond-to-Motion streaming is on.
     pub fn is_streaming(&self) -> bool {
         self.stream.is_some()
+    }
+
+    /// Sends `bytes` random bytes before the next data packet (a burst of line noise at
+    /// run time, on top of [`Faults::garbage_every`]); counted in `garbage_bytes`.
+    pub fn garbage_burst(&mut self, bytes: usize) {
+        self.burst += bytes;
     }
 
     /// What happened so far.
@@ -501,6 +510,11 @@ impl Emulator {
         let mut bytes = Vec::with_capacity(request.packet_len());
         packet.encode(&mut bytes);
         self.stats.packets += 1;
+        for _ in 0..std::mem::take(&mut self.burst) {
+            let g = self.random() as u8;
+            out.push(g);
+            self.stats.garbage_bytes += 1;
+        }
         if let Some(n) = self.faults.garbage_every.filter(|&n| n > 0)
             && self.stats.packets.is_multiple_of(u64::from(n))
         {

@@ -8,6 +8,9 @@
 //! closes the pty (reads fail, the node disappears), removes the link, and after the given
 //! time opens a new pty behind the same link; the arm itself keeps its state (still in
 //! session and streaming), as a powered arm would.
+//!
+//! At run time (the fault suite, `dynreg-faults`): SIGUSR1 unplugs for `--signal-unplug-ms`,
+//! SIGUSR2 sends a burst of `--signal-garbage-bytes` random bytes before the next packet.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -58,6 +61,40 @@ struct Args {
     /// ... and replug (a new pty behind --link) after this many ms.
     #[arg(long, value_name = "D", requires = "unplug_after_ms")]
     unplug_ms: Option<u64>,
+    /// How long SIGUSR1 unplugs the arm, ms.
+    #[arg(long, value_name = "D", default_value_t = 500)]
+    signal_unplug_ms: u64,
+    /// How many random bytes SIGUSR2 sends before the next data packet.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    signal_garbage_bytes: usize,
+}
+
+/// Set by SIGUSR1 (unplug) and SIGUSR2 (garbage burst); cleared by the pty loop.
+static UNPLUG: AtomicBool = AtomicBool::new(false);
+static GARBAGE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(signal: nix::libc::c_int) {
+    // Only atomic stores: async-signal-safe.
+    match signal {
+        nix::libc::SIGUSR1 => UNPLUG.store(true, Ordering::SeqCst),
+        nix::libc::SIGUSR2 => GARBAGE.store(true, Ordering::SeqCst),
+        _ => {}
+    }
+}
+
+fn install_fault_signals() -> anyhow::Result<()> {
+    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
+    let action = SigAction::new(
+        SigHandler::Handler(on_signal),
+        SaFlags::SA_RESTART,
+        SigSet::empty(),
+    );
+    for signal in [Signal::SIGUSR1, Signal::SIGUSR2] {
+        // SAFETY: the handler only stores to atomics.
+        unsafe { sigaction(signal, &action) }
+            .with_context(|| format!("cannot install the {signal} handler"))?;
+    }
+    Ok(())
 }
 
 /// The profile through the digitizer's inverse kinematics, reported as the counts the
@@ -184,8 +221,15 @@ fn run(args: Args) -> anyhow::Result<()> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .context("cannot install the signal handler")?;
     }
+    install_fault_signals()?;
+    let triggers = pty::Triggers {
+        unplug: &UNPLUG,
+        unplug_for: Duration::from_millis(args.signal_unplug_ms),
+        garbage: &GARBAGE,
+        garbage_bytes: args.signal_garbage_bytes,
+    };
     let emulator = Emulator::new(spec, Box::new(motion), faults);
-    pty::run(emulator, &options, &stop, |path| {
+    pty::run_triggered(emulator, &options, &stop, &triggers, |path| {
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "device {}", path.display());
         let _ = out.flush();

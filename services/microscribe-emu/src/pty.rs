@@ -89,12 +89,44 @@ fn open_pty(link: Option<&Path>) -> Result<Pty, PtyError> {
     })
 }
 
+/// Faults asked for while running (the binary sets them from signals): each flag is
+/// cleared when acted on.
+#[derive(Debug, Clone, Copy)]
+pub struct Triggers<'a> {
+    /// Unplug now, for `unplug_for`.
+    pub unplug: &'a AtomicBool,
+    /// How long a triggered unplug lasts.
+    pub unplug_for: Duration,
+    /// Send `garbage_bytes` random bytes before the next data packet.
+    pub garbage: &'a AtomicBool,
+    /// The size of a triggered burst.
+    pub garbage_bytes: usize,
+}
+
 /// Runs `emulator` on a pty until `stop` is set. `on_device` is called with the slave path
 /// each time a pty is opened (at start and after each replug).
 pub fn run(
+    emulator: Emulator,
+    options: &PtyOptions,
+    stop: &AtomicBool,
+    on_device: impl FnMut(&Path),
+) -> Result<(), PtyError> {
+    let never = AtomicBool::new(false);
+    let triggers = Triggers {
+        unplug: &never,
+        unplug_for: Duration::ZERO,
+        garbage: &never,
+        garbage_bytes: 0,
+    };
+    run_triggered(emulator, options, stop, &triggers, on_device)
+}
+
+/// As [`run`], with faults triggered at run time by `triggers`.
+pub fn run_triggered(
     mut emulator: Emulator,
     options: &PtyOptions,
     stop: &AtomicBool,
+    triggers: &Triggers<'_>,
     mut on_device: impl FnMut(&Path),
 ) -> Result<(), PtyError> {
     let start = Instant::now();
@@ -107,16 +139,28 @@ pub fn run(
     let mut buf = [0u8; 512];
     while !stop.load(Ordering::Relaxed) {
         let now = start.elapsed();
-        if let Some((at, len)) = options.unplug
-            && !unplugged
-            && now >= at
-        {
-            unplugged = true;
+        if triggers.garbage.swap(false, Ordering::SeqCst) {
+            emulator.garbage_burst(triggers.garbage_bytes);
+        }
+        let scheduled = match options.unplug {
+            Some((at, len)) if !unplugged && now >= at => {
+                unplugged = true;
+                Some(len)
+            }
+            _ => None,
+        };
+        let unplug = scheduled.or_else(|| {
+            triggers
+                .unplug
+                .swap(false, Ordering::SeqCst)
+                .then_some(triggers.unplug_for)
+        });
+        if let Some(len) = unplug {
             drop(pty.take()); // closes master and slave: the device vanishes
             if let Some(link) = &options.link {
                 let _ = std::fs::remove_file(link);
             }
-            let back = start + at + len;
+            let back = Instant::now() + len;
             while !stop.load(Ordering::Relaxed) && Instant::now() < back {
                 std::thread::sleep(Duration::from_millis(5));
                 // the arm keeps running (and streaming into nothing) meanwhile

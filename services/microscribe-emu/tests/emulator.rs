@@ -250,6 +250,29 @@ fn garbage_and_drops_are_counted() {
 }
 
 #[test]
+fn a_garbage_burst_goes_out_once_before_the_next_packet() {
+    let mut e = open(ArmSpec::microscribe_3dx(), still(), Faults::default());
+    ask(
+        &mut e,
+        &RespondToMotion::fixed_rate(DataRequest::TIMESTAMPED_SIX, 1).to_command(),
+        ms(0),
+    );
+    let mut out = Vec::new();
+    run(&mut e, 0, 10, &mut out);
+    let clean = e.stats();
+    assert_eq!(clean.garbage_bytes, 0);
+    assert_eq!(out.len() as u64, clean.packets * 16);
+    e.garbage_burst(40);
+    out.clear();
+    run(&mut e, 11, 30, &mut out);
+    let st = e.stats();
+    let packets = st.packets - clean.packets;
+    assert!(packets > 2, "{packets} packets");
+    assert_eq!(st.garbage_bytes, 40, "the burst once, nothing more");
+    assert_eq!(out.len() as u64, packets * 16 + 40);
+}
+
+#[test]
 fn tables_that_do_not_fit_the_wire_are_refused() {
     let rows = [(0.0, 0.0, 900.0); 6];
     assert!(ArmSpec::from_table(&rows, None, [16384; 6]).is_err());

@@ -4,11 +4,15 @@
 //! [--motion-log FILE]`
 //! serves TCP on ADDR:PORT (default 127.0.0.1:5007); `--udp` serves UDP on the same port as
 //! well, `--udp-only` UDP instead of TCP. Prints `listening on ADDR (tcp|udp)` per socket and
-//! stops cleanly on SIGINT/SIGTERM.
+//! stops cleanly on SIGINT/SIGTERM. SIGUSR1 drops every connection (a controller-side
+//! disconnect, for the fault suite): the sockets are closed and served again on the same
+//! address, the arm keeps its state, the client must reconnect.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
@@ -40,6 +44,14 @@ struct Args {
     /// side of the wire; see the library's `motion_log`).
     #[arg(long)]
     motion_log: Option<PathBuf>,
+}
+
+/// Set by SIGUSR1: drop every connection.
+static DISCONNECT: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_sigusr1(_: libc::c_int) {
+    // Only an atomic store: async-signal-safe.
+    DISCONNECT.store(true, Ordering::SeqCst);
 }
 
 /// How long the controller keeps serving after its supervisor died (see `run`).
@@ -83,24 +95,27 @@ fn run() -> anyhow::Result<()> {
         let _ = tx.send(());
     })
     .context("cannot install the signal handler")?;
-    let mut servers = Vec::new();
-    if !args.udp_only {
-        let s = sim
-            .serve_tcp(args.listen)
-            .with_context(|| format!("cannot listen on {} (tcp)", args.listen))?;
-        println!("listening on {} (tcp)", s.local_addr());
-        servers.push(s);
+    // SAFETY: the handler only stores to an atomic.
+    let handler = on_sigusr1 as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    if unsafe { libc::signal(libc::SIGUSR1, handler) } == libc::SIG_ERR {
+        anyhow::bail!("cannot install the SIGUSR1 handler");
     }
-    if args.udp || args.udp_only {
-        // Same port as TCP (after a port-0 TCP bind, the port TCP got).
-        let addr = servers.first().map_or(args.listen, |s| s.local_addr());
-        let s = sim
-            .serve_udp(addr)
-            .with_context(|| format!("cannot listen on {addr} (udp)"))?;
-        println!("listening on {} (udp)", s.local_addr());
-        servers.push(s);
+    let mut servers = serve(&sim, &args, args.listen)?;
+    // The port actually bound (after a port-0 bind): a disconnect serves that one again.
+    let listen = servers.first().map_or(args.listen, |s| s.local_addr());
+    loop {
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            _ => break,
+        }
+        if DISCONNECT.swap(false, Ordering::SeqCst) {
+            for s in servers.drain(..) {
+                s.stop();
+            }
+            eprintln!("dynreg-sim-rc8: SIGUSR1: dropped every connection");
+            servers = serve(&sim, &args, listen)?;
+        }
     }
-    let _ = rx.recv();
     // A real controller outlives the set. When the supervisor died, every stage got SIGTERM
     // at once: keep serving a moment so the output's final hold still reaches the arm.
     if supervisor.is_some_and(dynreg_runtime::parent::supervisor_gone) {
@@ -110,4 +125,30 @@ fn run() -> anyhow::Result<()> {
         s.stop();
     }
     Ok(())
+}
+
+/// Serves TCP (unless `--udp-only`) and UDP (with `--udp`/`--udp-only`) on `listen`.
+fn serve(
+    sim: &SimController,
+    args: &Args,
+    listen: SocketAddr,
+) -> anyhow::Result<Vec<dynreg_bcap::server::ServerHandle>> {
+    let mut servers = Vec::new();
+    if !args.udp_only {
+        let s = sim
+            .serve_tcp(listen)
+            .with_context(|| format!("cannot listen on {listen} (tcp)"))?;
+        println!("listening on {} (tcp)", s.local_addr());
+        servers.push(s);
+    }
+    if args.udp || args.udp_only {
+        // Same port as TCP (after a port-0 TCP bind, the port TCP got).
+        let addr = servers.first().map_or(listen, |s| s.local_addr());
+        let s = sim
+            .serve_udp(addr)
+            .with_context(|| format!("cannot listen on {addr} (udp)"))?;
+        println!("listening on {} (udp)", s.local_addr());
+        servers.push(s);
+    }
+    Ok(servers)
 }

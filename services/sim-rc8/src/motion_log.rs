@@ -5,9 +5,12 @@
 //!
 //! One JSON object a line, written and flushed as each target is accepted (a controller
 //! killed mid-run leaves every line it accepted):
-//! `{"t_ns":…,"kind":"p0"|"slvMove"|"move","p":[x,y,z,rx,ry,rz],"fig":…}` with `t_ns` on
-//! `CLOCK_MONOTONIC` (the clock of dynreg's timelines), the target as a DENSO P value (mm,
-//! degrees).
+//! `{"t_ns":…,"kind":"p0"|"slvMove"|"move","p":[x,y,z,rx,ry,rz],"fig":…,"started_ns":…}`
+//! with `t_ns` on `CLOCK_MONOTONIC` (the clock of dynreg's timelines), the target as a DENSO
+//! P value (mm, degrees), and `started_ns` when this controller process started (same
+//! clock). A restarted controller appends to the log of its run: `started_ns` changes where
+//! a new controller, its arm at the home pose again, took over (a step across that line is
+//! not a step the arm made).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -57,6 +60,9 @@ pub struct LoggedTarget {
     pub kind: MotionKind,
     /// The target (a P value, mm and degrees).
     pub p: DensoP,
+    /// When the controller that accepted it started (`CLOCK_MONOTONIC` ns; 0 in logs
+    /// written before the field existed).
+    pub started_ns: u64,
 }
 
 /// Why a motion log could not be read.
@@ -124,6 +130,7 @@ fn parse_line(line: &str) -> Result<LoggedTarget, String> {
     Ok(LoggedTarget {
         t_ns,
         kind,
+        started_ns: v["started_ns"].as_u64().unwrap_or(0),
         p: DensoP {
             x_mm: x(0),
             y_mm: x(1),
@@ -140,13 +147,20 @@ fn parse_line(line: &str) -> Result<LoggedTarget, String> {
 #[derive(Debug)]
 pub struct MotionLog {
     out: Mutex<Option<BufWriter<File>>>,
+    started_ns: u64,
 }
 
 impl MotionLog {
-    /// Creates (truncates) `path`.
+    /// Opens `path` for appending (creates it): a controller restarted in the same run
+    /// continues its predecessor's log instead of erasing what reached the arm before.
     pub fn create(path: &Path) -> std::io::Result<MotionLog> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
         Ok(MotionLog {
-            out: Mutex::new(Some(BufWriter::new(File::create(path)?))),
+            out: Mutex::new(Some(BufWriter::new(file))),
+            started_ns: dynreg_bcap::monotonic_ns(),
         })
     }
 
@@ -157,7 +171,7 @@ impl MotionLog {
             return;
         };
         let line = format!(
-            "{{\"t_ns\":{},\"kind\":\"{}\",\"p\":[{},{},{},{},{},{}],\"fig\":{}}}\n",
+            "{{\"t_ns\":{},\"kind\":\"{}\",\"p\":[{},{},{},{},{},{}],\"fig\":{},\"started_ns\":{}}}\n",
             dynreg_bcap::monotonic_ns(),
             kind.name(),
             json_number(p.x_mm),
@@ -166,7 +180,8 @@ impl MotionLog {
             json_number(p.rx_deg),
             json_number(p.ry_deg),
             json_number(p.rz_deg),
-            p.fig
+            p.fig,
+            self.started_ns
         );
         if out
             .write_all(line.as_bytes())

@@ -1,0 +1,207 @@
+//! One dynreg set for one round: `dynreg up --output null` from a binary folder, registered
+//! and armed as `scripts/demo.sh` does, stopped with `dynreg down`.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use dynreg_supervision::{RunDir, StageKind};
+
+use crate::error::{BenchError, io};
+use crate::procs;
+
+/// The pipeline's stages with a pid file, in pipeline order (the recorder last).
+pub const STAGES: [StageKind; 5] = [
+    StageKind::Acquisition,
+    StageKind::Registration,
+    StageKind::Safety,
+    StageKind::Output,
+    StageKind::Recorder,
+];
+
+/// What every set of a run is started with.
+#[derive(Debug, Clone)]
+pub struct PipelineOptions {
+    /// The folder of `dynreg` and the stage binaries.
+    pub bin_dir: PathBuf,
+    /// The cell configuration (absolute).
+    pub config: PathBuf,
+    /// The simulated digitizer's motion profile.
+    pub profile: String,
+}
+
+/// A running set.
+pub struct PipelineSet {
+    options: PipelineOptions,
+    up: Child,
+    run_dir: PathBuf,
+    instance: String,
+    stopped: bool,
+}
+
+impl PipelineSet {
+    fn dynreg(&self) -> Command {
+        let mut c = Command::new(self.options.bin_dir.join("dynreg"));
+        c.env("DYNREG_INSTANCE", &self.instance)
+            .stdin(Stdio::null());
+        c
+    }
+
+    /// Starts `dynreg up` in `run_dir` with the acquisition at `period_us`, and waits until
+    /// every stage with a heartbeat reports.
+    pub fn start(
+        options: &PipelineOptions,
+        run_dir: &Path,
+        instance: &str,
+        period_us: u32,
+    ) -> Result<PipelineSet, BenchError> {
+        fs::create_dir_all(run_dir).map_err(io(run_dir))?;
+        let dynreg = options.bin_dir.join("dynreg");
+        if !dynreg.is_file() {
+            return Err(BenchError::Missing(dynreg));
+        }
+        let log_path = run_dir.join("supervisor.log");
+        let log = fs::File::create(&log_path).map_err(io(&log_path))?;
+        let log2 = log.try_clone().map_err(io(&log_path))?;
+        let mut up = Command::new(&dynreg);
+        up.arg("up")
+            .arg("--config")
+            .arg(&options.config)
+            .args(["--instance", instance, "--output", "null"])
+            .arg("--run")
+            .arg(run_dir)
+            .arg("--bin-dir")
+            .arg(&options.bin_dir)
+            .args(["--", "--source", "sim", "--profile", &options.profile])
+            .arg("--period-us")
+            .arg(period_us.to_string())
+            .env("DYNREG_INSTANCE", instance)
+            .stdin(Stdio::null())
+            .stdout(log)
+            .stderr(log2);
+        let up = procs::spawn(&mut up)?;
+        let set = PipelineSet {
+            options: options.clone(),
+            up,
+            run_dir: run_dir.to_owned(),
+            instance: instance.to_owned(),
+            stopped: false,
+        };
+        let plan = procs::output(
+            set.dynreg()
+                .arg("plan")
+                .arg("--config")
+                .arg(&options.config)
+                .args(["--instance", instance, "--output", "null", "--heartbeats"]),
+        )?;
+        let stages = String::from_utf8_lossy(&plan.stdout).trim().to_owned();
+        if !plan.status.success() || stages.is_empty() {
+            return Err(BenchError::Step(format!(
+                "dynreg plan failed: {}",
+                procs::last_line(&plan.stderr)
+            )));
+        }
+        let ready = procs::output(set.dynreg().args([
+            "status",
+            "--instance",
+            instance,
+            "--wait-for",
+            &stages,
+            "--timeout-s",
+            "30",
+        ]))?;
+        if !ready.status.success() {
+            return Err(BenchError::Step(format!(
+                "the set in {} did not come up ({}); see its logs/ and supervisor.log",
+                run_dir.display(),
+                procs::last_line(&ready.stderr)
+            )));
+        }
+        Ok(set)
+    }
+
+    /// Captures a registration and arms exactly it (the gate then tracks and the output's
+    /// null sink "sends" every command); returns its id.
+    pub fn register_and_arm(&self) -> Result<String, BenchError> {
+        let mut last = String::new();
+        for _ in 0..50 {
+            let out = procs::output(self.dynreg().arg("register"))?;
+            let text = String::from_utf8_lossy(&out.stdout);
+            let id = text.lines().find_map(|l| {
+                l.strip_prefix("arm it with: dynreg arm --registration ")
+                    .map(|id| id.trim().to_owned())
+            });
+            if let (true, Some(id)) = (out.status.success(), id) {
+                let arm = procs::output(self.dynreg().args(["arm", "--registration", &id]))?;
+                if arm.status.success() {
+                    return Ok(id);
+                }
+                last = procs::last_line(&arm.stdout);
+            } else {
+                last = format!(
+                    "{} {}",
+                    procs::last_line(&out.stdout),
+                    procs::last_line(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        Err(BenchError::Step(format!(
+            "could not register and arm the set in {}: {last}",
+            self.run_dir.display()
+        )))
+    }
+
+    /// Arms `registration` again (after a restarted gate came back disarmed).
+    pub fn arm(&self, registration: &str) -> bool {
+        procs::output(self.dynreg().args(["arm", "--registration", registration]))
+            .is_ok_and(|o| o.status.success())
+    }
+
+    /// The pid of a stage now (from its pid file).
+    pub fn pid(&self, stage: StageKind) -> Option<u32> {
+        procs::read_pid(&RunDir::new(&self.run_dir).pid_file(stage))
+    }
+
+    /// The supervisor's pid.
+    pub fn supervisor_pid(&self) -> u32 {
+        self.up.id()
+    }
+
+    /// The run folder.
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
+    /// Stops the set (`dynreg down`) and waits for the supervisor.
+    pub fn stop(mut self) -> Result<(), BenchError> {
+        self.stopped = true;
+        let down = procs::output(self.dynreg().arg("down").arg("--run").arg(&self.run_dir))?;
+        let exited = procs::wait_for(&mut self.up, Duration::from_secs(15))?;
+        if !down.status.success() || exited.is_none() {
+            procs::kill(&mut self.up);
+            return Err(BenchError::Step(format!(
+                "dynreg down of {} failed: {}",
+                self.run_dir.display(),
+                procs::last_line(&down.stdout)
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for PipelineSet {
+    fn drop(&mut self) {
+        if !self.stopped {
+            let _ = procs::output(self.dynreg().arg("down").arg("--run").arg(&self.run_dir));
+            if procs::wait_for(&mut self.up, Duration::from_secs(10))
+                .ok()
+                .flatten()
+                .is_none()
+            {
+                procs::kill(&mut self.up);
+            }
+        }
+    }
+}

@@ -1,0 +1,111 @@
+//! The pipeline's trace, from its recording (the way `dynreg lag` reads it): every joint
+//! sample the acquisition stamped, and every feedback the output published for a fresh
+//! sample, with `t_out_sent_ns` as the sink's stamp.
+
+use std::path::{Path, PathBuf};
+
+use dynreg_messages::{Feedback, HeaderFlags, JointSample};
+use dynreg_recording::read::{ReadError, Recording};
+use dynreg_recording::segments::recording_files;
+
+use crate::trace::{Arrived, Sent, Trace};
+
+/// A run's recording as the benchmark needs it.
+#[derive(Debug, Clone, Default)]
+pub struct RecordedRun {
+    /// Samples in, samples out.
+    pub trace: Trace,
+    /// Per segment (`recording.mcap`, `recording-001.mcap`, ...): when its recorder logged
+    /// its first joint sample (`None`: it logged none). A restarted recorder's first sample
+    /// is the first of the next segment.
+    pub segment_first_joint_log_ns: Vec<Option<u64>>,
+}
+
+/// The sent side of one joint sample.
+pub fn sent_of(j: &JointSample) -> Sent {
+    Sent {
+        key: (j.header.session, j.header.seq),
+        t_sample_ns: j.header.timeline.t_sample_ns,
+    }
+}
+
+/// The arrived side of one feedback, `None` for one that answers no fresh sample
+/// (SYNTHETIC: a repeated hold, a pose read-back) or no sample at all.
+pub fn arrived_of(f: &Feedback) -> Option<Arrived> {
+    let h = &f.header;
+    let tl = &h.timeline;
+    if HeaderFlags(h.flags).contains(HeaderFlags::SYNTHETIC) || tl.t_sample_ns == 0 {
+        return None;
+    }
+    // SUPERSEDED (a newer command replaced it before it was sent) and refused or held
+    // commands reached the output but have no end-to-end stamp.
+    let measured = tl.t_out_sent_ns != 0 && tl.end_to_end_ns().is_some();
+    let t_end_ns = if measured {
+        tl.t_out_sent_ns
+    } else {
+        tl.t_out_recv_ns
+    };
+    (t_end_ns != 0).then_some(Arrived {
+        key: (h.session, h.seq),
+        t_sample_ns: tl.t_sample_ns,
+        t_end_ns,
+        measured,
+    })
+}
+
+/// Reads a run folder's segments.
+pub fn read_run(run_dir: &Path) -> Result<RecordedRun, ReadError> {
+    let files = recording_files(&[PathBuf::from(run_dir)])?;
+    let mut run = RecordedRun::default();
+    for file in &files {
+        let r = Recording::read(file)?;
+        run.segment_first_joint_log_ns
+            .push(r.joints.iter().map(|j| j.log_time_ns).min());
+        run.trace
+            .sent
+            .extend(r.joints.iter().map(|j| sent_of(&j.payload)));
+        run.trace
+            .arrived
+            .extend(r.feedback.iter().filter_map(|f| arrived_of(&f.payload)));
+    }
+    Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn feedback(flags: HeaderFlags, sample: u64, recv: u64, sent: u64) -> Feedback {
+        let mut f = Feedback::default();
+        f.header.session = 7;
+        f.header.seq = 3;
+        f.header.flags = flags.bits();
+        f.header.timeline.t_sample_ns = sample;
+        f.header.timeline.t_out_recv_ns = recv;
+        f.header.timeline.t_out_sent_ns = sent;
+        f
+    }
+
+    #[test]
+    fn a_sent_command_is_measured_from_t_sample_to_t_out_sent() {
+        let a = arrived_of(&feedback(HeaderFlags::empty(), 1000, 1500, 1600)).unwrap();
+        assert_eq!(a.key, (7, 3));
+        assert!(a.measured);
+        assert_eq!(a.t_end_ns - a.t_sample_ns, 600);
+    }
+
+    #[test]
+    fn a_held_or_superseded_sample_reached_the_output_without_a_lag() {
+        let held = arrived_of(&feedback(HeaderFlags::empty(), 1000, 1500, 0)).unwrap();
+        assert!(!held.measured);
+        assert_eq!(held.t_end_ns, 1500);
+        let sup = arrived_of(&feedback(HeaderFlags::SUPERSEDED, 1000, 1500, 0)).unwrap();
+        assert!(!sup.measured);
+    }
+
+    #[test]
+    fn synthetic_feedback_answers_no_sample() {
+        assert!(arrived_of(&feedback(HeaderFlags::SYNTHETIC, 1000, 1500, 1600)).is_none());
+        assert!(arrived_of(&feedback(HeaderFlags::empty(), 0, 1500, 1600)).is_none());
+    }
+}

@@ -1,0 +1,563 @@
+//! The run: latency rounds interleaved (baseline, pipeline, baseline, pipeline, ...), then
+//! system calls per sample (strace, separate rounds: strace slows what it traces), then the
+//! rate sweep, then restart-to-first-sample per stage. Every round starts its chain afresh
+//! and stops it, so neither runs while the other is measured.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use dynreg_runtime::clock::now_ns;
+use dynreg_supervision::StageKind;
+
+use crate::baseline::{self, UdpChain};
+use crate::error::{BenchError, io};
+use crate::events::restart_backoffs_ms;
+use crate::pipeline::{self, PipelineOptions, PipelineSet};
+use crate::procstat::{self, CpuTicks};
+use crate::recorded;
+use crate::report::{Report, Restart, Round, Side, StageCpu, StageSyscalls, SweepPoint};
+use crate::stats::Latencies;
+use crate::strace;
+use crate::trace::{Trace, Window, WindowResult};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// The dynreg binaries measured (`dynreg`, `dynreg-acquisition`, ...).
+    pub bin_dir: PathBuf,
+    /// The baseline's `dynreg-bench-udp`.
+    pub udp_bin: PathBuf,
+    /// The cell configuration.
+    pub config: PathBuf,
+    /// The simulated digitizer's profile.
+    pub profile: String,
+    /// Where the JSON, the PNG, the table and every round's folder go.
+    pub out: PathBuf,
+    /// What is measured (a commit), printed and written.
+    pub label: String,
+    /// Latency rounds per side.
+    pub rounds: usize,
+    /// Measured length of a latency round, s.
+    pub round_seconds: f64,
+    /// Run before each measured window, s (after the set is armed).
+    pub warmup_seconds: f64,
+    /// strace window per stage, s (0: no system call rounds).
+    pub strace_seconds: f64,
+    /// The strace binary.
+    pub strace: PathBuf,
+    /// Sweep periods, µs (empty: no sweep).
+    pub sweep_periods_us: Vec<u32>,
+    /// Measured length of a sweep round, s.
+    pub sweep_seconds: f64,
+    /// Measure restart-to-first-sample.
+    pub restarts: bool,
+}
+
+/// The period of the latency rounds (the acquisition's configured 500 Hz).
+pub const LATENCY_PERIOD_US: u32 = 2000;
+
+/// Progress lines go to stderr, the table to stdout.
+fn say(line: &str) {
+    eprintln!("bench: {line}");
+}
+
+fn sleep_s(s: f64) {
+    std::thread::sleep(Duration::from_secs_f64(s.max(0.0)));
+}
+
+/// Named processes' CPU ticks over a window of `seconds` from now.
+fn cpu_window(pids: &[(String, u32)], seconds: f64) -> (Window, Vec<(String, u64)>) {
+    let before: Vec<Option<CpuTicks>> = pids.iter().map(|(_, p)| procstat::read(*p)).collect();
+    let start_ns = now_ns();
+    sleep_s(seconds);
+    let end_ns = now_ns();
+    let used = pids
+        .iter()
+        .zip(before)
+        .map(|((name, pid), b)| {
+            let ticks = match (b, procstat::read(*pid)) {
+                (Some(b), Some(a)) => a.since(&b).total(),
+                _ => 0,
+            };
+            (name.clone(), ticks)
+        })
+        .collect();
+    (Window { start_ns, end_ns }, used)
+}
+
+/// CPU ticks summed per process name over several windows.
+#[derive(Debug, Default)]
+struct CpuSum {
+    ticks: BTreeMap<String, u64>,
+    order: Vec<String>,
+    seconds: f64,
+}
+
+impl CpuSum {
+    fn add(&mut self, w: Window, used: &[(String, u64)]) {
+        self.seconds += w.len_ns() as f64 / 1e9;
+        for (name, t) in used {
+            if !self.ticks.contains_key(name) {
+                self.order.push(name.clone());
+            }
+            *self.ticks.entry(name.clone()).or_default() += t;
+        }
+    }
+
+    fn rows(&self) -> Vec<StageCpu> {
+        let hz = procstat::ticks_per_second();
+        let ns = (self.seconds * 1e9) as u64;
+        self.order
+            .iter()
+            .map(|name| {
+                let ticks = self.ticks[name];
+                StageCpu {
+                    stage: name.clone(),
+                    percent: procstat::percent_of_core(ticks, hz, ns),
+                    ticks,
+                    seconds: self.seconds,
+                }
+            })
+            .collect()
+    }
+}
+
+/// One stage's strace window and counts, or why there are none.
+type Traced = (String, Result<(Window, strace::SyscallCounts), String>);
+
+/// One measured round of either chain.
+struct RoundData {
+    result: WindowResult,
+    window: Window,
+    cpu: Vec<(String, u64)>,
+}
+
+/// The runner.
+pub struct Runner {
+    options: Options,
+    pipeline: PipelineOptions,
+    rounds_dir: PathBuf,
+    tag: u32,
+}
+
+impl Runner {
+    /// A runner for `options` (the out folder is created).
+    pub fn new(options: Options) -> Result<Runner, BenchError> {
+        let rounds_dir = options.out.join("rounds");
+        std::fs::create_dir_all(&rounds_dir).map_err(io(&rounds_dir))?;
+        let config = options.config.canonicalize().map_err(io(&options.config))?;
+        let bin_dir = options
+            .bin_dir
+            .canonicalize()
+            .map_err(io(&options.bin_dir))?;
+        for kind in pipeline::STAGES {
+            let p = bin_dir.join(kind.binary());
+            if !p.is_file() {
+                return Err(BenchError::Missing(p));
+            }
+        }
+        Ok(Runner {
+            pipeline: PipelineOptions {
+                bin_dir,
+                config,
+                profile: options.profile.clone(),
+            },
+            options,
+            rounds_dir,
+            tag: 0,
+        })
+    }
+
+    fn next_dir(&mut self, what: &str) -> (PathBuf, String) {
+        self.tag += 1;
+        let name = format!("{:02}-{what}", self.tag);
+        // Instance names: letters, digits, '-' and '_'; unique per round and per run.
+        let instance = format!("bench{}r{}", std::process::id(), self.tag);
+        (self.rounds_dir.join(name), instance)
+    }
+
+    fn pipeline_pids(set: &PipelineSet) -> Vec<(String, u32)> {
+        let mut pids: Vec<(String, u32)> = pipeline::STAGES
+            .iter()
+            .filter_map(|k| set.pid(*k).map(|p| (k.name().to_owned(), p)))
+            .collect();
+        pids.push(("supervisor".into(), set.supervisor_pid()));
+        pids
+    }
+
+    fn pipeline_round(&mut self, period_us: u32, seconds: f64) -> Result<RoundData, BenchError> {
+        let (dir, instance) = self.next_dir(&format!("pipeline-{period_us}us"));
+        let set = PipelineSet::start(&self.pipeline, &dir, &instance, period_us)?;
+        set.register_and_arm()?;
+        sleep_s(self.options.warmup_seconds);
+        let (window, cpu) = cpu_window(&Self::pipeline_pids(&set), seconds);
+        set.stop()?;
+        let run = recorded::read_run(&dir)?;
+        Ok(RoundData {
+            result: run.trace.window(window),
+            window,
+            cpu,
+        })
+    }
+
+    fn baseline_round(&mut self, period_us: u32, seconds: f64) -> Result<RoundData, BenchError> {
+        let (dir, _) = self.next_dir(&format!("baseline-{period_us}us"));
+        let warmup = self.options.warmup_seconds;
+        let chain = UdpChain::start(
+            &self.options.udp_bin,
+            &dir,
+            period_us,
+            warmup + seconds + 0.5,
+        )?;
+        sleep_s(warmup);
+        let pids: Vec<(String, u32)> = chain
+            .pids()
+            .into_iter()
+            .map(|(n, p)| (n.to_owned(), p))
+            .collect();
+        let (window, cpu) = cpu_window(&pids, seconds);
+        let trace = chain.finish(Duration::from_secs(20))?;
+        Ok(RoundData {
+            result: trace.window(window),
+            window,
+            cpu,
+        })
+    }
+
+    fn round(&mut self, side: Side, period_us: u32, seconds: f64) -> Result<RoundData, BenchError> {
+        match side {
+            Side::Baseline => self.baseline_round(period_us, seconds),
+            Side::Pipeline => self.pipeline_round(period_us, seconds),
+        }
+    }
+
+    /// Traces `pid` with `strace -c -f` for `seconds`; the window it watched and its counts.
+    fn strace_window(
+        &self,
+        pid: u32,
+        seconds: f64,
+        file: &Path,
+    ) -> Result<(Window, strace::SyscallCounts), String> {
+        let mut child = Command::new(&self.options.strace)
+            .args(["-c", "-f", "-p", &pid.to_string(), "-o"])
+            .arg(file)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start {}: {e}", self.options.strace.display()))?;
+        let stderr = child.stderr.take();
+        let (tx, rx) = mpsc::channel::<String>();
+        // strace says "Process N attached" once it traces; until then the window has not
+        // started. A reader thread, so that the wait has a deadline.
+        let reader = std::thread::spawn(move || {
+            let Some(stderr) = stderr else {
+                return Vec::new();
+            };
+            let mut rest = Vec::new();
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if line.contains("attached") {
+                    let _ = tx.send(line.clone());
+                }
+                rest.push(line);
+            }
+            rest
+        });
+        let attached = rx.recv_timeout(Duration::from_secs(10)).is_ok();
+        if !attached {
+            crate::procs::kill(&mut child);
+            let said = reader.join().unwrap_or_default();
+            return Err(format!("strace did not attach: {}", said.join(" | ")));
+        }
+        let start_ns = now_ns();
+        sleep_s(seconds);
+        let end_ns = now_ns();
+        crate::procs::signal(child.id(), libc::SIGINT);
+        let done = crate::procs::wait_for(&mut child, Duration::from_secs(10))
+            .map_err(|e| e.to_string())?;
+        if done.is_none() {
+            crate::procs::kill(&mut child);
+        }
+        let _ = reader.join();
+        let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+        let counts = strace::parse(&text).map_err(|e| e.to_string())?;
+        Ok((Window { start_ns, end_ns }, counts))
+    }
+
+    fn trace_each(&self, pids: &[(String, u32)], dir: &Path) -> Vec<Traced> {
+        pids.iter()
+            .map(|(name, pid)| {
+                say(&format!(
+                    "  strace {name} (pid {pid}) for {} s",
+                    self.options.strace_seconds
+                ));
+                let file = dir.join(format!("strace-{name}.txt"));
+                (
+                    name.clone(),
+                    self.strace_window(*pid, self.options.strace_seconds, &file),
+                )
+            })
+            .collect()
+    }
+
+    fn per_sample(traced: Vec<Traced>, trace: &Trace) -> Vec<StageSyscalls> {
+        traced
+            .into_iter()
+            .map(|(stage, r)| match r {
+                Ok((w, counts)) => StageSyscalls {
+                    stage,
+                    seconds: w.len_ns() as f64 / 1e9,
+                    per_sample: counts.per_sample(trace.arrived_in(w)),
+                    error: None,
+                },
+                Err(e) => StageSyscalls {
+                    stage,
+                    seconds: 0.0,
+                    per_sample: None,
+                    error: Some(e),
+                },
+            })
+            .collect()
+    }
+
+    fn syscalls_baseline(&mut self) -> Result<Vec<StageSyscalls>, BenchError> {
+        let (dir, _) = self.next_dir("baseline-strace");
+        let o = &self.options;
+        let seconds =
+            o.warmup_seconds + baseline::STAGES.len() as f64 * (o.strace_seconds + 1.5) + 1.0;
+        let chain = UdpChain::start(&o.udp_bin, &dir, LATENCY_PERIOD_US, seconds)?;
+        sleep_s(o.warmup_seconds);
+        let pids: Vec<(String, u32)> = chain
+            .pids()
+            .into_iter()
+            .map(|(n, p)| (n.to_owned(), p))
+            .collect();
+        let traced = self.trace_each(&pids, &dir);
+        let trace = chain.finish(Duration::from_secs(30))?;
+        Ok(Self::per_sample(traced, &trace))
+    }
+
+    fn syscalls_pipeline(&mut self) -> Result<Vec<StageSyscalls>, BenchError> {
+        let (dir, instance) = self.next_dir("pipeline-strace");
+        let set = PipelineSet::start(&self.pipeline, &dir, &instance, LATENCY_PERIOD_US)?;
+        set.register_and_arm()?;
+        sleep_s(self.options.warmup_seconds);
+        let pids: Vec<(String, u32)> = Self::pipeline_pids(&set)
+            .into_iter()
+            .filter(|(n, _)| n != "supervisor")
+            .collect();
+        let traced = self.trace_each(&pids, &dir);
+        set.stop()?;
+        let run = recorded::read_run(&dir)?;
+        Ok(Self::per_sample(traced, &run.trace))
+    }
+
+    fn restarts(&mut self) -> Result<Vec<Restart>, BenchError> {
+        let (dir, instance) = self.next_dir("pipeline-restarts");
+        let set = PipelineSet::start(&self.pipeline, &dir, &instance, LATENCY_PERIOD_US)?;
+        let registration = set.register_and_arm()?;
+        sleep_s(self.options.warmup_seconds);
+        // The gate restarts disarmed: it goes after the stages whose "first sent" needs an
+        // armed gate, and the recorder last (its restart starts a new segment).
+        let order = [
+            StageKind::Acquisition,
+            StageKind::Registration,
+            StageKind::Output,
+            StageKind::Safety,
+            StageKind::Recorder,
+        ];
+        let mut kills: Vec<(StageKind, u64)> = Vec::new();
+        for kind in order {
+            let Some(old) = set.pid(kind) else {
+                say(&format!("  {}: no pid file, not killed", kind.name()));
+                continue;
+            };
+            say(&format!("  kill -9 {} (pid {old})", kind.name()));
+            let t_kill = now_ns();
+            crate::procs::signal(old, libc::SIGKILL);
+            kills.push((kind, t_kill));
+            let back = crate::procs::wait_until(Duration::from_secs(15), || {
+                set.pid(kind).is_some_and(|p| p != old)
+            });
+            if !back {
+                say(&format!("  {} was not restarted within 15 s", kind.name()));
+            }
+            if kind == StageKind::Safety {
+                // Re-armed so that the stages after it run tracking again.
+                crate::procs::wait_until(Duration::from_secs(5), || set.arm(&registration));
+            }
+            sleep_s(2.0);
+        }
+        set.stop()?;
+        let run = recorded::read_run(&dir)?;
+        let events_path = dir.join("events.log");
+        let events = std::fs::read_to_string(&events_path).map_err(io(&events_path))?;
+        let ms = |from: u64, to: u64| to.saturating_sub(from) as f64 / 1e6;
+        Ok(kills
+            .into_iter()
+            .map(|(kind, t_kill)| {
+                let name = kind.name();
+                let backoff_ms = restart_backoffs_ms(&events, name).first().copied();
+                let (first, first_sent, note) = if kind == StageKind::Recorder {
+                    let first = run
+                        .segment_first_joint_log_ns
+                        .get(1)
+                        .copied()
+                        .flatten()
+                        .map(|t| ms(t_kill, t));
+                    (
+                        first,
+                        None,
+                        Some("first joint sample in recording-001.mcap".to_owned()),
+                    )
+                } else {
+                    let first = run
+                        .trace
+                        .first_through_after(t_kill, false)
+                        .map(|a| ms(t_kill, a.t_end_ns));
+                    let sent = run
+                        .trace
+                        .first_through_after(t_kill, true)
+                        .map(|a| ms(t_kill, a.t_end_ns));
+                    let note = (kind == StageKind::Safety).then(|| {
+                        "restarts disarmed; first sent after the runner re-armed it".to_owned()
+                    });
+                    (first, sent, note)
+                };
+                Restart {
+                    stage: name.to_owned(),
+                    to_first_sample_ms: first,
+                    to_first_sent_ms: first_sent,
+                    backoff_ms,
+                    net_ms: first.zip(backoff_ms).map(|(f, b)| f - b as f64),
+                    note,
+                }
+            })
+            .collect())
+    }
+
+    /// Runs everything and returns the report (also written to the out folder).
+    pub fn run(mut self) -> Result<Report, BenchError> {
+        let started_utc = utc_now();
+        let o = self.options.clone();
+        let mut rounds = Vec::new();
+        let mut lat = [Latencies::new(), Latencies::new()];
+        let mut cpu = [CpuSum::default(), CpuSum::default()];
+        for k in 0..o.rounds {
+            for side in [Side::Baseline, Side::Pipeline] {
+                say(&format!(
+                    "latency round {}/{} {} ({} s)",
+                    k + 1,
+                    o.rounds,
+                    side.name(),
+                    o.round_seconds
+                ));
+                let r = self.round(side, LATENCY_PERIOD_US, o.round_seconds)?;
+                let i = side as usize;
+                lat[i].merge(&r.result.latencies);
+                cpu[i].add(r.window, &r.cpu);
+                rounds.push(Round {
+                    side,
+                    index: rounds.len() + 1,
+                    period_us: LATENCY_PERIOD_US,
+                    e2e_us: r.result.latencies.summary(),
+                    expected: r.result.expected,
+                    lost: r.result.lost,
+                    unmeasured: r.result.unmeasured,
+                });
+            }
+        }
+        let (baseline_syscalls, pipeline_syscalls) = if o.strace_seconds > 0.0 {
+            say("system calls: baseline");
+            let b = self.syscalls_baseline()?;
+            say("system calls: pipeline");
+            let p = self.syscalls_pipeline()?;
+            (b, p)
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let mut sweep = Vec::new();
+        for &period_us in &o.sweep_periods_us {
+            for side in [Side::Baseline, Side::Pipeline] {
+                say(&format!(
+                    "sweep {} Hz {} ({} s)",
+                    1_000_000 / period_us.max(1),
+                    side.name(),
+                    o.sweep_seconds
+                ));
+                let r = self.round(side, period_us, o.sweep_seconds)?;
+                let mut c = CpuSum::default();
+                c.add(r.window, &r.cpu);
+                sweep.push(SweepPoint {
+                    side,
+                    rate_hz: 1e6 / f64::from(period_us.max(1)),
+                    period_us,
+                    expected: r.result.expected,
+                    lost: r.result.lost,
+                    e2e_us: r.result.latencies.summary(),
+                    cpu: c.rows(),
+                });
+            }
+        }
+        let restarts = if o.restarts {
+            say("restart to first sample");
+            self.restarts()?
+        } else {
+            Vec::new()
+        };
+        let b = lat[0].summary();
+        let p = lat[1].summary();
+        let report = Report {
+            label: o.label.clone(),
+            bin_dir: self.pipeline.bin_dir.display().to_string(),
+            started_utc,
+            cores: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            round_seconds: o.round_seconds,
+            rounds_per_side: o.rounds,
+            rounds,
+            baseline_e2e_us: b,
+            pipeline_e2e_us: p,
+            ratio: p.zip(b).map(|(p, b)| p.ratio_to(&b)),
+            baseline_cpu: cpu[0].rows(),
+            pipeline_cpu: cpu[1].rows(),
+            baseline_syscalls,
+            pipeline_syscalls,
+            sweep,
+            restarts,
+        };
+        let json = o.out.join("bench.json");
+        std::fs::write(&json, serde_json::to_string_pretty(&report)?).map_err(io(&json))?;
+        let text = o.out.join("bench.txt");
+        std::fs::write(&text, report.to_text()).map_err(io(&text))?;
+        crate::plot::draw(&report, &o.out.join("bench.png"))?;
+        Ok(report)
+    }
+}
+
+/// `YYYY-MM-DD HH:MM:SS` UTC now.
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Howard Hinnant's days-to-civil (as the supervisor's run folder names).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
+}

@@ -1,0 +1,231 @@
+//! What one round saw, the same for both chains: the samples the source stamped and the
+//! samples the sink got, with the sink's arrival stamp. End-to-end lag is
+//! `t_end_ns − t_sample_ns` on both sides (for the pipeline: `t_out_sent_ns − t_sample_ns`,
+//! as `dynreg lag` computes it from the recording).
+
+use std::collections::HashSet;
+
+use serde::Serialize;
+
+use crate::stats::Latencies;
+
+/// A sample's identity: acquisition session and sequence number.
+pub type Key = (u64, u64);
+
+/// A sample the source stamped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sent {
+    /// Its identity.
+    pub key: Key,
+    /// The source's `CLOCK_MONOTONIC` stamp.
+    pub t_sample_ns: u64,
+}
+
+/// A sample that reached the sink.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Arrived {
+    /// Its identity.
+    pub key: Key,
+    /// The source's stamp, as carried through.
+    pub t_sample_ns: u64,
+    /// When the sink had it (the UDP sink's arrival stamp; the pipeline's `t_out_sent_ns`,
+    /// or `t_out_recv_ns` when the output sent nothing for it).
+    pub t_end_ns: u64,
+    /// True when `t_end_ns` is the end-to-end stamp: for the pipeline, the output handed
+    /// the command on (a sample the gate held reached the output but has no lag).
+    pub measured: bool,
+}
+
+/// One round's samples.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// Stamped by the source.
+    pub sent: Vec<Sent>,
+    /// Reached the sink.
+    pub arrived: Vec<Arrived>,
+}
+
+/// A measured stretch of time, `CLOCK_MONOTONIC` ns, `[start, end)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Window {
+    /// First instant in it.
+    pub start_ns: u64,
+    /// First instant after it.
+    pub end_ns: u64,
+}
+
+impl Window {
+    /// True when `t` is in the window.
+    pub fn contains(&self, t: u64) -> bool {
+        t >= self.start_ns && t < self.end_ns
+    }
+
+    /// Its length.
+    pub fn len_ns(&self) -> u64 {
+        self.end_ns.saturating_sub(self.start_ns)
+    }
+}
+
+/// The samples stamped in a window, and what became of them.
+#[derive(Debug, Clone, Default)]
+pub struct WindowResult {
+    /// End-to-end lags of the measured ones.
+    pub latencies: Latencies,
+    /// Stamped in the window (by the source, or seen arriving).
+    pub expected: u64,
+    /// Reached the sink.
+    pub delivered: u64,
+    /// Reached the sink without an end-to-end stamp (the gate held them).
+    pub unmeasured: u64,
+    /// Never reached the sink.
+    pub lost: u64,
+}
+
+impl Trace {
+    /// The samples stamped in `w`: their lags and how many were lost. A sample counts once
+    /// (its first arrival), so a duplicate cannot hide a loss.
+    pub fn window(&self, w: Window) -> WindowResult {
+        let mut r = WindowResult::default();
+        let mut expected: HashSet<Key> = self
+            .sent
+            .iter()
+            .filter(|s| w.contains(s.t_sample_ns))
+            .map(|s| s.key)
+            .collect();
+        let mut seen: HashSet<Key> = HashSet::new();
+        for a in self.arrived.iter().filter(|a| w.contains(a.t_sample_ns)) {
+            if !seen.insert(a.key) {
+                continue;
+            }
+            expected.insert(a.key);
+            r.delivered += 1;
+            if a.measured && a.t_end_ns >= a.t_sample_ns {
+                r.latencies.record_ns(a.t_end_ns - a.t_sample_ns);
+            } else {
+                r.unmeasured += 1;
+            }
+        }
+        r.expected = expected.len() as u64;
+        r.lost = r.expected - r.delivered;
+        r
+    }
+
+    /// How many samples the sink had within `w` (by its own stamp): what a stage handled in a
+    /// traced window.
+    pub fn arrived_in(&self, w: Window) -> u64 {
+        let mut seen: HashSet<Key> = HashSet::new();
+        self.arrived
+            .iter()
+            .filter(|a| w.contains(a.t_end_ns) && seen.insert(a.key))
+            .count() as u64
+    }
+
+    /// The first sample stamped after `t_ns` to reach the sink (with `measured_only`, the
+    /// first with an end-to-end stamp): the first one through after a kill at `t_ns`.
+    pub fn first_through_after(&self, t_ns: u64, measured_only: bool) -> Option<Arrived> {
+        self.arrived
+            .iter()
+            .filter(|a| a.t_sample_ns > t_ns && (a.measured || !measured_only))
+            .min_by_key(|a| a.t_end_ns)
+            .copied()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sent(seq: u64, t: u64) -> Sent {
+        Sent {
+            key: (1, seq),
+            t_sample_ns: t,
+        }
+    }
+
+    fn arrived(seq: u64, t: u64, lag: u64, measured: bool) -> Arrived {
+        Arrived {
+            key: (1, seq),
+            t_sample_ns: t,
+            t_end_ns: t + lag,
+            measured,
+        }
+    }
+
+    /// Ten samples every 2 ms from t = 1000 ns; 4 lost, 7 held, 2 arrives twice.
+    fn trace() -> Trace {
+        let sent = (1..=10).map(|s| sent(s, 1000 + s * 2_000_000)).collect();
+        let mut got: Vec<Arrived> = (1..=10)
+            .filter(|s| *s != 4)
+            .map(|s| arrived(s, 1000 + s * 2_000_000, s * 10_000, s != 7))
+            .collect();
+        got.push(arrived(2, 1000 + 4_000_000, 999_000, true));
+        Trace { sent, arrived: got }
+    }
+
+    #[test]
+    fn a_window_counts_lost_held_and_duplicates_once() {
+        let all = Window {
+            start_ns: 0,
+            end_ns: u64::MAX,
+        };
+        let r = trace().window(all);
+        assert_eq!(r.expected, 10);
+        assert_eq!(r.delivered, 9);
+        assert_eq!(r.lost, 1);
+        assert_eq!(r.unmeasured, 1);
+        assert_eq!(r.latencies.len(), 8);
+        // The duplicate of seq 2 (999 µs) is not a latency: the first arrival was 20 µs.
+        assert!(r.latencies.summary().unwrap().max < 101.0);
+    }
+
+    #[test]
+    fn a_window_takes_the_samples_stamped_inside_it() {
+        // Samples 3..=5 (t = 6, 8, 10 ms + 1 µs).
+        let w = Window {
+            start_ns: 6_000_000,
+            end_ns: 11_000_000,
+        };
+        let r = trace().window(w);
+        assert_eq!((r.expected, r.delivered, r.lost), (3, 2, 1));
+        let s = r.latencies.summary().unwrap();
+        assert!((s.p50 - 30.0).abs() < 0.1 && (s.max - 50.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn a_sample_seen_only_at_the_sink_is_expected_too() {
+        let t = Trace {
+            sent: vec![],
+            arrived: vec![arrived(5, 100, 10, true)],
+        };
+        let r = t.window(Window {
+            start_ns: 0,
+            end_ns: 1000,
+        });
+        assert_eq!((r.expected, r.delivered, r.lost), (1, 1, 0));
+    }
+
+    #[test]
+    fn arrivals_in_a_window_by_the_sinks_stamp() {
+        let t = trace();
+        // Sink stamps: seq s at 1000 + s*2 ms + s*10 µs; the duplicate of 2 is not counted.
+        let w = Window {
+            start_ns: 0,
+            end_ns: 7_000_000,
+        };
+        assert_eq!(t.arrived_in(w), 3);
+    }
+
+    #[test]
+    fn first_through_after_a_kill_is_the_earliest_fresh_sample_at_the_sink() {
+        let mut t = trace();
+        // An old sample (seq 3) that arrives late must not count as the first fresh one.
+        t.arrived
+            .push(arrived(3, 1000 + 6_000_000, 50_000_000, true));
+        let first = t.first_through_after(13_000_000, false).unwrap();
+        assert_eq!(first.key, (1, 7));
+        // Seq 7 was held: the first one the output sent on is 8.
+        let sent = t.first_through_after(13_000_000, true).unwrap();
+        assert_eq!(sent.key, (1, 8));
+        assert!(t.first_through_after(1_000_000_000, false).is_none());
+    }
+}
