@@ -138,7 +138,7 @@ while :; do
   wake=$(( next < end ? next : end ))
   sleep $(( wake - now > 0 ? wake - now : 1 ))
   if [ "$(date +%s)" -ge "$next" ] && [ "$(date +%s)" -lt "$end" ]; then
-    snapshot "$(( ($(date +%s) - t0) / 60 )) min"
+    snapshot "t+$(( $(date +%s) - t0 ))s"
     next=$(( next + every_s ))
   fi
 done
@@ -156,6 +156,7 @@ restarts=$(grep -c 'restart' "$out/events.log" 2>/dev/null || true)
 {
   echo "soak: $minutes min, $(head -n 1 "$out/commit.txt"), profile $profile, output variable, run folder $out"
   echo
+  echo "(window 0 starts at the recording's first sample: the set's start, a few seconds before arming)"
   sed -n '/^per .* window/,/^note:/p' "$out/lag.txt" | grep -v '^note:'
   echo "whole run:"
   sed -n '/^lag (µs)/,/^end-to-end/p;/^lost /p;/^unrecorded/p;/^jitter/p;/^deadline/p' "$out/lag.txt"
