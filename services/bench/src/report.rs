@@ -81,7 +81,10 @@ pub struct SweepPoint {
     pub rate_hz: f64,
     /// Sample period, µs.
     pub period_us: u32,
-    /// Samples stamped in the window.
+    /// Periods in the window: the samples a source that never woke late would stamp.
+    pub periods: u64,
+    /// Samples stamped in the window (fewer than `periods`: the source skipped periods it
+    /// woke too late for, as the acquisition's clock does).
     pub expected: u64,
     /// Never reached the sink.
     pub lost: u64,
@@ -275,8 +278,8 @@ impl Report {
         let _ = writeln!(out, "\nrate sweep:");
         let _ = writeln!(
             out,
-            "  {:<8} {:>7} {:>8} {:>6} {:>9} {:>9}  CPU % per stage",
-            "", "rate Hz", "samples", "lost", "p50 µs", "p99 µs"
+            "  {:<8} {:>7} {:>13} {:>6} {:>9} {:>9}  CPU % per stage",
+            "", "rate Hz", "stamped/per.", "lost", "p50 µs", "p99 µs"
         );
         for p in &self.sweep {
             let cpu: Vec<String> = p
@@ -286,10 +289,10 @@ impl Report {
                 .collect();
             let _ = writeln!(
                 out,
-                "  {:<8} {:>7.0} {:>8} {:>6} {:>9} {:>9}  {}",
+                "  {:<8} {:>7.0} {:>13} {:>6} {:>9} {:>9}  {}",
                 p.side.name(),
                 p.rate_hz,
-                p.expected,
+                format!("{}/{}", p.expected, p.periods),
                 p.lost,
                 opt(p.e2e_us.map(|s| s.p50), 1),
                 opt(p.e2e_us.map(|s| s.p99), 1),

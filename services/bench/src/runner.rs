@@ -496,6 +496,7 @@ impl Runner {
                     side,
                     rate_hz: 1e6 / f64::from(period_us.max(1)),
                     period_us,
+                    periods: r.window.len_ns() / (u64::from(period_us.max(1)) * 1000),
                     expected: r.result.expected,
                     lost: r.result.lost,
                     e2e_us: r.result.latencies.summary(),

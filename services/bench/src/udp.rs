@@ -135,20 +135,30 @@ fn sender(to: u16) -> Result<UdpSocket, UdpError> {
 }
 
 fn recv(sock: &UdpSocket, buf: &mut [u8]) -> Result<usize, UdpError> {
-    match sock.recv(buf) {
-        Ok(n) => Ok(n),
-        Err(e)
-            if matches!(
-                e.kind(),
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-            ) =>
-        {
-            Err(UdpError::Silent)
+    loop {
+        match sock.recv(buf) {
+            Ok(n) => return Ok(n),
+            // A socket with a receive timeout is not restarted after a signal (signal(7)):
+            // strace attaching or detaching interrupts it.
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(recv_error(e)),
         }
-        Err(source) => Err(UdpError::Socket {
+    }
+}
+
+fn recv_error(e: std::io::Error) -> UdpError {
+    match e {
+        e if matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ) =>
+        {
+            UdpError::Silent
+        }
+        source => UdpError::Socket {
             what: "recv",
             source,
-        }),
+        },
     }
 }
 

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The benchmark of issue 11, in one run: the pipeline (dynreg up --output null) against a UDP
+# chain of the same shape (4 processes, 3 hops, the same payload sizes and rate), interleaved
+# in rounds; then system calls per sample per stage (strace), a rate sweep (500 Hz .. 4 kHz)
+# and restart-to-first-sample per stage. Prints the table; writes OUT/bench.json,
+# OUT/bench.png, OUT/bench.txt and each round's folder (OUT/rounds/).
+#
+#   scripts/bench.sh [--bin-dir DIR] [--out DIR] [--label TEXT] [-- dynreg-bench OPTIONS]
+#
+# --bin-dir: the dynreg binaries to measure (e.g. another checkout's target/release);
+# default: this checkout's release build (built first). They are copied into OUT/bin first,
+# so a rebuild elsewhere cannot swap them mid-run (removed at the end).
+# dynreg-bench options: --rounds N (3), --round-seconds S (10), --strace-seconds S (3),
+# --sweep-periods-us 2000,1000,500,250, --sweep-seconds S (5), --no-restarts, --profile NAME;
+# target/release/dynreg-bench --help lists them all.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+bin_dir=""
+out=""
+label=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --bin-dir) bin_dir=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    --label) label=$2; shift 2 ;;
+    --) shift; break ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    *) echo "bench.sh: unknown option $1 (dynreg-bench options go after --)" >&2; exit 2 ;;
+  esac
+done
+
+echo "== building" >&2
+cargo build --release --quiet -p dynreg-bench --bins
+if [ -z "$bin_dir" ]; then
+  cargo build --release --quiet --bins -p dynreg -p dynreg-acquisition -p dynreg-registration \
+    -p dynreg-safety -p dynreg-denso-output -p dynreg-recorder
+  bin_dir=target/release
+  if [ -z "$label" ]; then
+    label=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+    if ! git diff --quiet HEAD -- services messages 2>/dev/null; then label="$label+dirty"; fi
+  fi
+fi
+[ -n "$label" ] || label=$bin_dir
+[ -n "$out" ] || out="runs/bench-$(date -u +%Y%m%d-%H%M%S)"
+mkdir -p "$out/bin"
+for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-denso-output dynreg-recorder; do
+  [ -x "$bin_dir/$b" ] || { echo "bench.sh: $bin_dir/$b not found (build it first)" >&2; exit 1; }
+  cp "$bin_dir/$b" "$out/bin/"
+done
+cp target/release/dynreg-bench target/release/dynreg-bench-udp "$out/bin/"
+trap 'rm -rf "$out/bin"' EXIT
+
+"$out/bin/dynreg-bench" --bin-dir "$out/bin" --udp-bin "$out/bin/dynreg-bench-udp" \
+  --out "$out" --label "$label" "$@"
+echo "report: $out/bench.json, $out/bench.png" >&2
