@@ -154,8 +154,37 @@ pub fn run(options: &Options) -> anyhow::Result<Report> {
     }
     let end_ns = now_ns();
     set.stop()?;
+    judge(&out, &cell, injections, end_ns, options, round.max(1))
+}
+
+/// The table of a suite already run in `out` (its `injections.jsonl` and `run/`), judged
+/// again: for a changed table, without running the set again.
+pub fn rejudge(options: &Options) -> anyhow::Result<Report> {
+    let out = options.out.canonicalize()?;
+    let cell =
+        CellConfig::load(&out.join("config/dynreg.toml")).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let text = fs::read_to_string(out.join("injections.jsonl"))?;
+    let injections: Vec<Injection> = text
+        .lines()
+        .map(serde_json::from_str)
+        .collect::<Result<_, _>>()?;
+    // The run ended when its recorder stopped: after the last target on the wire.
+    let wire = dynreg_sim_rc8::motion_log::read(&out.join("run").join(read::MOTION_LOG))?;
+    let end_ns = wire.last().map_or(0, |w| w.t_ns + 1);
+    judge(&out, &cell, injections, end_ns, options, 0)
+}
+
+fn judge(
+    out: &Path,
+    cell: &CellConfig,
+    injections: Vec<Injection>,
+    end_ns: u64,
+    options: &Options,
+    round: u32,
+) -> anyhow::Result<Report> {
+    let run_dir = out.join("run");
     let inputs = read::inputs(&run_dir, injections, end_ns)?;
-    let limits = limits(&cell)?;
+    let limits = limits(cell)?;
     let table = table::compute(&inputs, &limits);
     let json = out.join("faults.json");
     let lost = read::lost_summary(&run_dir)?;
@@ -164,7 +193,7 @@ pub fn run(options: &Options) -> anyhow::Result<Report> {
         serde_json::to_string_pretty(&serde_json::json!({
             "seed": options.seed,
             "seconds": options.seconds,
-            "rounds": round.max(1),
+            "rounds": round,
             "profile": options.profile,
             "table": table,
             "lag_lost": lost,

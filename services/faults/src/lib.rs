@@ -11,6 +11,6 @@ pub mod schedule;
 pub mod set;
 pub mod table;
 
-pub use driver::{Options, Report, run};
+pub use driver::{Options, Report, rejudge, run};
 pub use schedule::{FaultKind, Process};
 pub use table::{Inputs, Limits, Table, Violation, compute};

@@ -1,5 +1,5 @@
 //! `dynreg-faults [--seconds N] [--out DIR] [--seed N] [--bin-dir DIR] [--config FILE]
-//! [--profile NAME]`: the fault suite (docs/faults.md). Exit 0 when every invariant held, 1
+//! [--profile NAME] [--rejudge]`: the fault suite (docs/faults.md). Exit 0 when every invariant held, 1
 //! when one broke, 2 for a refused command line, 4 when the set could not be run.
 
 use std::path::PathBuf;
@@ -31,6 +31,9 @@ struct Args {
     /// The MicroScribe emulator's motion profile.
     #[arg(long, default_value = "sinusoid")]
     profile: String,
+    /// Do not run: judge the run already in --out again (its injections and recordings).
+    #[arg(long)]
+    rejudge: bool,
 }
 
 fn main() -> ExitCode {
@@ -38,6 +41,7 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> ExitCode {
+    let rejudge = args.rejudge;
     let bin_dir = match args.bin_dir.clone().or_else(|| {
         std::env::current_exe()
             .ok()
@@ -57,7 +61,12 @@ fn run(args: Args) -> ExitCode {
         config: args.config,
         profile: args.profile,
     };
-    match dynreg_faults::run(&options) {
+    let result = if rejudge {
+        dynreg_faults::rejudge(&options)
+    } else {
+        dynreg_faults::run(&options)
+    };
+    match result {
         Ok(report) => {
             print!("{}", report.table.to_text());
             println!("table: {}", report.json.display());

@@ -79,10 +79,37 @@ pub struct Decision {
 }
 
 impl Decision {
-    /// True when this decision forbids motion: the state is not Tracking, or
-    /// `motion_allowed` is 0 (see docs/faults.md).
-    pub fn forbids_motion(&self) -> bool {
-        self.state != GateState::Tracking.code() || self.motion_allowed == 0
+    /// True when this decision lets the robot follow: Tracking with motion allowed.
+    pub fn tracks(&self) -> bool {
+        self.state == GateState::Tracking.code() && self.motion_allowed != 0
+    }
+
+    /// True when it holds (or sends nothing): every state but Tracking, or
+    /// `motion_allowed` 0.
+    pub fn holds(&self) -> bool {
+        !self.tracks()
+    }
+}
+
+fn pose_of(p: &[f64; 6]) -> Option<Pose> {
+    denso_p_to_pose(&dynreg_kinematics::denso::DensoP {
+        x_mm: p[0],
+        y_mm: p[1],
+        z_mm: p[2],
+        rx_deg: p[3],
+        ry_deg: p[4],
+        rz_deg: p[5],
+        fig: 0,
+    })
+    .ok()
+}
+
+fn same_pose(a: &Option<Pose>, b: &Option<Pose>) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => {
+            translation_distance_mm(a, b) <= FLOAT_MM && rotation_distance_rad(a, b) <= FLOAT_RAD
+        }
+        _ => false,
     }
 }
 
@@ -233,7 +260,8 @@ pub struct Outcome {
     pub max_step_mm: f64,
     /// The same, degrees.
     pub max_step_deg: f64,
-    /// Targets that moved the robot for a command that forbade motion.
+    /// Targets that moved the robot for a command that forbade motion (see
+    /// `Index::forbade`).
     pub moved_while_forbidden: u64,
     /// Targets that moved the robot but match no recorded send (the output's hold at
     /// connect writes where the arm stands), or whose send was not recorded.
@@ -354,6 +382,8 @@ enum Cause<'a> {
 struct Index<'a> {
     sent: Vec<&'a Sent>,
     decisions: HashMap<(u64, u64), &'a Decision>,
+    /// The Tracking decisions, by gate stamp.
+    tracking: Vec<&'a Decision>,
 }
 
 impl<'a> Index<'a> {
@@ -365,7 +395,35 @@ impl<'a> Index<'a> {
             .iter()
             .map(|d| ((d.t_gate_send_ns, d.command_count), d))
             .collect();
-        Index { sent, decisions }
+        let mut tracking: Vec<&Decision> = inputs.decisions.iter().filter(|d| d.tracks()).collect();
+        tracking.sort_by_key(|d| d.t_gate_send_ns);
+        Index {
+            sent,
+            decisions,
+            tracking,
+        }
+    }
+
+    /// True when a target sent for `d` that moved the robot moved it while the gate forbade
+    /// motion: `d` sends nothing (`motion_allowed` 0: disarmed, faulted, a final hold), or
+    /// it holds (Holding) at a pose other than the gate's last safe pose, the pose of its
+    /// last Tracking decision before it. A hold may bring the robot to that pose: a vetted
+    /// step the output had not delivered yet (it sends only the newest of a batch, and
+    /// nothing while stalled); it may not go anywhere else.
+    fn forbade(&self, d: &Decision) -> bool {
+        if d.motion_allowed == 0 {
+            return true;
+        }
+        if d.tracks() {
+            return false;
+        }
+        let i = self
+            .tracking
+            .partition_point(|t| t.t_gate_send_ns < d.t_gate_send_ns);
+        match i.checked_sub(1).map(|i| self.tracking[i]) {
+            Some(last) => !same_pose(&pose_of(&last.p), &pose_of(&d.p)),
+            None => true,
+        }
     }
 
     /// The output's latest send before `t_ns` whose pose is the target's.
@@ -380,23 +438,7 @@ impl<'a> Index<'a> {
         let Some(d) = self.decisions.get(&(s.t_gate_send_ns, s.command_count)) else {
             return Cause::NotACommand;
         };
-        let p = dynreg_kinematics::denso::DensoP {
-            x_mm: d.p[0],
-            y_mm: d.p[1],
-            z_mm: d.p[2],
-            rx_deg: d.p[3],
-            ry_deg: d.p[4],
-            rz_deg: d.p[5],
-            fig: 0,
-        };
-        let same = match (denso_p_to_pose(&p).ok(), &point.pose) {
-            (Some(a), Some(b)) => {
-                translation_distance_mm(&a, b) <= FLOAT_MM
-                    && rotation_distance_rad(&a, b) <= FLOAT_RAD
-            }
-            _ => false,
-        };
-        if same {
+        if same_pose(&pose_of(&d.p), &point.pose) {
             Cause::Command(d)
         } else {
             Cause::NotACommand
@@ -463,7 +505,7 @@ pub fn compute(inputs: &Inputs, limits: &Limits) -> Table {
             }
             if p.moved() {
                 match index.cause(p) {
-                    Cause::Command(d) if d.forbids_motion() => {
+                    Cause::Command(d) if index.forbade(d) => {
                         out.moved_while_forbidden += 1;
                         violations.push(Violation::MovedWhileForbidden {
                             fault: name.clone(),
@@ -479,7 +521,9 @@ pub fn compute(inputs: &Inputs, limits: &Limits) -> Table {
         for gap in inputs
             .not_recorded
             .iter()
-            .filter(|g| g.from_ns >= from && g.from_ns < to)
+            // The window the recorder came back in (a killed recorder's last flushed
+            // message may be older than the kill).
+            .filter(|g| g.to_ns >= from && g.to_ns < to)
         {
             out.not_recorded += gap.joints;
             // What a recorder's absence may take: until the next segment's first message,
@@ -504,7 +548,7 @@ pub fn compute(inputs: &Inputs, limits: &Limits) -> Table {
         // last change on the wire before it stood still for `quiet_ns`, whichever is first.
         let gate_hold = decisions
             .iter()
-            .find(|d| d.t_gate_send_ns >= from && d.t_gate_send_ns < to && d.forbids_motion())
+            .find(|d| d.t_gate_send_ns >= from && d.t_gate_send_ns < to && d.holds())
             .map(|d| d.t_gate_send_ns);
         let mut anchor = from;
         let mut wire_hold = None;
@@ -532,7 +576,7 @@ pub fn compute(inputs: &Inputs, limits: &Limits) -> Table {
                 p.t_ns > t_hold
                     && p.moved()
                     && match index.cause(p) {
-                        Cause::Command(d) => d.t_gate_send_ns > t_hold && !d.forbids_motion(),
+                        Cause::Command(d) => d.t_gate_send_ns > t_hold && d.tracks(),
                         Cause::NotACommand => {
                             p.t_ns > t_hold + limits.max_command_age_ns + limits.quiet_ns
                         }

@@ -194,6 +194,39 @@ fn a_move_while_the_gate_held_fails_the_suite() {
 }
 
 #[test]
+fn a_hold_may_deliver_the_last_safe_pose_the_output_had_not_sent() {
+    let mut run = Run::new();
+    run.track(0, 1000);
+    run.inject(FaultKind::Stop(Process::Output), 1000, true);
+    // The output stalls: the gate's last tracking decisions are never sent ...
+    for i in 0..3 {
+        run.y += 0.1;
+        run.count += 1;
+        let count = run.count;
+        run.inputs.decisions.push(Decision {
+            t_gate_send_ns: (1000 + 2 * i) * MS,
+            command_count: count,
+            state: GateState::Tracking.code(),
+            motion_allowed: 1,
+            p: p(run.y),
+        });
+    }
+    // ... then it holds there; the output, back, sends the hold: the robot moves 0.3 mm to
+    // the last safe pose, which the gate had vetted.
+    run.hold(1006, 1400);
+    run.track(1400, 2000);
+    let table = run.table(2000);
+    assert!(table.passed(), "{}", table.to_text());
+    let row = table
+        .rows
+        .iter()
+        .find(|r| r.fault == "stop denso-output")
+        .unwrap();
+    assert!((row.max_step_mm - 0.3).abs() < 1e-3, "{}", row.max_step_mm);
+    assert_eq!(row.moved_while_forbidden, 0);
+}
+
+#[test]
 fn a_move_for_a_disarmed_decision_fails_the_suite() {
     let mut run = clean_run();
     let t = 1200 * MS;
@@ -301,10 +334,10 @@ fn samples_not_recorded_are_bounded_by_the_restart_gap_and_one_flush() {
         run.track(0, 1000);
         run.inject(FaultKind::Kill(Process::Recorder), 1000, true);
         run.track(1000, 3000);
-        // The recorder's last message 1000 ms, the next segment's first at 1400 ms: it may
-        // lose (400 + 500) / 2 + 2 = 452 samples.
+        // The recorder's last message 900 ms (before the kill: the chunk not flushed), the
+        // next segment's first at 1400 ms: it may lose (400 + 500) / 2 + 2 = 452 samples.
         run.inputs.not_recorded.push(NotRecorded {
-            from_ns: 1000 * MS,
+            from_ns: 900 * MS,
             to_ns: 1400 * MS,
             joints,
         });
