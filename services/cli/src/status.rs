@@ -187,7 +187,7 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
 
     // Heartbeats come every 100 ms: listen a little longer than two periods to hear every
     // live stage.
-    let subscriber = ports.subscriber::<StageStatus>(Topic::Status, 256)?;
+    let subscriber = ports.polled_subscriber::<StageStatus>(Topic::Status, 256)?;
     // (oldest, newest) heartbeat heard per process: two give its CPU share.
     let mut heard: Vec<(StageStatus, StageStatus)> = Vec::new();
     let until = Instant::now() + Duration::from_millis(250);

@@ -32,7 +32,7 @@ use dynreg_messages::service::{Instance, Topic};
 use dynreg_messages::{OutputMode, Stage, StageStatus, qos};
 use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
 use dynreg_runtime::signals::Shutdown;
-use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
+use dynreg_runtime::{PolledSubscriber, Ports, now_ns};
 use dynreg_supervision::{
     AfterExit, Exit, Plan, PlanOptions, PlannedStage, RestartPolicy, RunDir, RunProcess,
     SimRc8Choice, StageKind, StageLife, Watch,
@@ -344,7 +344,8 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
     let shutdown = Shutdown::install()?;
     // Heartbeats tell a hung stage from a working one.
     let ports = Ports::new(instance.clone(), "supervisor")?;
-    let status = ports.subscriber::<StageStatus>(Topic::Status, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    let status =
+        ports.polled_subscriber::<StageStatus>(Topic::Status, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let policy = RestartPolicy::from_config(&cell.supervisor);
     let stages = plan
         .stages()
@@ -384,7 +385,7 @@ const TICK: Duration = Duration::from_millis(20);
 fn supervise(
     set: &mut Set,
     shutdown: &Shutdown,
-    status: &TopicSubscriber<StageStatus>,
+    status: &PolledSubscriber<StageStatus>,
     args_file: &Path,
 ) -> anyhow::Result<()> {
     let mut args_mtime = mtime(args_file);

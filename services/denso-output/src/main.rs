@@ -39,9 +39,14 @@ fn main() -> ExitCode {
     run_stage("denso-output", || run(args))
 }
 
-/// The output wakes at least this often: the slave link's 8 ms controller cycle, reconnection
-/// and the idle read-back are driven from the wake-ups.
-const TICK: Duration = Duration::from_millis(1);
+/// The output wakes at least this often in slave mode, where the controller's 8 ms cycle is
+/// met from the wake-ups.
+const SLAVE_TICK: Duration = Duration::from_millis(1);
+
+/// The output wakes at least this often otherwise, between commands: reconnection, the idle
+/// read-back (`actual_refresh_ms`) and the aging of a deferred command are driven from the
+/// wake-ups, none of them finer than this. While tracking, every command wakes it.
+const TICK: Duration = Duration::from_millis(5);
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let config =
@@ -98,9 +103,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         OutputMode::Slave => Duration::from_millis(u64::from(output_config.slave_cycle_ms) + 5),
         _ => Duration::from_millis(5),
     };
+    let tick = match mode {
+        OutputMode::Slave => SLAVE_TICK,
+        _ => TICK,
+    };
     let result = event_loop_with_step_bound(
-        &[commands.listener()],
-        TICK,
+        commands.listener(),
+        tick,
         step_bound,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {

@@ -12,9 +12,9 @@ use dynreg_messages::{
 };
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop};
+use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{
-    ExitReason, Failure, Ports, PortsError, Shutdown, TopicSubscriber, now_ns, run_stage, trace,
+    ExitReason, Failure, PolledSubscriber, Ports, PortsError, Shutdown, now_ns, run_stage, trace,
 };
 
 /// Recorder of dynreg.
@@ -45,6 +45,10 @@ fn main() -> ExitCode {
 /// stopped last and this only delays its exit.
 const STOP_GRACE_NS: u64 = 300_000_000;
 
+/// How often the recorder drains its subscribers: well inside the shortest flush interval
+/// (10 ms is the configuration's floor), and a small fraction of what its buffers hold.
+const DRAIN_PERIOD: Duration = Duration::from_millis(5);
+
 #[derive(Debug)]
 enum StepError {
     Ports(PortsError),
@@ -61,12 +65,12 @@ impl std::fmt::Display for StepError {
 }
 
 struct Inputs {
-    joints: TopicSubscriber<JointSample>,
-    target: TopicSubscriber<Target>,
-    command: TopicSubscriber<Command>,
-    feedback: TopicSubscriber<Feedback>,
-    status: TopicSubscriber<StageStatus>,
-    digitizer: TopicSubscriber<DigitizerModel>,
+    joints: PolledSubscriber<JointSample>,
+    target: PolledSubscriber<Target>,
+    command: PolledSubscriber<Command>,
+    feedback: PolledSubscriber<Feedback>,
+    status: PolledSubscriber<StageStatus>,
+    digitizer: PolledSubscriber<DigitizerModel>,
 }
 
 /// Moves everything buffered into the file; the first error is returned after the rest was
@@ -126,12 +130,12 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let ports = Ports::new(instance.clone(), Stage::Recorder.name())?;
     let buffer = qos::RECORDER_SUBSCRIBER_BUFFER;
     let inputs = Inputs {
-        joints: ports.subscriber(Topic::Joints, buffer)?,
-        target: ports.subscriber(Topic::Target, buffer)?,
-        command: ports.subscriber(Topic::Command, buffer)?,
-        feedback: ports.subscriber(Topic::Feedback, buffer)?,
-        status: ports.subscriber(Topic::Status, buffer)?,
-        digitizer: ports.subscriber(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?,
+        joints: ports.polled_subscriber(Topic::Joints, buffer)?,
+        target: ports.polled_subscriber(Topic::Target, buffer)?,
+        command: ports.polled_subscriber(Topic::Command, buffer)?,
+        feedback: ports.polled_subscriber(Topic::Feedback, buffer)?,
+        status: ports.polled_subscriber(Topic::Status, buffer)?,
+        digitizer: ports.polled_subscriber(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?,
     };
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
@@ -164,41 +168,31 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut recorder = created.map_err(|e| fail(&mut heartbeat, e))?;
     tracing::info!(file = %recorder.path().display(), "recording");
 
-    let listeners = [
-        inputs.joints.listener(),
-        inputs.target.listener(),
-        inputs.command.listener(),
-        inputs.feedback.listener(),
-        inputs.status.listener(),
-        inputs.digitizer.listener(),
-    ];
     let mut last_input_ns = 0u64;
-    let result = event_loop(
-        &listeners,
-        Duration::from_millis(50),
-        &shutdown,
-        |wake| -> Result<Flow, StepError> {
-            let n = drain_all(&inputs, &mut recorder)?;
-            if n > 0 {
-                last_input_ns = wake.now_ns;
-                heartbeat.count_messages(n);
-            }
-            recorder
-                .maybe_flush(wake.now_ns)
-                .map_err(StepError::Record)?;
-            let status = heartbeat.status_mut();
-            status.input_age_ns = if last_input_ns == 0 {
-                u64::MAX
-            } else {
-                wake.now_ns.saturating_sub(last_input_ns)
-            };
-            status.health = Health::Ok.code();
-            heartbeat
-                .maybe_send(wake.now_ns)
-                .map_err(StepError::Ports)?;
-            Ok(Flow::Continue)
-        },
-    );
+    // Drained on its own timer, never woken by a publisher: the recorder costs the pipeline
+    // no wake-up per sample. Its buffers hold RECORDER_SUBSCRIBER_BUFFER samples a topic
+    // (2 s at 4 kHz), far more than one drain period.
+    let result = timer_loop(DRAIN_PERIOD, &shutdown, |wake| -> Result<Flow, StepError> {
+        let n = drain_all(&inputs, &mut recorder)?;
+        if n > 0 {
+            last_input_ns = wake.now_ns;
+            heartbeat.count_messages(n);
+        }
+        recorder
+            .maybe_flush(wake.now_ns)
+            .map_err(StepError::Record)?;
+        let status = heartbeat.status_mut();
+        status.input_age_ns = if last_input_ns == 0 {
+            u64::MAX
+        } else {
+            wake.now_ns.saturating_sub(last_input_ns)
+        };
+        status.health = Health::Ok.code();
+        heartbeat
+            .maybe_send(wake.now_ns)
+            .map_err(StepError::Ports)?;
+        Ok(Flow::Continue)
+    });
     // Whatever stopped the loop, what is buffered still goes into the file before it is
     // finished; after a stop request, also what comes during the grace.
     let mut tail = drain_all(&inputs, &mut recorder);

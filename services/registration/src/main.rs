@@ -64,9 +64,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     dynreg_runtime::realtime::request("registration", 20);
     let ports = Ports::new(instance, Stage::Registration.name())?;
     let joints = ports.subscriber::<JointSample>(Topic::Joints, qos::STAGE_SUBSCRIBER_BUFFER)?;
-    let feedback = ports.subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
-    let models =
-        ports.subscriber::<DigitizerModel>(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    // Paced by the joints alone: the feedback and the session's model are read on each
+    // wake-up (acquisition sends a model before the session's first sample), so they cost no
+    // wake-up of their own.
+    let feedback =
+        ports.polled_subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    let models = ports
+        .polled_subscriber::<DigitizerModel>(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?;
     // The gate's state (no `register` while it tracks): read on every wake-up, never waited
     // for. 64 commands are 128 ms at 500 Hz; only the newest matters.
     let commands = ports.polled_subscriber::<Command>(Topic::Command, 64)?;
@@ -78,7 +82,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut last_input_ns = 0u64;
     let mut last_refusal = None;
     event_loop(
-        &[joints.listener(), feedback.listener(), models.listener()],
+        joints.listener(),
         Duration::from_millis(10),
         &shutdown,
         |_wake| -> Result<Flow, PortsError> {

@@ -16,10 +16,12 @@
 pub mod args;
 pub mod clock;
 pub mod exit;
+pub mod futex_event;
 pub mod heartbeat;
 pub mod parent;
 pub mod ports;
 pub mod realtime;
+pub mod service_type;
 pub mod signals;
 pub mod trace;
 pub mod wake;

@@ -24,8 +24,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 
-/// The iceoryx2 service flavour dynreg uses: inter-process, single-threaded ports.
-pub type Svc = ipc::Service;
+/// The iceoryx2 service flavour dynreg uses: inter-process, single-threaded ports, woken by
+/// a futex ([`crate::service_type`]).
+pub type Svc = crate::service_type::DynregIpc;
 
 type DataFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Svc>;

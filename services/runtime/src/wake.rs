@@ -1,11 +1,11 @@
-//! Event-driven wake-ups: a stage sleeps in a WaitSet on the listeners of its input topics
+//! Event-driven wake-ups: a stage sleeps on the listener of the input topic that paces it
 //! and wakes when a sample is published, or after a timeout so that stale inputs (a dead
 //! upstream stage sends nothing) are noticed. Nothing here busy-spins.
 
 use core::time::Duration;
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::*;
+use iceoryx2::port::listener::ListenerWaitError;
 
 use crate::clock::{now_ns, sleep_until_ns};
 use crate::ports::Svc;
@@ -18,7 +18,7 @@ const STALL_MARGIN_NS: u64 = 5_000_000;
 /// Why the stage was woken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wake {
-    /// Bit `i` is set when listener `i` (in the order given to [`event_loop`]) fired.
+    /// 1 when the listener fired, 0 when the wait timed out or was interrupted.
     pub fired: u64,
     /// When the wake-up was handled (monotonic ns).
     pub now_ns: u64,
@@ -39,9 +39,6 @@ impl Wake {
 /// The event loop could not run, or the stage's step asked to stop with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum LoopError<E> {
-    /// The WaitSet could not be created or a listener attached.
-    #[error("cannot set up the wake-up WaitSet: {0}")]
-    Setup(String),
     /// Waiting failed.
     #[error("waiting for input failed: {0}")]
     Wait(String),
@@ -63,20 +60,23 @@ pub enum Flow {
     Stop,
 }
 
-/// Calls `step` once at once, then waits on `listeners` (at most 64) with `timeout` (or until
-/// the deadline of [`Flow::ContinueUntil`]) and calls `step` after every wake-up, until
-/// `shutdown` is requested or `step` says [`Flow::Stop`] or fails.
+/// Calls `step` once at once, then waits on `listener` with `timeout` (or until the deadline
+/// of [`Flow::ContinueUntil`]) and calls `step` after every wake-up, until `shutdown` is
+/// requested or `step` says [`Flow::Stop`] or fails.
 ///
-/// Pending notifications of fired listeners are consumed before `step` runs; `step` reads
-/// the samples from its subscribers.
+/// A stage waits on exactly one listener: the event of the input that paces it (its other
+/// inputs are read on each wake-up, see [`crate::ports::Ports::polled_subscriber`]), so no
+/// WaitSet is needed and a wake-up is one `futex` call ([`crate::futex_event`]).
+/// Notifications are consumed before `step` runs; `step` reads the samples from its
+/// subscribers.
 pub fn event_loop<E>(
-    listeners: &[&Listener<Svc>],
+    listener: &Listener<Svc>,
     timeout: Duration,
     shutdown: &Shutdown,
     step: impl FnMut(Wake) -> Result<Flow, E>,
 ) -> Result<(), LoopError<E>> {
     event_loop_with_step_bound(
-        listeners,
+        listener,
         timeout,
         Duration::from_nanos(STALL_MARGIN_NS),
         shutdown,
@@ -88,83 +88,37 @@ pub fn event_loop<E>(
 /// link waits for the controller's cycle): a step is logged as a stall only past
 /// `step_bound`.
 pub fn event_loop_with_step_bound<E>(
-    listeners: &[&Listener<Svc>],
+    listener: &Listener<Svc>,
     timeout: Duration,
     step_bound: Duration,
     shutdown: &Shutdown,
     mut step: impl FnMut(Wake) -> Result<Flow, E>,
 ) -> Result<(), LoopError<E>> {
     let step_bound_ns = step_bound.as_nanos() as u64;
-    if listeners.is_empty() || listeners.len() > 64 {
-        return Err(LoopError::Setup(format!(
-            "{} listeners given, expected 1 to 64",
-            listeners.len()
-        )));
-    }
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| LoopError::Setup(format!("{e:?}")))?;
-    let mut guards = Vec::with_capacity(listeners.len());
-    for listener in listeners {
-        guards.push(
-            waitset
-                .attach_notification(*listener)
-                .map_err(|e| LoopError::Setup(format!("{e:?}")))?,
-        );
-    }
-    // A wake-up much later than the timeout, or a step much longer than a period, is a stall:
-    // logged (with what was late) so a lag tail can be traced to the host or to a stage.
     let timeout_ns = timeout.as_nanos() as u64;
     // The first step runs at once (as after a timeout): it drains what arrived before the
     // loop began and may set the first deadline.
     let mut wait_ns = 0;
-    let mut sleep_to: Option<u64> = None;
     while !shutdown.requested() {
-        let mut fired = 0u64;
         let waited_from = now_ns();
-        if let Some(deadline_ns) = sleep_to.take() {
-            // Less than a millisecond to a deadline: the WaitSet's timeout has millisecond
-            // resolution (it would round up), so sleep the rest; whatever arrives meanwhile
-            // is read by the step right after.
-            sleep_until_ns(deadline_ns);
-            let woke = now_ns();
-            if let Some(flow) = run_step(
-                &mut step,
-                Wake {
-                    fired: 0,
-                    now_ns: woke,
-                },
-                step_bound_ns,
-            )? {
-                (wait_ns, sleep_to) = next_wait(flow, timeout_ns);
-                continue;
+        let mut fired = 0u64;
+        if wait_ns > 0 {
+            match listener.timed_wait(|_| fired = 1, Duration::from_nanos(wait_ns)) {
+                Ok(_) => {}
+                // A signal (SIGTERM, SIGCONT after a stop): step, then check the shutdown flag.
+                Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(LoopError::Wait(format!("{e:?}"))),
             }
-            return Ok(());
-        }
-        let result = waitset.wait_and_process_once_with_timeout(
-            |id| {
-                for (i, guard) in guards.iter().enumerate() {
-                    if id.has_event_from(guard) {
-                        fired |= 1 << i;
-                    }
-                }
-                CallbackProgression::Continue
-            },
-            Duration::from_nanos(wait_ns),
-        );
-        match result {
-            Ok(_) => {}
-            // A signal interrupted the wait: loop around and check the shutdown flag.
-            Err(e) => return Err(LoopError::Wait(format!("{e:?}"))),
-        }
-        for (i, listener) in listeners.iter().enumerate() {
-            if fired & (1 << i) != 0 {
-                // Consume the notifications so the listener stops signalling readiness.
-                let _ = listener.try_wait(|_| {});
+        } else {
+            // Nothing to wait for: consume what is pending without sleeping.
+            match listener.try_wait(|_| fired = 1) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(LoopError::Wait(format!("{e:?}"))),
             }
         }
         let woke = now_ns();
+        // A wake-up much later than asked is a stall: logged, so that a lag tail can be
+        // traced to the host or to a stage.
         if woke - waited_from > wait_ns + STALL_MARGIN_NS {
             tracing::warn!(
                 "stall: the wait for input returned after {:.2} ms (timeout {:.2} ms)",
@@ -180,9 +134,47 @@ pub fn event_loop_with_step_bound<E>(
             },
             step_bound_ns,
         )? {
-            Some(flow) => (wait_ns, sleep_to) = next_wait(flow, timeout_ns),
+            Some(flow) => wait_ns = next_wait(flow, timeout_ns),
             None => return Ok(()),
         }
+    }
+    Ok(())
+}
+
+/// Calls `step` every `period` (absolute deadlines on the monotonic clock, so a late step
+/// does not shift the next) until `shutdown` is requested or `step` says [`Flow::Stop`] or
+/// fails. For a process that is woken by no publisher: the recorder drains its deep
+/// subscriber buffers on its own schedule, so the pipeline's publishers never wake it.
+pub fn timer_loop<E>(
+    period: Duration,
+    shutdown: &Shutdown,
+    mut step: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<(), LoopError<E>> {
+    let period_ns = (period.as_nanos() as u64).max(1);
+    let mut due = now_ns();
+    while !shutdown.requested() {
+        sleep_until_ns(due);
+        let woke = now_ns();
+        if woke > due + STALL_MARGIN_NS {
+            tracing::warn!(
+                "stall: the timer woke {:.2} ms late",
+                (woke - due) as f64 * 1e-6
+            );
+        }
+        if run_step(
+            &mut step,
+            Wake {
+                fired: 0,
+                now_ns: woke,
+            },
+            STALL_MARGIN_NS,
+        )?
+        .is_none()
+        {
+            return Ok(());
+        }
+        // After a long stall, resume from now instead of running the missed periods at once.
+        due = (due + period_ns).max(now_ns().saturating_sub(period_ns));
     }
     Ok(())
 }
@@ -205,23 +197,11 @@ fn run_step<E>(
     }
 }
 
-/// The next wait after a step: the WaitSet timeout (whole milliseconds when a deadline is
-/// set, so its rounding cannot make it late), or a plain sleep to a deadline less than a
-/// millisecond away.
-fn next_wait(flow: Flow, timeout_ns: u64) -> (u64, Option<u64>) {
+/// The next wait after a step: the loop's timeout, or the time left to an earlier deadline
+/// (the futex wait has nanosecond resolution, so a deadline is met exactly).
+fn next_wait(flow: Flow, timeout_ns: u64) -> u64 {
     match flow {
-        Flow::ContinueUntil(deadline_ns) => {
-            let left = deadline_ns.saturating_sub(now_ns());
-            if left >= timeout_ns {
-                (timeout_ns, None)
-            } else if left >= 1_000_000 {
-                (left - left % 1_000_000, None)
-            } else if left > 0 {
-                (0, Some(deadline_ns))
-            } else {
-                (0, None)
-            }
-        }
-        _ => (timeout_ns, None),
+        Flow::ContinueUntil(deadline_ns) => deadline_ns.saturating_sub(now_ns()).min(timeout_ns),
+        _ => timeout_ns,
     }
 }

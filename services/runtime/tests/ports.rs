@@ -56,7 +56,7 @@ fn a_published_sample_wakes_the_subscriber_and_arrives_intact() {
     let mut wakes_with_event = 0;
     let deadline = now_ns() + 5_000_000_000;
     event_loop(
-        &[subscriber.listener()],
+        subscriber.listener(),
         Duration::from_millis(10),
         &shutdown,
         |wake| {
@@ -198,7 +198,7 @@ fn continue_until_wakes_by_the_deadline_not_the_timeout() {
     let due = start + 20_000_000;
     let mut wakes = Vec::new();
     event_loop(
-        &[subscriber.listener()],
+        subscriber.listener(),
         Duration::from_secs(30),
         &shutdown,
         |wake| {

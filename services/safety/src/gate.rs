@@ -431,6 +431,34 @@ impl Gate {
         }
     }
 
+    /// The earliest time after `now_ns` at which [`Gate::on_tick`] has something to do: the
+    /// stale-input hold, the lost-output hold, the next repeat of the stale-input hold
+    /// (`hold_repeat_ms`) and the stale-input fault (`fault_after_ms`). The process sleeps
+    /// until then at most, so every timed rule fires on time, not on a polling tick.
+    pub fn next_wake_ns(&self, now_ns: u64) -> Option<u64> {
+        let watching = self.armed && self.fault.is_empty();
+        let repeat = self.stale_deadline_ns().map(|stale| {
+            let next = self
+                .last_decision_ns
+                .map_or(stale, |t| t.saturating_add(self.p.hold_repeat_ns));
+            next.max(stale)
+        });
+        let fault = self
+            .last_fresh_ns
+            .filter(|_| watching)
+            .map(|t| t.saturating_add(self.p.fault_after_ns));
+        [
+            self.stale_deadline_ns(),
+            self.output_deadline_ns(),
+            repeat,
+            fault,
+        ]
+        .into_iter()
+        .flatten()
+        .filter(|&due| due > now_ns)
+        .min()
+    }
+
     /// Why the last refused target was refused, if any was.
     pub fn last_invalid(&self) -> Option<InvalidInput> {
         self.last_invalid

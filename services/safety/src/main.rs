@@ -27,9 +27,10 @@ fn main() -> ExitCode {
     run_stage("safety", || run(args))
 }
 
-/// The gate wakes at least this often to notice a stale input: well under one period, so a
-/// hold is decided within the configured hold time plus at most this.
-const TICK: Duration = Duration::from_millis(1);
+/// The gate wakes at least this often when no target and no timed rule wakes it: for the
+/// operator's requests and the heartbeat. Every timed rule has its own deadline
+/// ([`Gate::next_wake_ns`]), met to the microsecond, so the tick bounds no hold.
+const TICK: Duration = Duration::from_millis(10);
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let config =
@@ -44,7 +45,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     dynreg_runtime::realtime::request("safety", 30);
     let ports = Ports::new(instance, Stage::Safety.name())?;
     let targets = ports.subscriber::<Target>(Topic::Target, qos::STAGE_SUBSCRIBER_BUFFER)?;
-    let feedback = ports.subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    // Paced by the targets: the output's feedback is read on every wake-up, and its
+    // timeout is a deadline of the loop (`next_deadline_ns`), so it needs no wake-up.
+    let feedback =
+        ports.polled_subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let commands = ports.publisher::<Command>(Topic::Command)?;
     let control = ports.control_server(ControlService::Gate)?;
     let mut heartbeat = Heartbeat::new(&ports, Stage::Safety)?;
@@ -53,7 +57,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut last_state = gate.state();
     let mut last_reasons = gate.reasons();
     let result = event_loop(
-        &[targets.listener(), feedback.listener()],
+        targets.listener(),
         TICK,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
@@ -120,11 +124,11 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 heartbeat.maybe_send(now)?;
             }
             let _ = wake;
-            // Wake exactly when the stale-input hold (or the output's timeout) falls due, if
-            // before the next tick.
-            Ok(match gate.next_deadline_ns() {
-                Some(due) if due > now_ns() => Flow::ContinueUntil(due),
-                _ => Flow::Continue,
+            // Wake exactly when a timed rule falls due (stale input, its repeat and fault,
+            // the output's timeout), if before the next tick.
+            Ok(match gate.next_wake_ns(now_ns()) {
+                Some(due) => Flow::ContinueUntil(due),
+                None => Flow::Continue,
             })
         },
     );

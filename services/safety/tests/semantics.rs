@@ -200,6 +200,60 @@ fn the_stale_deadline_is_when_the_hold_falls_due() {
 }
 
 #[test]
+fn woken_only_at_next_wake_the_gate_holds_repeats_and_faults_on_time() {
+    // The process sleeps until `next_wake_ns` (its tick is only a fallback): driven by
+    // nothing else after the last target, every timed rule must still fire at its time.
+    let cfg = config();
+    let mut rig = Rig::tracking(&cfg);
+    let last_sample = rig.now;
+    let safe = dynreg_kinematics::pose::to_rows(&rig.commanded());
+    let mut now = last_sample;
+    let mut holds = Vec::new();
+    let mut fault_at = None;
+    let mut wakes = 0;
+    while let Some(due) = rig.gate.next_wake_ns(now) {
+        assert!(due > now, "a deadline in the past would spin the loop");
+        wakes += 1;
+        assert!(wakes < 10_000, "the deadlines never end");
+        now = due;
+        if let Some(d) = rig.gate.on_tick(now) {
+            assert!(d.is_synthetic());
+            match d.state() {
+                GateState::Holding => {
+                    assert!(d.reasons().contains(Reasons::STALE_INPUT));
+                    assert_eq!(d.command.T_D0_D6, safe, "a hold commands the last pose");
+                    holds.push(now - last_sample);
+                }
+                GateState::Faulted => fault_at = Some(now - last_sample),
+                s => panic!("{s} at {} ns", now - last_sample),
+            }
+        }
+    }
+    let hold_after = (cfg.hold_after_ms * 1e6) as u64;
+    let repeat = (cfg.hold_repeat_ms * 1e6) as u64;
+    let fault_after = (cfg.fault_after_ms * 1e6) as u64;
+    assert_eq!(
+        holds.first(),
+        Some(&hold_after),
+        "the first hold at hold_after_ms"
+    );
+    for pair in holds.windows(2) {
+        assert_eq!(
+            pair[1] - pair[0],
+            repeat,
+            "holds repeat every hold_repeat_ms"
+        );
+    }
+    assert_eq!(
+        fault_at,
+        Some(fault_after),
+        "the stale fault at fault_after_ms"
+    );
+    // Faulted: nothing more falls due until a reset.
+    assert_eq!(rig.gate.next_wake_ns(now), None);
+}
+
+#[test]
 fn faulted_is_latched_until_a_reset_with_the_cause_gone() {
     let mut rig = Rig::tracking(&config());
     rig.silence(110);
