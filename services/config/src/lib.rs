@@ -23,6 +23,7 @@ pub mod plan;
 pub mod recorder;
 pub mod robot;
 pub mod supervisor;
+pub mod wake;
 
 pub use check::Check;
 
@@ -85,6 +86,8 @@ struct RawCellConfig {
     recorder: recorder::RecorderConfig,
     #[serde(default)]
     supervisor: supervisor::SupervisorConfig,
+    #[serde(default)]
+    wake: wake::WakeConfig,
 }
 
 /// The whole cell, validated. Made only by [`CellConfig::load`] / [`CellConfig::parse`]; the
@@ -109,6 +112,8 @@ pub struct CellConfig {
     pub recorder: recorder::RecorderConfig,
     /// How `dynreg up` watches and restarts the stages (defaults when absent).
     pub supervisor: supervisor::SupervisorConfig,
+    /// How the paced stages wait for their input (defaults when absent).
+    pub wake: wake::WakeConfig,
     file: PathBuf,
     robot_chain: Chain,
     digitizer_chain: Chain,
@@ -143,6 +148,7 @@ impl CellConfig {
             output: raw.output,
             recorder: raw.recorder,
             supervisor: raw.supervisor,
+            wake: raw.wake,
             file: file.to_owned(),
             robot_chain,
             digitizer_chain,
@@ -237,6 +243,7 @@ impl RawCellConfig {
         self.output.validate(check);
         self.recorder.validate(check);
         self.supervisor.validate(check);
+        self.wake.validate(self.acquisition.period_us, check);
     }
 }
 

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
 use dynreg_denso_output::link::{self, ActualPose, Hold};
 use dynreg_denso_output::stage::{Event, OutputSettings, OutputStage, StageOutput};
 use dynreg_kinematics::denso::pose_to_denso_p;
@@ -14,7 +15,7 @@ use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, Stage, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop_with_step_bound};
+use dynreg_runtime::wake::{Flow, Pacing, paced_loop};
 use dynreg_runtime::{
     ExitReason, Failure, Ports, PortsError, Shutdown, TopicPublisher, now_ns, run_stage, trace,
 };
@@ -103,14 +104,22 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         OutputMode::Slave => Duration::from_millis(u64::from(output_config.slave_cycle_ms) + 5),
         _ => Duration::from_millis(5),
     };
+    // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.
+    let pacing = Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    );
     let tick = match mode {
         OutputMode::Slave => SLAVE_TICK,
         _ => TICK,
     };
-    let result = event_loop_with_step_bound(
+    let result = paced_loop(
         commands.listener(),
         tick,
         step_bound,
+        pacing,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
             stage.on_wake(link.as_mut(), &now_ns, &mut out);

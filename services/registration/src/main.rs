@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
     Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
@@ -14,7 +15,7 @@ use dynreg_messages::{
 use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop};
+use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
 
 /// Registration stage of dynreg.
@@ -79,11 +80,20 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut heartbeat = Heartbeat::new(&ports, Stage::Registration)?;
     tracing::info!("running");
 
+    // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.
+    let pacing = Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    );
     let mut last_input_ns = 0u64;
     let mut last_refusal = None;
-    event_loop(
+    paced_loop(
         joints.listener(),
         Duration::from_millis(10),
+        STEP_BOUND,
+        pacing,
         &shutdown,
         |_wake| -> Result<Flow, PortsError> {
             feedback.drain(|fb| stage.on_feedback(fb))?;

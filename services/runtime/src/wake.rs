@@ -15,6 +15,9 @@ use crate::signals::Shutdown;
 /// logged as a stall: the gate's hold time.
 const STALL_MARGIN_NS: u64 = 5_000_000;
 
+/// The step bound of [`event_loop`]: a step longer than this is logged as a stall.
+pub const STEP_BOUND: Duration = Duration::from_nanos(STALL_MARGIN_NS);
+
 /// Why the stage was woken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wake {
@@ -84,6 +87,39 @@ pub fn event_loop<E>(
     )
 }
 
+/// How a stage waits for the input that paces it (`[wake]` in the configuration).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pacing {
+    /// Sleep until the input's notification: one futex call each way, no CPU while waiting.
+    Event,
+    /// Sleep until `lead_ns` before the next input is due (`period_ns` after the last
+    /// arrival), poll the listener without system calls for at most `window_ns`, then fall
+    /// back to the event wait. Costs up to `window_ns` of CPU per period.
+    LowLatency {
+        /// The input's nominal period.
+        period_ns: u64,
+        /// How early polling starts.
+        lead_ns: u64,
+        /// The longest poll per period.
+        window_ns: u64,
+    },
+}
+
+impl Pacing {
+    /// The pacing for `[wake]` (times in µs): `low_latency` false is [`Pacing::Event`].
+    pub fn new(low_latency: bool, period_us: u32, lead_us: u32, window_us: u32) -> Self {
+        if low_latency {
+            Pacing::LowLatency {
+                period_ns: u64::from(period_us) * 1000,
+                lead_ns: u64::from(lead_us) * 1000,
+                window_ns: u64::from(window_us) * 1000,
+            }
+        } else {
+            Pacing::Event
+        }
+    }
+}
+
 /// [`event_loop`] for a stage whose step may rightly take longer than 5 ms (the slave
 /// link waits for the controller's cycle): a step is logged as a stall only past
 /// `step_bound`.
@@ -92,6 +128,18 @@ pub fn event_loop_with_step_bound<E>(
     timeout: Duration,
     step_bound: Duration,
     shutdown: &Shutdown,
+    step: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<(), LoopError<E>> {
+    paced_loop(listener, timeout, step_bound, Pacing::Event, shutdown, step)
+}
+
+/// [`event_loop_with_step_bound`] with a choice of [`Pacing`].
+pub fn paced_loop<E>(
+    listener: &Listener<Svc>,
+    timeout: Duration,
+    step_bound: Duration,
+    pacing: Pacing,
+    shutdown: &Shutdown,
     mut step: impl FnMut(Wake) -> Result<Flow, E>,
 ) -> Result<(), LoopError<E>> {
     let step_bound_ns = step_bound.as_nanos() as u64;
@@ -99,24 +147,14 @@ pub fn event_loop_with_step_bound<E>(
     // The first step runs at once (as after a timeout): it drains what arrived before the
     // loop began and may set the first deadline.
     let mut wait_ns = 0;
+    let mut last_arrival_ns: Option<u64> = None;
     while !shutdown.requested() {
         let waited_from = now_ns();
-        let mut fired = 0u64;
-        if wait_ns > 0 {
-            match listener.timed_wait(|_| fired = 1, Duration::from_nanos(wait_ns)) {
-                Ok(_) => {}
-                // A signal (SIGTERM, SIGCONT after a stop): step, then check the shutdown flag.
-                Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(LoopError::Wait(format!("{e:?}"))),
-            }
-        } else {
-            // Nothing to wait for: consume what is pending without sleeping.
-            match listener.try_wait(|_| fired = 1) {
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(LoopError::Wait(format!("{e:?}"))),
-            }
-        }
+        let fired = wait(listener, waited_from, wait_ns, pacing, last_arrival_ns)?;
         let woke = now_ns();
+        if fired != 0 {
+            last_arrival_ns = Some(woke);
+        }
         // A wake-up much later than asked is a stall: logged, so that a lag tail can be
         // traced to the host or to a stage.
         if woke - waited_from > wait_ns + STALL_MARGIN_NS {
@@ -139,6 +177,63 @@ pub fn event_loop_with_step_bound<E>(
         }
     }
     Ok(())
+}
+
+/// One wait of at most `wait_ns` from `from_ns`: 1 when the listener fired, 0 when the time
+/// ran out or a signal came (the loop steps, then checks its shutdown flag).
+fn wait<E>(
+    listener: &Listener<Svc>,
+    from_ns: u64,
+    wait_ns: u64,
+    pacing: Pacing,
+    last_arrival_ns: Option<u64>,
+) -> Result<u64, LoopError<E>> {
+    let mut fired = 0u64;
+    let end_ns = from_ns + wait_ns;
+    let timed = |fired: &mut u64, until_ns: u64| -> Result<(), LoopError<E>> {
+        let left = until_ns.saturating_sub(now_ns());
+        let result = if left == 0 {
+            listener.try_wait(|_| *fired = 1)
+        } else {
+            listener.timed_wait(|_| *fired = 1, Duration::from_nanos(left))
+        };
+        match result {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(LoopError::Wait(format!("{e:?}"))),
+        }
+    };
+    if let (
+        Pacing::LowLatency {
+            period_ns,
+            lead_ns,
+            window_ns,
+        },
+        Some(last),
+    ) = (pacing, last_arrival_ns)
+    {
+        let poll_from = (last + period_ns).saturating_sub(lead_ns);
+        let poll_until = (poll_from + window_ns).min(end_ns);
+        if from_ns < poll_until {
+            // Asleep until shortly before the input is due (an early input still wakes it).
+            if from_ns < poll_from {
+                timed(&mut fired, poll_from.min(end_ns))?;
+            }
+            // Then poll: reading the listener's shared state makes no system call, and a
+            // notifier that finds nobody asleep makes none either.
+            while fired == 0 && now_ns() < poll_until {
+                if let Err(e) = listener.try_wait(|_| fired = 1)
+                    && e != ListenerWaitError::InterruptSignal
+                {
+                    return Err(LoopError::Wait(format!("{e:?}")));
+                }
+                core::hint::spin_loop();
+            }
+        }
+    }
+    if fired == 0 {
+        timed(&mut fired, end_ns)?;
+    }
+    Ok(fired)
 }
 
 /// Calls `step` every `period` (absolute deadlines on the monotonic clock, so a late step

@@ -91,3 +91,70 @@ fn a_wait_without_a_ring_lasts_its_timeout() {
     assert!(!fired);
     assert!(took >= timeout, "returned early: {took:?}");
 }
+
+#[test]
+fn low_latency_pacing_delivers_every_sample_and_still_sleeps_to_its_deadline() {
+    use dynreg_runtime::now_ns;
+    use dynreg_runtime::signals::Shutdown;
+    use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
+
+    let inst = instance("ll");
+    let consumer = Ports::new(inst.clone(), "consumer").unwrap();
+    let subscriber = consumer
+        .subscriber::<JointSample>(Topic::Joints, 64)
+        .unwrap();
+    const N: u64 = 20;
+    let producer = std::thread::spawn(move || {
+        let ports = Ports::new(inst, "producer").unwrap();
+        let publisher = ports.publisher::<JointSample>(Topic::Joints).unwrap();
+        // The subscriber exists: every send reaches it. 2 ms apart, as acquisition paces.
+        let mut due = now_ns();
+        for seq in 1..=N {
+            let mut s = JointSample::default();
+            s.header.seq = seq;
+            assert_eq!(publisher.send(s).unwrap(), 1);
+            due += 2_000_000;
+            dynreg_runtime::clock::sleep_until_ns(due);
+        }
+    });
+    let pacing = Pacing::new(true, 2000, 300, 600);
+    let shutdown = Shutdown::manual();
+    let mut seqs = Vec::new();
+    let mut quiet_until: Option<u64> = None;
+    let mut after_quiet = None;
+    let give_up = now_ns() + 30_000_000_000;
+    paced_loop(
+        subscriber.listener(),
+        Duration::from_secs(30),
+        STEP_BOUND,
+        pacing,
+        &shutdown,
+        |wake| {
+            subscriber.drain(|s| seqs.push(s.header.seq))?;
+            if let Some(until) = quiet_until {
+                after_quiet = Some((wake.now_ns, until, wake.fired));
+                return Ok::<_, dynreg_runtime::PortsError>(Flow::Stop);
+            }
+            if seqs.len() as u64 == N {
+                // The input has stopped: the poll window must not end this wait early.
+                let until = wake.now_ns + 20_000_000;
+                quiet_until = Some(until);
+                return Ok(Flow::ContinueUntil(until));
+            }
+            if wake.now_ns > give_up {
+                return Ok(Flow::Stop);
+            }
+            Ok(Flow::Continue)
+        },
+    )
+    .unwrap();
+    producer.join().unwrap();
+    assert_eq!(seqs, (1..=N).collect::<Vec<_>>(), "every sample, in order");
+    let (woke, until, fired) = after_quiet.expect("woke after the input stopped");
+    assert!(
+        woke >= until,
+        "woke {} µs before its deadline",
+        (until - woke) / 1000
+    );
+    assert_eq!(fired, 0, "nothing rang after the last sample");
+}

@@ -5,11 +5,12 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{Command, ControlOp, Feedback, GateState, Health, Stage, Target, Text, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop};
+use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
 use dynreg_safety::gate::Gate;
 
@@ -54,11 +55,20 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut heartbeat = Heartbeat::new(&ports, Stage::Safety)?;
     tracing::info!(state = %gate.state(), mode = %gate.mode(), "running");
 
+    // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.
+    let pacing = Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    );
     let mut last_state = gate.state();
     let mut last_reasons = gate.reasons();
-    let result = event_loop(
+    let result = paced_loop(
         targets.listener(),
         TICK,
+        STEP_BOUND,
+        pacing,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
             feedback.drain(|fb| gate.on_feedback(fb, now_ns()))?;
