@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
 use dynreg_denso_output::link::{self, ActualPose, Hold};
 use dynreg_denso_output::stage::{Event, OutputSettings, OutputStage, StageOutput};
 use dynreg_kinematics::denso::pose_to_denso_p;
@@ -14,7 +15,7 @@ use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, Stage, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop_with_step_bound};
+use dynreg_runtime::wake::{Flow, Pacing, paced_loop};
 use dynreg_runtime::{
     ExitReason, Failure, Ports, PortsError, Shutdown, TopicPublisher, now_ns, run_stage, trace,
 };
@@ -39,9 +40,14 @@ fn main() -> ExitCode {
     run_stage("denso-output", || run(args))
 }
 
-/// The output wakes at least this often: the slave link's 8 ms controller cycle, reconnection
-/// and the idle read-back are driven from the wake-ups.
-const TICK: Duration = Duration::from_millis(1);
+/// The output wakes at least this often in slave mode, where the controller's 8 ms cycle is
+/// met from the wake-ups.
+const SLAVE_TICK: Duration = Duration::from_millis(1);
+
+/// The output wakes at least this often otherwise, between commands: reconnection, the idle
+/// read-back (`actual_refresh_ms`) and the aging of a deferred command are driven from the
+/// wake-ups, none of them finer than this. While tracking, every command wakes it.
+const TICK: Duration = Duration::from_millis(5);
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let config =
@@ -98,10 +104,22 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         OutputMode::Slave => Duration::from_millis(u64::from(output_config.slave_cycle_ms) + 5),
         _ => Duration::from_millis(5),
     };
-    let result = event_loop_with_step_bound(
-        &[commands.listener()],
-        TICK,
+    // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.
+    let pacing = Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    );
+    let tick = match mode {
+        OutputMode::Slave => SLAVE_TICK,
+        _ => TICK,
+    };
+    let result = paced_loop(
+        commands.listener(),
+        tick,
         step_bound,
+        pacing,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
             stage.on_wake(link.as_mut(), &now_ns, &mut out);

@@ -5,11 +5,12 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{Command, ControlOp, Feedback, GateState, Health, Stage, Target, Text, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::wake::{Flow, event_loop};
+use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
 use dynreg_safety::gate::Gate;
 
@@ -27,9 +28,10 @@ fn main() -> ExitCode {
     run_stage("safety", || run(args))
 }
 
-/// The gate wakes at least this often to notice a stale input: well under one period, so a
-/// hold is decided within the configured hold time plus at most this.
-const TICK: Duration = Duration::from_millis(1);
+/// The gate wakes at least this often when no target and no timed rule wakes it: for the
+/// operator's requests and the heartbeat. Every timed rule has its own deadline
+/// ([`Gate::next_wake_ns`]), met to the microsecond, so the tick bounds no hold.
+const TICK: Duration = Duration::from_millis(10);
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let config =
@@ -44,17 +46,29 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     dynreg_runtime::realtime::request("safety", 30);
     let ports = Ports::new(instance, Stage::Safety.name())?;
     let targets = ports.subscriber::<Target>(Topic::Target, qos::STAGE_SUBSCRIBER_BUFFER)?;
-    let feedback = ports.subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
+    // Paced by the targets: the output's feedback is read on every wake-up, and its
+    // timeout is a deadline of the loop (`next_deadline_ns`), so it needs no wake-up.
+    let feedback =
+        ports.polled_subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let commands = ports.publisher::<Command>(Topic::Command)?;
     let control = ports.control_server(ControlService::Gate)?;
     let mut heartbeat = Heartbeat::new(&ports, Stage::Safety)?;
     tracing::info!(state = %gate.state(), mode = %gate.mode(), "running");
 
+    // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.
+    let pacing = Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    );
     let mut last_state = gate.state();
     let mut last_reasons = gate.reasons();
-    let result = event_loop(
-        &[targets.listener(), feedback.listener()],
+    let result = paced_loop(
+        targets.listener(),
         TICK,
+        STEP_BOUND,
+        pacing,
         &shutdown,
         |wake| -> Result<Flow, PortsError> {
             feedback.drain(|fb| gate.on_feedback(fb, now_ns()))?;
@@ -120,11 +134,11 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 heartbeat.maybe_send(now)?;
             }
             let _ = wake;
-            // Wake exactly when the stale-input hold (or the output's timeout) falls due, if
-            // before the next tick.
-            Ok(match gate.next_deadline_ns() {
-                Some(due) if due > now_ns() => Flow::ContinueUntil(due),
-                _ => Flow::Continue,
+            // Wake exactly when a timed rule falls due (stale input, its repeat and fault,
+            // the output's timeout), if before the next tick.
+            Ok(match gate.next_wake_ns(now_ns()) {
+                Some(due) => Flow::ContinueUntil(due),
+                None => Flow::Continue,
             })
         },
     );
