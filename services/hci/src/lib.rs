@@ -17,6 +17,7 @@
 
 mod decoder;
 mod error;
+pub mod fuzz;
 pub mod protocol;
 mod session;
 mod transport;
@@ -24,6 +25,7 @@ mod unwrap;
 
 pub use decoder::PacketDecoder;
 pub use error::HciError;
+pub use fuzz::{fuzz_decode, fuzz_session};
 pub use protocol::{
     AnalogSet, AngleSet, DataPacket, DataRequest, MaxFieldValues, PhysicalParameters,
     RespondToMotion,
