@@ -309,6 +309,12 @@ pub struct StageStatus {
     /// before this field read it as 0.
     #[serde(default)]
     pub cpu_ns: u64,
+    /// The nominal period of the samples this stage produces, ns: acquisition's configured
+    /// sample period (a MicroScribe's whole-tick streaming period); 0 for the stages that
+    /// follow their input. The lag report measures deadlines and jitter from it. Recordings
+    /// made before this field read it as 0.
+    #[serde(default)]
+    pub period_ns: u64,
     /// A short human-readable note (UTF-8), e.g. the last error.
     pub detail: Text<64>,
 }
@@ -476,7 +482,7 @@ const _: () = {
     assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
-    assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 8 + 64);
+    assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
     assert!(size_of::<ControlRequest>() == 32);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
@@ -589,6 +595,7 @@ impl Default for StageStatus {
             registration_id: 0,
             holds: 0,
             cpu_ns: 0,
+            period_ns: 0,
             detail: Text::default(),
         }
     }

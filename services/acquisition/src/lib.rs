@@ -41,6 +41,13 @@ pub trait SampleSource {
         0
     }
 
+    /// The nominal period the source delivers samples at, ns; `None` when it has none of its
+    /// own (a replay follows the recorded timing). The shell puts it in every heartbeat
+    /// (`period_ns`), so a recording says what its deadlines and jitter are measured from.
+    fn period_ns(&self) -> Option<u64> {
+        None
+    }
+
     /// The digitizer model the samples are to be read with, when the source has its own
     /// (the MicroScribe's table read at connect, a recording's); `None`: the configured
     /// table. It may change (a different arm plugged in); the shell publishes it before the

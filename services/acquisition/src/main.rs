@@ -175,6 +175,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut stamper = Stamper::new(source.kind());
     heartbeat.status_mut().mode = source.kind().code();
     heartbeat.status_mut().session = stamper.session();
+    heartbeat.status_mut().period_ns = source.period_ns().unwrap_or(0);
     tracing::info!(
         session = format!("{:016x}", stamper.session()),
         source = source.kind().name(),
@@ -227,6 +228,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         let now = now_ns();
         let status = heartbeat.status_mut();
         status.late_periods = source.late_periods();
+        status.period_ns = source.period_ns().unwrap_or(0);
         status.input_age_ns = now.saturating_sub(last_sample_ns);
         if heartbeat.maybe_send(now)? {
             let model = source.digitizer_model().unwrap_or(&configured_model);

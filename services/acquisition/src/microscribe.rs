@@ -328,6 +328,11 @@ impl SampleSource for MicroscribeSource {
         self.model.as_ref()
     }
 
+    fn period_ns(&self) -> Option<u64> {
+        // The arm streams in whole ~1.111 ms ticks: the period it was asked for, rounded.
+        Some(u64::try_from(self.effective_period().as_nanos()).unwrap_or(u64::MAX))
+    }
+
     fn next_sample(&mut self) -> Result<Option<JointSample>, SourceError> {
         // `open` delivered a first sample, so there is always one to repeat: `poll` gives
         // `None` only before that, which cannot happen here.

@@ -63,4 +63,8 @@ impl SampleSource for SimSource {
     fn late_periods(&self) -> u64 {
         self.clock.late_periods()
     }
+
+    fn period_ns(&self) -> Option<u64> {
+        Some(self.clock.period_ns())
+    }
 }

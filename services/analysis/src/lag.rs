@@ -26,8 +26,10 @@ use crate::window::{Fate, WindowAcc, Windows};
 /// How to analyse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LagOptions {
-    /// The nominal acquisition period, ns: the deadline and the jitter reference.
-    pub period_ns: u64,
+    /// The nominal acquisition period, ns: the deadline and the jitter reference. `None`:
+    /// each session's own, as its acquisition recorded it (the heartbeats' `period_ns`),
+    /// else [`ASSUMED_PERIOD_NS`] with a note saying so.
+    pub period_ns: Option<u64>,
     /// Samples first seen this close to the start or end of the recording are not counted as
     /// lost (subscriptions connect one by one; at the end samples are still in flight).
     pub edge_window_ns: u64,
@@ -38,10 +40,40 @@ pub struct LagOptions {
 impl Default for LagOptions {
     fn default() -> Self {
         Self {
-            period_ns: dynreg_messages::qos::SAMPLE_PERIOD_NS,
+            period_ns: None,
             edge_window_ns: 100_000_000,
             window_ns: None,
         }
+    }
+}
+
+/// The period assumed for a session whose recording does not say its acquisition's period
+/// (recorded before heartbeats carried it, or no acquisition heartbeat recorded): the
+/// pipeline's default, 2 ms.
+pub const ASSUMED_PERIOD_NS: u64 = dynreg_messages::qos::SAMPLE_PERIOD_NS;
+
+/// Where the report's nominal period came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PeriodSource {
+    /// Given by the caller (`--period-us`), for every session.
+    Option,
+    /// Recorded by the acquisition of every session.
+    Recording,
+    /// Recorded for some sessions; the others assumed [`ASSUMED_PERIOD_NS`].
+    Partly,
+    /// Not in the recording: [`ASSUMED_PERIOD_NS`] assumed.
+    Assumed,
+}
+
+impl std::fmt::Display for PeriodSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Option => "as given",
+            Self::Recording => "recorded by the acquisition",
+            Self::Partly => "recorded for some sessions, assumed for the others",
+            Self::Assumed => "assumed: the recording does not say",
+        })
     }
 }
 
@@ -226,7 +258,7 @@ struct CpuAcc {
 }
 
 /// One acquisition session seen in the recording.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SessionInfo {
     /// The session id.
     pub session: u64,
@@ -247,6 +279,9 @@ pub struct SessionInfo {
     pub model_origin: Option<String>,
     /// The model's id in hex.
     pub model_id_hex: Option<String>,
+    /// The acquisition's nominal period as its heartbeats recorded it, µs (`null`: not
+    /// recorded).
+    pub period_us: Option<f64>,
 }
 
 /// What the recorder reported about its own gaps (`dynreg.gaps`).
@@ -302,8 +337,11 @@ pub struct LagReport {
     pub truncated: bool,
     /// Why, when truncated.
     pub truncated_reason: Option<String>,
-    /// The nominal period used, µs.
+    /// The nominal period used, µs: the first session's (each session is measured against
+    /// its own).
     pub period_us: f64,
+    /// Where it came from.
+    pub period_source: PeriodSource,
     /// Message counts per channel.
     pub samples: SampleCounts,
     /// End-to-end lag, encoder read to command on the wire.
@@ -443,6 +481,11 @@ pub struct LagAnalyzer {
     segments: Vec<SegmentAcc>,
     /// The per-window report, when asked for.
     windows: Option<WindowAcc>,
+    /// The nominal period per session, ns, from acquisition heartbeats.
+    periods: HashMap<u64, u64>,
+    /// (session, end-to-end lag ns) of samples whose session's period is not known yet:
+    /// counted against the deadline once it is (its first heartbeat), or at the end.
+    pending_deadline: Vec<(u64, u64)>,
 }
 
 /// What one segment holds: its log-time span, and per (channel bit, session) its first and
@@ -472,7 +515,7 @@ type BTreeGaps = std::collections::BTreeMap<String, String>;
 impl LagAnalyzer {
     /// An analyzer with nothing seen.
     pub fn new(options: LagOptions) -> Result<Self, LagError> {
-        if options.period_ns == 0 {
+        if options.period_ns == Some(0) {
             return Err(LagError::Options("the period must be positive".into()));
         }
         if options.window_ns == Some(0) {
@@ -496,6 +539,8 @@ impl LagAnalyzer {
             notes: Vec::new(),
             segments: vec![SegmentAcc::default()],
             windows: options.window_ns.map(WindowAcc::new),
+            periods: HashMap::new(),
+            pending_deadline: Vec::new(),
         })
     }
 
@@ -658,8 +703,13 @@ impl LagAnalyzer {
                     if let Some(w) = &mut self.windows {
                         w.e2e(tl.t_sample_ns, lag);
                     }
-                    if lag > self.options.period_ns {
-                        self.deadline_misses += 1;
+                    match self
+                        .options
+                        .period_ns
+                        .or(self.periods.get(&h.session).copied())
+                    {
+                        Some(period) => self.deadline_misses += u64::from(lag > period),
+                        None => self.pending_deadline.push((h.session, lag)),
                     }
                 }
             }
@@ -680,6 +730,13 @@ impl LagAnalyzer {
                     if st.t_ns > acc.last.t_ns {
                         acc.last = *st;
                     }
+                }
+                if Stage::from_code(st.stage) == Some(Stage::Acquisition)
+                    && st.period_ns != 0
+                    && st.session != 0
+                    && self.periods.insert(st.session, st.period_ns).is_none()
+                {
+                    self.settle_deadlines(Some(st.session));
                 }
                 if Stage::from_code(st.stage) == Some(Stage::Acquisition) {
                     // Heartbeats carry a running count: the last (largest) one per process
@@ -703,6 +760,66 @@ impl LagAnalyzer {
                     self.segment().gaps = Some(map.clone());
                 }
             }
+        }
+    }
+
+    /// The nominal period of `session`, ns: the option's, the recorded one, or the assumed.
+    fn period_of(&self, session: u64) -> u64 {
+        self.options
+            .period_ns
+            .or(self.periods.get(&session).copied())
+            .unwrap_or(ASSUMED_PERIOD_NS)
+    }
+
+    /// Counts the pending lags of `session` (all of them with `None`) against its period.
+    fn settle_deadlines(&mut self, session: Option<u64>) {
+        let pending = std::mem::take(&mut self.pending_deadline);
+        for (s, lag) in pending {
+            if session.is_none_or(|want| want == s) {
+                self.deadline_misses += u64::from(lag > self.period_of(s));
+            } else {
+                self.pending_deadline.push((s, lag));
+            }
+        }
+    }
+
+    /// The report's period, where it came from, and a note when it was not recorded.
+    fn report_period(&self) -> (u64, PeriodSource, Option<String>) {
+        if let Some(p) = self.options.period_ns {
+            return (p, PeriodSource::Option, None);
+        }
+        let known = self
+            .sessions
+            .iter()
+            .filter(|(id, _)| self.periods.contains_key(id))
+            .count();
+        let first = self.sessions.first().map(|(id, _)| self.period_of(*id));
+        let assumed_us = ASSUMED_PERIOD_NS / 1000;
+        if known == 0 {
+            let note = format!(
+                "the recording does not say the acquisition's period (no acquisition heartbeat \
+                 with period_ns: recorded before it was, or no heartbeat recorded): the deadline \
+                 and the jitter are measured from an assumed {assumed_us} µs; --period-us N sets it"
+            );
+            (ASSUMED_PERIOD_NS, PeriodSource::Assumed, Some(note))
+        } else if known < self.sessions.len() {
+            let note = format!(
+                "{} of {} sessions do not record the acquisition's period: those are measured \
+                 from an assumed {assumed_us} µs (see sessions[].period_us); --period-us N sets it",
+                self.sessions.len() - known,
+                self.sessions.len()
+            );
+            (
+                first.unwrap_or(ASSUMED_PERIOD_NS),
+                PeriodSource::Partly,
+                Some(note),
+            )
+        } else {
+            (
+                first.unwrap_or(ASSUMED_PERIOD_NS),
+                PeriodSource::Recording,
+                None,
+            )
         }
     }
 
@@ -852,12 +969,16 @@ impl LagAnalyzer {
         lost
     }
 
-    fn jitter(&mut self) -> Jitter {
-        let nominal = self.options.period_ns;
+    fn jitter(&mut self, nominal: u64) -> Jitter {
         let mut dev = Dist::new();
         let mut sum: u128 = 0;
         let mut backwards = 0;
-        for (_, s) in &mut self.sessions {
+        let nominals: Vec<u64> = self
+            .sessions
+            .iter()
+            .map(|(id, _)| self.period_of(*id))
+            .collect();
+        for ((_, s), &session_nominal) in self.sessions.iter_mut().zip(&nominals) {
             s.joint_times.sort_unstable();
             for pair in s.joint_times.windows(2) {
                 let ((a_seq, a_t), (b_seq, b_t)) = (pair[0], pair[1]);
@@ -870,7 +991,7 @@ impl LagAnalyzer {
                 }
                 let period = b_t - a_t;
                 sum += u128::from(period);
-                dev.add(period.abs_diff(nominal));
+                dev.add(period.abs_diff(session_nominal));
             }
         }
         let n = dev.count();
@@ -925,8 +1046,11 @@ impl LagAnalyzer {
         let tail = &cut;
         let mut lost = self.losses();
         let (between_segments, _) = self.gaps_between();
-        let jitter = self.jitter();
+        self.settle_deadlines(None);
+        let (period_ns, period_source, period_note) = self.report_period();
+        let jitter = self.jitter(period_ns);
         let mut notes = std::mem::take(&mut self.notes);
+        notes.extend(period_note);
         if let Some(mean) = jitter.mean_period_us {
             // A source streaming at its own period (a MicroScribe's whole 1.111 ms ticks:
             // 2.222 ms when 2 ms is asked) makes every interval "deviate" by the difference.
@@ -1018,7 +1142,8 @@ impl LagAnalyzer {
                 Tail::Truncated(w) => Some(w.clone()),
                 _ => None,
             },
-            period_us: self.options.period_ns as f64 / 1000.0,
+            period_us: period_ns as f64 / 1000.0,
+            period_source,
             samples: self.counts.clone(),
             e2e_us: self.e2e.stats(),
             hops_us: Hops {
@@ -1053,6 +1178,7 @@ impl LagAnalyzer {
                             .to_owned()
                     }),
                     model_id_hex: self.models.get(id).map(|(_, m)| format!("{m:#018x}")),
+                    period_us: self.periods.get(id).map(|p| *p as f64 / 1000.0),
                 })
                 .collect(),
             cpu: self.cpu_shares(),
@@ -1184,8 +1310,8 @@ impl LagReport {
         }
         let _ = writeln!(
             s,
-            "\ndeadline   {} of {} end-to-end lags above the {:.0} µs period",
-            self.deadline_misses, self.e2e_us.count, self.period_us
+            "\ndeadline   {} of {} end-to-end lags above the {:.0} µs period ({})",
+            self.deadline_misses, self.e2e_us.count, self.period_us, self.period_source
         );
         let j = &self.jitter_us;
         let _ = writeln!(

@@ -13,4 +13,4 @@ pub mod synthetic;
 pub mod tracking;
 pub mod window;
 
-pub use lag::{LagError, LagOptions, LagReport, analyze_file, analyze_files};
+pub use lag::{LagError, LagOptions, LagReport, PeriodSource, analyze_file, analyze_files};

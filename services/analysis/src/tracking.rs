@@ -14,7 +14,7 @@
 //! Times are seconds since the first sample of the recording.
 #![allow(non_snake_case)]
 
-use dynreg_messages::{HeaderFlags, PoseRows, TargetFlags};
+use dynreg_messages::{HeaderFlags, PoseRows, Stage, TargetFlags};
 use dynreg_recording::writer::ARM_METADATA;
 
 use dynreg_recording::read::Recording;
@@ -189,6 +189,17 @@ impl Tracking {
     pub fn is_empty(&self) -> bool {
         self.target.is_empty() && self.commanded.is_empty() && self.actual.is_empty()
     }
+}
+
+/// The acquisition's nominal period as the recording says it, ns: the first acquisition
+/// heartbeat that carries one (`None` for a recording made before heartbeats did).
+pub fn recorded_period_ns(recording: &Recording) -> Option<u64> {
+    recording
+        .status
+        .iter()
+        .map(|s| &s.payload)
+        .find(|s| s.stage == Stage::Acquisition.code() && s.period_ns != 0)
+        .map(|s| s.period_ns)
 }
 
 /// End-to-end lags (µs) of the non-synthetic feedback, in recorded order.

@@ -111,6 +111,8 @@ fn write_scenario(path: &Path, finish: bool) -> Option<Recorder> {
         };
         status.pid = 100;
         status.session = SESSION_A;
+        // Acquisition says its period (2 ms); the gate's heartbeats have none.
+        status.period_ns = if beat % 2 == 0 { PERIOD } else { 0 };
         status.late_periods = beat.min(3) + if beat % 2 == 0 { 0 } else { 40 };
         status.t_ns = T0_A + beat * 100_000_000;
         // The gate (odd beats) uses 10 ms of CPU per 100 ms, acquisition (even) 25 ms.
@@ -133,6 +135,7 @@ fn write_scenario(path: &Path, finish: bool) -> Option<Recorder> {
         pid: 200,
         session: SESSION_B,
         late_periods: 2,
+        period_ns: PERIOD,
         ..StageStatus::default()
     };
     rec.record(&status_b, T0_B + 50_000_000).unwrap();
@@ -320,7 +323,7 @@ fn the_period_option_moves_the_deadline_and_the_jitter_reference() {
     let r = analyze_file(
         &path,
         LagOptions {
-            period_ns: 250_000,
+            period_ns: Some(250_000),
             ..LagOptions::default()
         },
     )
@@ -343,7 +346,7 @@ fn the_period_option_moves_the_deadline_and_the_jitter_reference() {
         analyze_file(
             &path,
             LagOptions {
-                period_ns: 0,
+                period_ns: Some(0),
                 ..LagOptions::default()
             }
         )

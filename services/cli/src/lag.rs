@@ -16,9 +16,11 @@ pub struct LagArgs {
     /// Print the report as one JSON object (fields documented in docs/recording.md).
     #[arg(long)]
     pub json: bool,
-    /// The nominal acquisition period in µs: the deadline and the jitter reference.
-    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
-    pub period_us: u64,
+    /// The nominal acquisition period in µs: the deadline and the jitter reference (default:
+    /// each session's as its acquisition recorded it; 2000 when the recording does not say,
+    /// with a note).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub period_us: Option<u64>,
     /// Also report per window of this many seconds (loss and end-to-end lag per window, on
     /// the acquisition's clock): what a soak prints.
     #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=86_400))]
@@ -28,7 +30,7 @@ pub struct LagArgs {
 /// Runs `dynreg lag`.
 pub fn run(args: LagArgs) -> anyhow::Result<ExitCode> {
     let options = LagOptions {
-        period_ns: args.period_us * 1000,
+        period_ns: args.period_us.map(|us| us * 1000),
         window_ns: args.window.map(|s| s * 1_000_000_000),
         ..LagOptions::default()
     };

@@ -5,7 +5,8 @@
 //!   recording carries `T_D6_tool` in its `dynreg.arm` metadata, else the flange (the title
 //!   says which). As in the seed paper's figures 10-12. A fourth panel shows the tracking
 //!   error: the distance from each actual position to the target at the same time.
-//! - `<stem>-lag.png`: the end-to-end lag histogram with the deadline (the period) marked.
+//! - `<stem>-lag.png`: the end-to-end lag histogram with the deadline (the acquisition's
+//!   period, as the recording says it) marked.
 //!
 //! Text needs a TrueType font: `$DYNREG_FONT` if set (`none` turns text off), else the first
 //! of a few usual system fonts (DejaVu Sans, Liberation Sans, ...), else any `.ttf` under
@@ -15,7 +16,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use dynreg_analysis::tracking::{TrackPoint, Tracking, e2e_lags_us};
+use dynreg_analysis::lag::ASSUMED_PERIOD_NS;
+use dynreg_analysis::tracking::{TrackPoint, Tracking, e2e_lags_us, recorded_period_ns};
 use dynreg_recording::read::Recording;
 use plotters::prelude::*;
 
@@ -29,9 +31,10 @@ pub struct PlotArgs {
     /// Where to write the PNGs (default: beside the recording).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The nominal period in µs, marked on the lag histogram as the deadline.
-    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
-    pub period_us: u64,
+    /// The nominal period in µs, marked on the lag histogram as the deadline (default: the
+    /// acquisition's as the recording says it; 2000 when it does not, with a warning).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub period_us: Option<u64>,
 }
 
 const FONT_FAMILY: &str = "sans-serif";
@@ -384,13 +387,22 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
     }
     draw_tracking(&tracking, &tracking_png, text)
         .with_context(|| format!("{}: cannot draw", tracking_png.display()))?;
-    draw_lag(
-        &e2e_lags_us(&recording),
-        args.period_us as f64,
-        &lag_png,
-        text,
-    )
-    .with_context(|| format!("{}: cannot draw", lag_png.display()))?;
+    let period_us = match args.period_us {
+        Some(us) => us as f64,
+        None => match recorded_period_ns(&recording) {
+            Some(ns) => ns as f64 / 1000.0,
+            None => {
+                let assumed = ASSUMED_PERIOD_NS as f64 / 1000.0;
+                eprintln!(
+                    "dynreg: warning: the recording does not say the acquisition's period; \
+                     marking an assumed {assumed:.0} µs deadline (--period-us N sets it)"
+                );
+                assumed
+            }
+        },
+    };
+    draw_lag(&e2e_lags_us(&recording), period_us, &lag_png, text)
+        .with_context(|| format!("{}: cannot draw", lag_png.display()))?;
     println!("{}", tracking_png.display());
     println!("{}", lag_png.display());
     let errors: Vec<f64> = tracking

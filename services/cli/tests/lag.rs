@@ -60,6 +60,7 @@ fn lag_json_reports_the_documented_fields() {
         "file",
         "truncated",
         "period_us",
+        "period_source",
         "samples",
         "e2e_us",
         "hops_us",
@@ -69,6 +70,7 @@ fn lag_json_reports_the_documented_fields() {
         "sessions",
         "non_monotonic",
         "recorder",
+        "windows",
         "notes",
     ] {
         assert!(v.get(key).is_some(), "missing {key} in {v}");
@@ -109,7 +111,46 @@ fn lag_json_reports_the_documented_fields() {
     ]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["period_us"], 100.0);
+    assert_eq!(v["period_source"], "option");
     assert_eq!(v["deadline_misses"], 1499, "every lag is above 100 µs");
+}
+
+#[test]
+fn lag_window_reports_each_window() {
+    let d = tempfile::tempdir().unwrap();
+    let file = recording(d.path());
+    // No acquisition heartbeat says the period: the report assumes 2 ms and says so.
+    let out = dynreg(&[
+        os("lag"),
+        file.as_os_str(),
+        os("--json"),
+        os("--window"),
+        os("1"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["period_source"], "assumed");
+    let rows = v["windows"]["rows"].as_array().unwrap();
+    let samples: Vec<u64> = rows
+        .iter()
+        .map(|r| r["samples"].as_u64().unwrap())
+        .collect();
+    assert_eq!(samples, [500, 500, 500], "3 s at 500 Hz");
+    assert_eq!(rows[1]["loss"], 1, "seq 900 stopped at the gate");
+    assert_eq!(rows[1]["e2e_us"]["max"], 175.0 + 2_500.0, "seq 700");
+    let out = dynreg(&[os("lag"), file.as_os_str(), os("--window"), os("1")]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("per 1 s window"), "{text}");
+    assert!(
+        text.contains("note: the recording does not say the acquisition's period"),
+        "{text}"
+    );
+    let out = dynreg(&[os("lag"), file.as_os_str(), os("--window"), os("0")]);
+    assert!(!out.status.success(), "a zero window is refused");
 }
 
 #[test]

@@ -254,6 +254,9 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.StageStatus", "cpu_ns") => {
             "CPU time the process has used since it started, ns (0: not reported).".into()
         }
+        ("dynreg.StageStatus", "period_ns") => {
+            "Nominal period of the samples the stage produces, ns (acquisition; 0 elsewhere or not reported).".into()
+        }
         ("dynreg.StageStatus", "detail") => "A short human-readable note.".into(),
         ("dynreg.DigitizerModel", "model_id") => {
             "Identifies the DH table (a hash of the rows, never 0).".into()
