@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use dynreg_config::CellConfig;
 use dynreg_messages::service::{ControlService, Instance};
-use dynreg_messages::{ControlOp, GateState};
+use dynreg_messages::{ControlOp, GateState, ReplyCode};
 use dynreg_runtime::now_ns;
 use dynreg_supervision::StageKind;
 
@@ -37,9 +37,9 @@ pub struct Options {
     pub profile: String,
 }
 
-/// Consecutive Tracking commands that count as "tracking again" (1 s at 500 Hz): the next
-/// fault comes only after it.
-pub const RESUMED_AFTER: usize = 500;
+/// Tracking commands after a fault that count as "tracking again" (0.5 s at 500 Hz), the
+/// newest one tracking: the next fault comes only after it.
+pub const RESUMED_AFTER: usize = 250;
 /// How long the set may take to track again after a fault (a restarted supervisor starts
 /// every stage: in the debug build on a loaded host, seconds).
 pub const RESUME_DEADLINE: Duration = Duration::from_secs(60);
@@ -321,9 +321,9 @@ fn inject(set: &mut Set, kind: FaultKind) -> anyhow::Result<Injection> {
 
 /// Gets the set tracking again (as an operator would: arm when the gate is disarmed, reset
 /// and arm when it is faulted, arm to release a hold nothing clears) until
-/// [`RESUMED_AFTER`] consecutive Tracking commands were sent after the mark, or `deadline`.
-/// Returns when it tracked again (the first of those commands' arrival) and how often it
-/// armed.
+/// [`RESUMED_AFTER`] Tracking commands were sent after the mark and the newest tracks, or
+/// `deadline`. Returns when it tracked again (the first of those commands' arrival) and how
+/// often an `arm` changed the gate.
 fn recover(set: &mut Set, deadline: Instant) -> anyhow::Result<(Option<u64>, u32)> {
     let mut rearms = 0;
     let mut last_arm: Option<Instant> = None;
@@ -331,12 +331,10 @@ fn recover(set: &mut Set, deadline: Instant) -> anyhow::Result<(Option<u64>, u32
     loop {
         set.poll()?;
         let now = now_ns();
-        if set.gate.tracking_run == 0 {
-            first_tracking = None;
-        } else if first_tracking.is_none() {
+        if set.gate.tracking_run > 0 && first_tracking.is_none() {
             first_tracking = Some(now);
         }
-        if set.gate.tracking_run >= RESUMED_AFTER {
+        if set.gate.tracking_run >= RESUMED_AFTER && set.gate.latest_tracks {
             return Ok((first_tracking, rearms));
         }
         if Instant::now() > deadline {
@@ -380,7 +378,9 @@ fn arm(set: &Set) -> anyhow::Result<bool> {
     if query.registration_id == 0 {
         return Ok(false);
     }
+    // Only what changed the gate counts (not `already-armed`).
     Ok(set
         .request(ControlService::Gate, ControlOp::Arm, query.registration_id)?
-        .is_some_and(|r| r.accepted != 0))
+        .and_then(|r| ReplyCode::from_code(r.code))
+        .is_some_and(|c| matches!(c, ReplyCode::Armed | ReplyCode::Released)))
 }

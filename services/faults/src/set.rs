@@ -85,8 +85,11 @@ pub struct GateView {
     pub latest: Option<Command>,
     /// When it arrived (driver's clock, ns).
     pub latest_seen_ns: u64,
-    /// Consecutive Tracking commands sent after [`GateView::mark`].
+    /// Tracking commands sent after the mark (brief holds in between do not reset it: on
+    /// this host a late sample holds the gate for a few ms several times a minute).
     pub tracking_run: usize,
+    /// True when the newest command tracks.
+    pub latest_tracks: bool,
     /// Commands before this gate stamp are not counted.
     pub mark_ns: u64,
     /// Since when the gate holds without a break (ns), if it does.
@@ -204,9 +207,10 @@ impl Set {
             gate.latest = Some(*c);
             gate.latest_seen_ns = now;
             let tracking = c.state == GateState::Tracking.code() && c.motion_allowed != 0;
-            if c.header.timeline.t_gate_send_ns > gate.mark_ns {
-                gate.tracking_run = if tracking { gate.tracking_run + 1 } else { 0 };
+            if c.header.timeline.t_gate_send_ns > gate.mark_ns && tracking {
+                gate.tracking_run += 1;
             }
+            gate.latest_tracks = tracking;
             if c.state == GateState::Holding.code() {
                 gate.holding_since_ns.get_or_insert(now);
             } else {
