@@ -5,11 +5,13 @@
 # and restart-to-first-sample per stage. Prints the table; writes OUT/bench.json,
 # OUT/bench.png, OUT/bench.txt and each round's folder (OUT/rounds/).
 #
-#   scripts/bench.sh [--bin-dir DIR] [--out DIR] [--label TEXT] [-- dynreg-bench OPTIONS]
+#   scripts/bench.sh [--bin-dir DIR] [--config FILE] [--out DIR] [--label TEXT] [-- dynreg-bench OPTIONS]
 #
 # --bin-dir: the dynreg binaries to measure (e.g. another checkout's target/release);
 # default: this checkout's release build (built first). They are copied into OUT/bin first,
 # so a rebuild elsewhere cannot swap them mid-run (removed at the end).
+# --config: the configuration those binaries read; default: DIR/../../config/dynreg.toml when
+# DIR is a checkout's target/release, else this checkout's config/dynreg.toml.
 # dynreg-bench options: --rounds N (3), --round-seconds S (10), --strace-seconds S (3),
 # --sweep-periods-us 2000,1000,500,250, --sweep-seconds S (5), --no-restarts, --profile NAME;
 # target/release/dynreg-bench --help lists them all.
@@ -17,15 +19,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 bin_dir=""
+config=""
 out=""
 label=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --bin-dir) bin_dir=$2; shift 2 ;;
+    --config) config=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --label) label=$2; shift 2 ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     *) echo "bench.sh: unknown option $1 (dynreg-bench options go after --)" >&2; exit 2 ;;
   esac
 done
@@ -42,6 +46,10 @@ if [ -z "$bin_dir" ]; then
   fi
 fi
 [ -n "$label" ] || label=$bin_dir
+if [ -z "$config" ]; then
+  config=config/dynreg.toml
+  if [ -f "$bin_dir/../../config/dynreg.toml" ]; then config="$bin_dir/../../config/dynreg.toml"; fi
+fi
 [ -n "$out" ] || out="runs/bench-$(date -u +%Y%m%d-%H%M%S)"
 mkdir -p "$out/bin"
 for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-denso-output dynreg-recorder; do
@@ -52,5 +60,5 @@ cp target/release/dynreg-bench target/release/dynreg-bench-udp "$out/bin/"
 trap 'rm -rf "$out/bin"' EXIT
 
 "$out/bin/dynreg-bench" --bin-dir "$out/bin" --udp-bin "$out/bin/dynreg-bench-udp" \
-  --out "$out" --label "$label" "$@"
+  --config "$config" --out "$out" --label "$label" "$@"
 echo "report: $out/bench.json, $out/bench.png" >&2

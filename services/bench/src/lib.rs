@@ -6,7 +6,8 @@
 //!
 //! End-to-end lag is measured the same way on both sides: the sink's arrival stamp minus the
 //! source's `CLOCK_MONOTONIC` stamp (for the pipeline `t_out_sent_ns − t_sample_ns`, read
-//! from the recording as `dynreg lag` reads it).
+//! from the recording as `dynreg lag` reads it; a sample the gate held counts with
+//! `t_out_recv_ns`, where `dynreg lag` leaves it out).
 //!
 //! The pure parts (percentiles and ratios, `/proc/PID/stat`, `strace -c`, the supervisor's
 //! restart lines, windows of a trace) are tested here; the timed parts are the benchmark.

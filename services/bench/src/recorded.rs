@@ -38,9 +38,9 @@ pub fn arrived_of(f: &Feedback) -> Option<Arrived> {
         return None;
     }
     // SUPERSEDED (a newer command replaced it before it was sent) and refused or held
-    // commands reached the output but have no end-to-end stamp.
-    let measured = tl.t_out_sent_ns != 0 && tl.end_to_end_ns().is_some();
-    let t_end_ns = if measured {
+    // commands reached the output but were not sent: their arrival is `t_out_recv_ns`.
+    let sent_on = tl.t_out_sent_ns != 0 && tl.end_to_end_ns().is_some();
+    let t_end_ns = if sent_on {
         tl.t_out_sent_ns
     } else {
         tl.t_out_recv_ns
@@ -49,7 +49,7 @@ pub fn arrived_of(f: &Feedback) -> Option<Arrived> {
         key: (h.session, h.seq),
         t_sample_ns: tl.t_sample_ns,
         t_end_ns,
-        measured,
+        sent_on,
     })
 }
 
@@ -90,17 +90,17 @@ mod tests {
     fn a_sent_command_is_measured_from_t_sample_to_t_out_sent() {
         let a = arrived_of(&feedback(HeaderFlags::empty(), 1000, 1500, 1600)).unwrap();
         assert_eq!(a.key, (7, 3));
-        assert!(a.measured);
+        assert!(a.sent_on);
         assert_eq!(a.t_end_ns - a.t_sample_ns, 600);
     }
 
     #[test]
     fn a_held_or_superseded_sample_reached_the_output_without_a_lag() {
         let held = arrived_of(&feedback(HeaderFlags::empty(), 1000, 1500, 0)).unwrap();
-        assert!(!held.measured);
+        assert!(!held.sent_on);
         assert_eq!(held.t_end_ns, 1500);
         let sup = arrived_of(&feedback(HeaderFlags::SUPERSEDED, 1000, 1500, 0)).unwrap();
-        assert!(!sup.measured);
+        assert!(!sup.sent_on);
     }
 
     #[test]

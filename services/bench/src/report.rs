@@ -42,8 +42,9 @@ pub struct Round {
     pub expected: u64,
     /// Never reached the sink.
     pub lost: u64,
-    /// Reached the sink without an end-to-end stamp (the gate held them).
-    pub unmeasured: u64,
+    /// Reached the sink but not sent on (the gate held them; counted in `e2e_us` with the
+    /// output's arrival stamp).
+    pub held: u64,
 }
 
 /// A process's CPU over the measured windows.
@@ -225,7 +226,8 @@ impl Report {
         );
         let _ = writeln!(
             out,
-            "\nend-to-end lag, µs ({} interleaved rounds of {:.0} s per side at 500 Hz; e2e = sink's arrival stamp − source stamp)",
+            "\nend-to-end lag, µs ({} interleaved rounds of {:.0} s per side at 500 Hz)\n\
+             e2e = sink's arrival stamp − source stamp (pipeline: t_out_sent_ns, or t_out_recv_ns of a sample the gate held)",
             self.rounds_per_side, self.round_seconds
         );
         let _ = write!(out, "{:<10}", "");
@@ -256,8 +258,8 @@ impl Report {
                 opt(p99, 1),
                 r.lost,
                 r.expected,
-                if r.unmeasured > 0 {
-                    format!(", {} held (no e2e)", r.unmeasured)
+                if r.held > 0 {
+                    format!(", {} held by the gate", r.held)
                 } else {
                     String::new()
                 }
@@ -359,7 +361,7 @@ mod tests {
                 e2e_us: Some(p),
                 expected: 5000,
                 lost: 3,
-                unmeasured: 0,
+                held: 0,
             }],
             baseline_e2e_us: Some(b),
             pipeline_e2e_us: Some(p),

@@ -467,7 +467,7 @@ impl Runner {
                     e2e_us: r.result.latencies.summary(),
                     expected: r.result.expected,
                     lost: r.result.lost,
-                    unmeasured: r.result.unmeasured,
+                    held: r.result.held,
                 });
             }
         }

@@ -1,7 +1,9 @@
 //! What one round saw, the same for both chains: the samples the source stamped and the
 //! samples the sink got, with the sink's arrival stamp. End-to-end lag is
 //! `t_end_ns − t_sample_ns` on both sides (for the pipeline: `t_out_sent_ns − t_sample_ns`,
-//! as `dynreg lag` computes it from the recording).
+//! as `dynreg lag` computes it from the recording; for a sample the output did not send on,
+//! because the gate held it or a newer one superseded it, `t_out_recv_ns − t_sample_ns`, so
+//! that a sample held for arriving late still counts with its lag).
 
 use std::collections::HashSet;
 
@@ -31,9 +33,9 @@ pub struct Arrived {
     /// When the sink had it (the UDP sink's arrival stamp; the pipeline's `t_out_sent_ns`,
     /// or `t_out_recv_ns` when the output sent nothing for it).
     pub t_end_ns: u64,
-    /// True when `t_end_ns` is the end-to-end stamp: for the pipeline, the output handed
-    /// the command on (a sample the gate held reached the output but has no lag).
-    pub measured: bool,
+    /// The sink handed it on: for the pipeline, the output sent the command (false: the gate
+    /// held it, or a newer command superseded it).
+    pub sent_on: bool,
 }
 
 /// One round's samples.
@@ -69,14 +71,15 @@ impl Window {
 /// The samples stamped in a window, and what became of them.
 #[derive(Debug, Clone, Default)]
 pub struct WindowResult {
-    /// End-to-end lags of the measured ones.
+    /// End-to-end lags of those that reached the sink.
     pub latencies: Latencies,
     /// Stamped in the window (by the source, or seen arriving).
     pub expected: u64,
     /// Reached the sink.
     pub delivered: u64,
-    /// Reached the sink without an end-to-end stamp (the gate held them).
-    pub unmeasured: u64,
+    /// Reached the sink but were not sent on (the gate held them; `dynreg lag` leaves these
+    /// out of its e2e, the benchmark keeps them, with the output's arrival stamp).
+    pub held: u64,
     /// Never reached the sink.
     pub lost: u64,
 }
@@ -99,10 +102,11 @@ impl Trace {
             }
             expected.insert(a.key);
             r.delivered += 1;
-            if a.measured && a.t_end_ns >= a.t_sample_ns {
+            if a.t_end_ns >= a.t_sample_ns {
                 r.latencies.record_ns(a.t_end_ns - a.t_sample_ns);
-            } else {
-                r.unmeasured += 1;
+            }
+            if !a.sent_on {
+                r.held += 1;
             }
         }
         r.expected = expected.len() as u64;
@@ -120,12 +124,12 @@ impl Trace {
             .count() as u64
     }
 
-    /// The first sample stamped after `t_ns` to reach the sink (with `measured_only`, the
-    /// first with an end-to-end stamp): the first one through after a kill at `t_ns`.
-    pub fn first_through_after(&self, t_ns: u64, measured_only: bool) -> Option<Arrived> {
+    /// The first sample stamped after `t_ns` to reach the sink (with `sent_only`, the first
+    /// the sink sent on): the first one through after a kill at `t_ns`.
+    pub fn first_through_after(&self, t_ns: u64, sent_only: bool) -> Option<Arrived> {
         self.arrived
             .iter()
-            .filter(|a| a.t_sample_ns > t_ns && (a.measured || !measured_only))
+            .filter(|a| a.t_sample_ns > t_ns && (a.sent_on || !sent_only))
             .min_by_key(|a| a.t_end_ns)
             .copied()
     }
@@ -142,12 +146,12 @@ mod tests {
         }
     }
 
-    fn arrived(seq: u64, t: u64, lag: u64, measured: bool) -> Arrived {
+    fn arrived(seq: u64, t: u64, lag: u64, sent_on: bool) -> Arrived {
         Arrived {
             key: (1, seq),
             t_sample_ns: t,
             t_end_ns: t + lag,
-            measured,
+            sent_on,
         }
     }
 
@@ -172,8 +176,9 @@ mod tests {
         assert_eq!(r.expected, 10);
         assert_eq!(r.delivered, 9);
         assert_eq!(r.lost, 1);
-        assert_eq!(r.unmeasured, 1);
-        assert_eq!(r.latencies.len(), 8);
+        assert_eq!(r.held, 1);
+        // The held sample counts with its lag too.
+        assert_eq!(r.latencies.len(), 9);
         // The duplicate of seq 2 (999 µs) is not a latency: the first arrival was 20 µs.
         assert!(r.latencies.summary().unwrap().max < 101.0);
     }

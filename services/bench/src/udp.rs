@@ -281,7 +281,7 @@ pub fn trace_of(source: (&Path, &str), sink: (&Path, &str)) -> Result<Trace, Udp
             key: (0, v[0]),
             t_sample_ns: v[1],
             t_end_ns: v[2],
-            measured: true,
+            sent_on: true,
         })
         .collect();
     Ok(Trace { sent, arrived })
