@@ -68,3 +68,29 @@ impl SampleSource for SimSource {
         Some(self.clock.period_ns())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_source_says_the_period_it_samples_at() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let config = dynreg_config::CellConfig::load(&dir.join("dynreg.toml")).unwrap();
+        let profile = dynreg_motion::Profile::load(&dir.join("profiles/still.toml")).unwrap();
+        let generator = JointGenerator::new(
+            config.digitizer_chain(),
+            config.counts_per_rev(),
+            config.cell.T_M6_implant.pose(),
+            &config.digitizer_home_rad(),
+            profile,
+        )
+        .unwrap();
+        // 1 kHz: what acquisition's heartbeats then carry as `period_ns`.
+        let mut source = SimSource::new(generator, 1_000_000);
+        assert_eq!(source.period_ns(), Some(1_000_000));
+        let a = source.next_sample().unwrap().unwrap();
+        let b = source.next_sample().unwrap().unwrap();
+        assert!(b.header.timeline.t_sample_ns > a.header.timeline.t_sample_ns);
+    }
+}
