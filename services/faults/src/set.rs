@@ -184,7 +184,7 @@ impl Set {
             self.poll()?;
             let missing: Vec<Stage> = HEARTBEATS
                 .into_iter()
-                .filter(|s| !self.beats.get(&s.code()).is_some_and(|b| b.1 > since_ns))
+                .filter(|s| self.beats.get(&s.code()).is_none_or(|b| b.1 <= since_ns))
                 .collect();
             if missing.is_empty() {
                 return Ok(());

@@ -103,11 +103,8 @@ fn run() -> anyhow::Result<()> {
     let mut servers = serve(&sim, &args, args.listen)?;
     // The port actually bound (after a port-0 bind): a disconnect serves that one again.
     let listen = servers.first().map_or(args.listen, |s| s.local_addr());
-    loop {
-        match rx.recv_timeout(Duration::from_millis(20)) {
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
-            _ => break,
-        }
+    // Until SIGINT/SIGTERM, checking for a disconnect every 20 ms.
+    while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(Duration::from_millis(20)) {
         if DISCONNECT.swap(false, Ordering::SeqCst) {
             for s in servers.drain(..) {
                 s.stop();
