@@ -7,9 +7,11 @@
 //! `docs/recording.md`.
 #![deny(missing_docs)]
 
+pub mod fuzz;
 pub mod read;
 pub mod replay;
 pub mod segments;
 pub mod writer;
 
+pub use fuzz::fuzz_decode;
 pub use read::{Entry, ReadError, Recording, RecordingReader, Stamped, Tail};

@@ -15,8 +15,10 @@ use crate::writer::{
 };
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
-use mcap::records::Record;
+use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+
+mod lengths;
 
 /// Largest record the reader accepts: a garbled length in a damaged tail must not make it
 /// allocate gigabytes (the recorder's chunks are about 1 MiB).
@@ -122,7 +124,7 @@ pub struct DecodeProblem {
 /// Streams the entries of a recording.
 pub struct RecordingReader {
     path: PathBuf,
-    file: BufReader<File>,
+    file: Box<dyn Read + Send>,
     reader: LinearReader,
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, (ChannelKind, String)>,
@@ -144,33 +146,31 @@ impl std::fmt::Debug for RecordingReader {
 impl RecordingReader {
     /// Opens `path` and checks the MCAP magic.
     pub fn open(path: &Path) -> Result<Self, ReadError> {
-        let io = |source: std::io::Error| {
-            if source.kind() == std::io::ErrorKind::NotFound {
-                ReadError::NotFound {
-                    path: path.to_owned(),
-                }
-            } else {
-                ReadError::Io {
-                    path: path.to_owned(),
-                    source,
-                }
-            }
-        };
-        let mut file = File::open(path).map_err(io)?;
+        let io = |source: std::io::Error| io_error(path, source);
+        let file = File::open(path).map_err(io)?;
         if file.metadata().map_err(io)?.is_dir() {
             return Err(ReadError::Io {
                 path: path.to_owned(),
                 source: std::io::Error::other("is a directory"),
             });
         }
+        Self::from_reader(path, BufReader::with_capacity(256 * 1024, file))
+    }
+
+    /// Reads a recording from any byte source (`path` names it in errors), checking the
+    /// MCAP magic: the fuzz target and tests read from memory this way.
+    pub fn from_reader(
+        path: &Path,
+        mut source: impl Read + Send + 'static,
+    ) -> Result<Self, ReadError> {
         let mut magic = [0u8; 8];
         let mut got = 0;
         while got < magic.len() {
-            match file.read(&mut magic[got..]) {
+            match source.read(&mut magic[got..]) {
                 Ok(0) => break,
                 Ok(n) => got += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(io(e)),
+                Err(e) => return Err(io_error(path, e)),
             }
         }
         if got < magic.len() || magic != *mcap::MAGIC {
@@ -188,7 +188,7 @@ impl RecordingReader {
             .with_record_length_limit(RECORD_LENGTH_LIMIT);
         Ok(Self {
             path: path.to_owned(),
-            file: BufReader::with_capacity(256 * 1024, file),
+            file: Box::new(source),
             reader: LinearReader::new_with_options(options),
             schemas: HashMap::new(),
             channels: HashMap::new(),
@@ -293,6 +293,17 @@ impl RecordingReader {
                 }
                 Some(Ok(LinearReadEvent::Record { opcode, data })) => (opcode, data.to_vec()),
             };
+            // Only the records read below are parsed; their lengths are checked first.
+            if !matches!(
+                opcode,
+                op::SCHEMA | op::CHANNEL | op::METADATA | op::MESSAGE | op::DATA_END
+            ) {
+                continue;
+            }
+            if let Err(what) = lengths::check(opcode, &data) {
+                self.tail = Tail::Truncated(format!("damaged record at the tail: {what}"));
+                return Ok(None);
+            }
             let record = match mcap::parse_record(opcode, &data) {
                 Ok(r) => r,
                 Err(e) => {
@@ -337,6 +348,19 @@ impl RecordingReader {
                 }
                 _ => {}
             }
+        }
+    }
+}
+
+fn io_error(path: &Path, source: std::io::Error) -> ReadError {
+    if source.kind() == std::io::ErrorKind::NotFound {
+        ReadError::NotFound {
+            path: path.to_owned(),
+        }
+    } else {
+        ReadError::Io {
+            path: path.to_owned(),
+            source,
         }
     }
 }
@@ -405,7 +429,18 @@ pub struct Recording {
 impl Recording {
     /// Reads all of `path`.
     pub fn read(path: &Path) -> Result<Recording, ReadError> {
-        let mut reader = RecordingReader::open(path)?;
+        Self::read_all(RecordingReader::open(path)?)
+    }
+
+    /// Reads a recording held in memory (`name` names it in errors).
+    pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<Recording, ReadError> {
+        Self::read_all(RecordingReader::from_reader(
+            name,
+            std::io::Cursor::new(bytes),
+        )?)
+    }
+
+    fn read_all(mut reader: RecordingReader) -> Result<Recording, ReadError> {
         let mut r = Recording::default();
         while let Some(entry) = reader.next_entry()? {
             r.push(entry);
