@@ -36,6 +36,8 @@ pub struct Round {
     pub index: usize,
     /// Sample period, µs.
     pub period_us: u32,
+    /// Periods in the window (more than `expected`: the host ran the source too late).
+    pub periods: u64,
     /// Its percentiles (`None`: nothing measured).
     pub e2e_us: Option<Summary>,
     /// Samples stamped in the window.
@@ -134,8 +136,11 @@ pub struct Report {
     pub baseline_e2e_us: Option<Summary>,
     /// All latency rounds of the pipeline together.
     pub pipeline_e2e_us: Option<Summary>,
-    /// pipeline / baseline.
+    /// pipeline / baseline, all rounds together.
     pub ratio: Option<Ratios>,
+    /// pipeline / baseline of each pair of rounds run one after the other: the spread, and a
+    /// figure one stalled round cannot dominate.
+    pub paired_ratios: Vec<Ratios>,
     /// Baseline CPU per process over the latency windows.
     pub baseline_cpu: Vec<StageCpu>,
     /// Pipeline CPU per process over the latency windows.
@@ -244,20 +249,31 @@ impl Report {
             }
             let _ = writeln!(out);
         }
-        let _ = writeln!(out, "per round (p50 / p99 µs, lost):");
+        for (k, r) in self.paired_ratios.iter().enumerate() {
+            let _ = write!(out, "{:<10}", format!("pair {}", k + 1));
+            for v in r.values() {
+                let _ = write!(out, " {:>9}", opt(v, 2));
+            }
+            let _ = writeln!(out);
+        }
+        let _ = writeln!(
+            out,
+            "per round (p50 / p99 µs, lost; stamped/periods: fewer when the host ran the source late):"
+        );
         for r in &self.rounds {
             let (p50, p99) = r
                 .e2e_us
                 .map_or((None, None), |s| (Some(s.p50), Some(s.p99)));
             let _ = writeln!(
                 out,
-                "  {:>2} {:<8} {:>7} / {:>7}  lost {} of {}{}",
+                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}{}",
                 r.index,
                 r.side.name(),
                 opt(p50, 1),
                 opt(p99, 1),
                 r.lost,
                 r.expected,
+                r.periods,
                 if r.held > 0 {
                     format!(", {} held by the gate", r.held)
                 } else {
@@ -358,6 +374,7 @@ mod tests {
                 side: Side::Pipeline,
                 index: 2,
                 period_us: 2000,
+                periods: 5000,
                 e2e_us: Some(p),
                 expected: 5000,
                 lost: 3,
@@ -366,6 +383,7 @@ mod tests {
             baseline_e2e_us: Some(b),
             pipeline_e2e_us: Some(p),
             ratio: Some(p.ratio_to(&b)),
+            paired_ratios: vec![p.ratio_to(&b)],
             baseline_cpu: vec![],
             pipeline_cpu: vec![StageCpu {
                 stage: "safety".into(),
@@ -403,7 +421,8 @@ mod tests {
             line("ratio").split_whitespace().skip(1).collect::<Vec<_>>(),
             ["2.00"; 5]
         );
-        assert!(line("   2 pipeline").contains("lost 3 of 5000"));
+        assert!(line("   2 pipeline").contains("lost 3, stamped 5000/5000"));
+        assert!(line("pair 1").contains("2.00"));
         assert!(text.contains("safety 2.5"));
         assert!(text.contains("strace: attach: not permitted"));
         assert!(

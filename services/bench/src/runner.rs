@@ -445,9 +445,11 @@ impl Runner {
         let started_utc = utc_now();
         let o = self.options.clone();
         let mut rounds = Vec::new();
+        let mut paired_ratios = Vec::new();
         let mut lat = [Latencies::new(), Latencies::new()];
         let mut cpu = [CpuSum::default(), CpuSum::default()];
         for k in 0..o.rounds {
+            let mut pair = [None, None];
             for side in [Side::Baseline, Side::Pipeline] {
                 say(&format!(
                     "latency round {}/{} {} ({} s)",
@@ -459,16 +461,21 @@ impl Runner {
                 let r = self.round(side, LATENCY_PERIOD_US, o.round_seconds)?;
                 let i = side as usize;
                 lat[i].merge(&r.result.latencies);
+                pair[i] = r.result.latencies.summary();
                 cpu[i].add(r.window, &r.cpu);
                 rounds.push(Round {
                     side,
                     index: rounds.len() + 1,
                     period_us: LATENCY_PERIOD_US,
+                    periods: r.window.len_ns() / (u64::from(LATENCY_PERIOD_US) * 1000),
                     e2e_us: r.result.latencies.summary(),
                     expected: r.result.expected,
                     lost: r.result.lost,
                     held: r.result.held,
                 });
+            }
+            if let [Some(b), Some(p)] = pair {
+                paired_ratios.push(p.ratio_to(&b));
             }
         }
         let (baseline_syscalls, pipeline_syscalls) = if o.strace_seconds > 0.0 {
@@ -523,6 +530,7 @@ impl Runner {
             baseline_e2e_us: b,
             pipeline_e2e_us: p,
             ratio: p.zip(b).map(|(p, b)| p.ratio_to(&b)),
+            paired_ratios,
             baseline_cpu: cpu[0].rows(),
             pipeline_cpu: cpu[1].rows(),
             baseline_syscalls,
