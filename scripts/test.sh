@@ -7,6 +7,10 @@
 # so a stall of the shared machine is told apart from dynreg's own lateness.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Python's mcap package, for services/recording/tests/python_mcap.rs (cut-off segments in the
+# standard reader); that test fails, naming this command, when it is missing.
+[ -d target/pydeps/mcap-1.6.0.dist-info ] ||
+  python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps mcap==1.6.0
 cargo build --workspace --bins
 cargo test --workspace --exclude dynreg-system-tests "$@"
 # Every [[test]] of tests/Cargo.toml, so a new system test is never left out.
