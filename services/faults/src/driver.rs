@@ -45,7 +45,7 @@ pub const RESUMED_AFTER: usize = 250;
 pub const RESUME_DEADLINE: Duration = Duration::from_secs(60);
 /// Armed again at most this often.
 const ARM_EVERY: Duration = Duration::from_millis(500);
-/// A hold this long with nothing clearing it is released by an operator's `arm`.
+/// A hold this long with nothing clearing it is ended by an operator: `disarm`, `arm`.
 const RELEASE_HOLD_AFTER_NS: u64 = 3_000_000_000;
 
 /// The suite's result: the table and where it was written.
@@ -320,7 +320,7 @@ fn inject(set: &mut Set, kind: FaultKind) -> anyhow::Result<Injection> {
 }
 
 /// Gets the set tracking again (as an operator would: arm when the gate is disarmed, reset
-/// and arm when it is faulted, arm to release a hold nothing clears) until
+/// and arm when it is faulted, disarm and arm when a hold lasts 3 s) until
 /// [`RESUMED_AFTER`] Tracking commands were sent after the mark and the newest tracks, or
 /// `deadline`. Returns when it tracked again (the first of those commands' arrival) and how
 /// often an `arm` changed the gate.
@@ -354,7 +354,13 @@ fn recover(set: &mut Set, deadline: Instant) -> anyhow::Result<(Option<u64>, u32
                     let _ = set.request(ControlService::Gate, ControlOp::Reset, 0)?;
                     true
                 }
-                Some(GateState::Holding) => stuck,
+                // A hold nothing clears (a new session whose target never comes back within
+                // a step of the last safe pose, on a jaw that never stands still): disarm
+                // and arm again, which starts from the robot's pose with a bounded approach.
+                Some(GateState::Holding) if stuck => {
+                    let _ = set.request(ControlService::Gate, ControlOp::Disarm, 0)?;
+                    true
+                }
                 _ => false,
             };
             if act {
