@@ -104,8 +104,7 @@ struct Read {
 }
 
 fn read(data: &[u8]) -> Result<Option<Read>, Inconsistency> {
-    let source = std::io::Cursor::new(data.to_vec());
-    let mut reader = match RecordingReader::from_reader(Path::new("<fuzz input>"), source) {
+    let mut reader = match RecordingReader::from_bytes(Path::new("<fuzz input>"), data.to_vec()) {
         Ok(r) => r,
         Err(ReadError::NotMcap { .. }) => return Ok(None),
         Err(e) => return Err(Inconsistency::Read(e.to_string())),

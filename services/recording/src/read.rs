@@ -20,9 +20,10 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 mod lengths;
 
-/// Largest record the reader accepts: a garbled length in a damaged tail must not make it
-/// allocate gigabytes (the recorder's chunks are about 1 MiB).
-const RECORD_LENGTH_LIMIT: usize = 256 * 1024 * 1024;
+/// Largest record (and decompressed chunk) the reader accepts: the largest chunk the recorder
+/// writes (`chunk_kib` ≤ 65536) with its framing. A garbled length in a damaged tail may make
+/// the reader buffer up to this much before it finds the file shorter, never more.
+const RECORD_LENGTH_LIMIT: usize = 65 * 1024 * 1024;
 
 /// Why a recording could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -158,7 +159,7 @@ impl RecordingReader {
     }
 
     /// Reads a recording from any byte source (`path` names it in errors), checking the
-    /// MCAP magic: the fuzz target and tests read from memory this way.
+    /// MCAP magic.
     pub fn from_reader(
         path: &Path,
         mut source: impl Read + Send + 'static,
@@ -197,6 +198,11 @@ impl RecordingReader {
             first_problem: None,
             foreign: 0,
         })
+    }
+
+    /// Reads a recording held in memory (the fuzz target, tests).
+    pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self, ReadError> {
+        Self::from_reader(path, std::io::Cursor::new(bytes))
     }
 
     /// The file.
@@ -434,10 +440,7 @@ impl Recording {
 
     /// Reads a recording held in memory (`name` names it in errors).
     pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<Recording, ReadError> {
-        Self::read_all(RecordingReader::from_reader(
-            name,
-            std::io::Cursor::new(bytes),
-        )?)
+        Self::read_all(RecordingReader::from_bytes(name, bytes)?)
     }
 
     fn read_all(mut reader: RecordingReader) -> Result<Recording, ReadError> {

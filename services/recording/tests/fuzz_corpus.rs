@@ -134,6 +134,14 @@ const SEEDS: &[(&str, Ending, usize)] = &[
         Ending::Damaged("metadata name claims 3031741440 bytes, the record has 25 left"),
         0,
     ),
+    // Found by the fuzzer: a 132-byte file whose second record claims 224 MiB, which the
+    // reader buffered (a slow unit: 13 s in a fuzz run) before finding the file shorter.
+    // The limit is now the recorder's largest chunk (65 MiB), not 256 MiB.
+    (
+        "regression_record_claims_224_mib",
+        Ending::Damaged("record with opcode 1d length exceeds limit: `234881036`"),
+        0,
+    ),
 ];
 
 #[test]
@@ -186,8 +194,7 @@ fn a_killed_recorder_s_segment_keeps_its_samples_and_gap_snapshot() {
 
 fn entries(data: &[u8]) -> (Vec<String>, Tail) {
     let mut reader =
-        RecordingReader::from_reader(Path::new("cut"), std::io::Cursor::new(data.to_vec()))
-            .expect("MCAP magic");
+        RecordingReader::from_bytes(Path::new("cut"), data.to_vec()).expect("MCAP magic");
     let mut out = Vec::new();
     while let Some(e) = reader.next_entry().expect("no I/O error from memory") {
         out.push(format!("{e:?}"));
