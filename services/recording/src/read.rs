@@ -18,6 +18,7 @@ use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatu
 use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
+mod chunk;
 mod lengths;
 
 /// Largest record (and decompressed chunk) the reader accepts: the largest chunk the recorder
@@ -127,6 +128,8 @@ pub struct RecordingReader {
     path: PathBuf,
     file: Box<dyn Read + Send>,
     reader: LinearReader,
+    /// Records of the last chunk not handed out yet.
+    pending: std::collections::VecDeque<(u8, Vec<u8>)>,
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, (ChannelKind, String)>,
     tail: Tail,
@@ -186,11 +189,14 @@ impl RecordingReader {
             // Check a chunk whole before yielding any of it: a half-written last chunk then
             // yields nothing rather than some of its records.
             .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(RECORD_LENGTH_LIMIT);
+            .with_record_length_limit(RECORD_LENGTH_LIMIT)
+            // Chunks come whole and are unpacked apart (read/chunk.rs says why).
+            .with_emit_chunks(true);
         Ok(Self {
             path: path.to_owned(),
             file: Box::new(source),
             reader: LinearReader::new_with_options(options),
+            pending: std::collections::VecDeque::new(),
             schemas: HashMap::new(),
             channels: HashMap::new(),
             tail: Tail::Reading,
@@ -264,41 +270,56 @@ impl RecordingReader {
         loop {
             // The borrow of the record ends before self is touched again: copy out what is
             // needed.
-            let (opcode, data) = match self.reader.next_event() {
-                None => {
-                    // End of input at a record boundary without a data end record: the
-                    // recorder stopped between records.
-                    self.tail = Tail::Truncated("the file ends without a data end record".into());
-                    return Ok(None);
-                }
-                Some(Err(e)) => {
-                    self.tail = Tail::Truncated(match e {
-                        mcap::McapError::UnexpectedEof => {
-                            "the file ends in the middle of a record (killed recorder?)".into()
-                        }
-                        other => format!("damaged data at the tail: {other}"),
-                    });
-                    return Ok(None);
-                }
-                Some(Ok(LinearReadEvent::ReadRequest(n))) => {
-                    let buf = self.reader.insert(n);
-                    let read = loop {
-                        match self.file.read(buf) {
-                            Ok(k) => break k,
-                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                            Err(source) => {
-                                return Err(ReadError::Io {
-                                    path: self.path.clone(),
-                                    source,
-                                });
+            let (opcode, data) = if let Some(record) = self.pending.pop_front() {
+                record
+            } else {
+                match self.reader.next_event() {
+                    None => {
+                        // End of input at a record boundary without a data end record: the
+                        // recorder stopped between records.
+                        self.tail =
+                            Tail::Truncated("the file ends without a data end record".into());
+                        return Ok(None);
+                    }
+                    Some(Err(e)) => {
+                        self.tail = Tail::Truncated(match e {
+                            mcap::McapError::UnexpectedEof => {
+                                "the file ends in the middle of a record (killed recorder?)".into()
                             }
-                        }
-                    };
-                    self.reader.notify_read(read);
-                    continue;
+                            other => format!("damaged data at the tail: {other}"),
+                        });
+                        return Ok(None);
+                    }
+                    Some(Ok(LinearReadEvent::ReadRequest(n))) => {
+                        let buf = self.reader.insert(n);
+                        let read = loop {
+                            match self.file.read(buf) {
+                                Ok(k) => break k,
+                                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                                Err(source) => {
+                                    return Err(ReadError::Io {
+                                        path: self.path.clone(),
+                                        source,
+                                    });
+                                }
+                            }
+                        };
+                        self.reader.notify_read(read);
+                        continue;
+                    }
+                    Some(Ok(LinearReadEvent::Record { opcode, data })) => (opcode, data.to_vec()),
                 }
-                Some(Ok(LinearReadEvent::Record { opcode, data })) => (opcode, data.to_vec()),
             };
+            if opcode == op::CHUNK {
+                match chunk::unpack(&data, RECORD_LENGTH_LIMIT) {
+                    Ok(records) => self.pending.extend(records),
+                    Err(what) => {
+                        self.tail = Tail::Truncated(format!("damaged chunk at the tail: {what}"));
+                        return Ok(None);
+                    }
+                }
+                continue;
+            }
             // Only the records read below are parsed; their lengths are checked first.
             if !matches!(
                 opcode,

@@ -142,6 +142,11 @@ const SEEDS: &[(&str, Ending, usize)] = &[
         Ending::Damaged("record with opcode 1d length exceeds limit: `234881036`"),
         0,
     ),
+    // Found by the fuzzer: an uncompressed chunk (CRC 0: not checked) whose inner record
+    // claims more than the chunk holds made the mcap crate's reader panic (an integer
+    // underflow) in a cut copy; the file itself ends inside a later record. Chunks are
+    // unpacked apart now, their record lengths checked first.
+    ("regression_chunk_record_overruns", Ending::InsideRecord, 0),
 ];
 
 #[test]
