@@ -34,6 +34,9 @@ pub struct WindowRow {
     pub at_edges: u64,
     /// `lost + unseen`: the samples not through.
     pub loss: u64,
+    /// Through, but with no end-to-end lag: the output sent nothing to the controller for
+    /// them (the gate held or faulted: motion not allowed), so they are not in `e2e_us`.
+    pub held: u64,
     /// End-to-end lag of the non-synthetic feedback in the window, µs.
     pub e2e_us: LagStats,
 }
@@ -143,6 +146,7 @@ impl WindowAcc {
         for (r, d) in self.rows.iter_mut().zip(&self.e2e) {
             r.loss = r.lost + r.unseen;
             r.e2e_us = d.stats();
+            r.held = r.through.saturating_sub(r.e2e_us.count);
         }
         Windows {
             window_s: self.window_ns as f64 / 1e9,
@@ -159,14 +163,14 @@ impl Windows {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "window (s)        samples    loss  (lost unseen) edges   e2e p50     p99   p99.9      max (µs)"
+            "window (s)        samples    loss  (lost unseen) edges     held   e2e p50     p99   p99.9      max (µs)"
         );
         for r in &self.rows {
             let e = &r.e2e_us;
             let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));
             let _ = writeln!(
                 s,
-                "{:>7.0}-{:<7.0} {:>9} {:>7}  ({:>4} {:>6}) {:>5} {:>9} {:>7} {:>7} {:>8}",
+                "{:>7.0}-{:<7.0} {:>9} {:>7}  ({:>4} {:>6}) {:>5} {:>8} {:>9} {:>7} {:>7} {:>8}",
                 r.start_s,
                 r.end_s,
                 r.samples,
@@ -174,6 +178,7 @@ impl Windows {
                 r.lost,
                 r.unseen,
                 r.at_edges,
+                r.held,
                 f(e.p50),
                 f(e.p99),
                 f(e.p999),

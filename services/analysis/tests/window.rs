@@ -121,6 +121,10 @@ fn each_window_counts_its_own_losses_and_lags() {
     assert_eq!(w.rows[4].e2e_us.count, 0);
     assert_eq!(w.rows[4].e2e_us.p50, None);
     assert_eq!(w.rows[7].e2e_us.count, 249);
+    assert!(
+        w.rows.iter().all(|r| r.held == 0),
+        "every sample through was sent"
+    );
     // The windows add up to the whole report.
     let sum = |f: fn(&dynreg_analysis::window::WindowRow) -> u64| w.rows.iter().map(f).sum::<u64>();
     assert_eq!(sum(|r| r.e2e_us.count), r.e2e_us.count);
