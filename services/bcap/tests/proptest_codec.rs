@@ -156,19 +156,9 @@ fn a_lying_count_is_refused_without_allocating() {
 }
 
 fn corpus() -> Vec<(String, Vec<u8>)> {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/decode");
-    let mut out: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| {
-            let p = e.unwrap().path();
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    out.sort();
-    out
+    dynreg_testkit::corpus::read(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/decode"),
+    )
 }
 
 #[test]

@@ -8,27 +8,6 @@ use dynreg_hci::fuzz::DecodeOutcome;
 use dynreg_hci::{HciError, fuzz_decode, fuzz_session};
 use proptest::prelude::*;
 
-fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fuzz/corpus")
-        .join(target);
-    let mut out: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| {
-            let p = e.expect("a directory entry").path();
-            (
-                p.file_name()
-                    .expect("a file name")
-                    .to_string_lossy()
-                    .into_owned(),
-                std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-            )
-        })
-        .collect();
-    out.sort();
-    out
-}
-
 /// Packets delivered and bytes discarded by one decoder.
 type Counts = (u64, u64);
 
@@ -132,16 +111,12 @@ fn a_session_script_cut_short_is_one_clear_error() {
     assert!(matches!(got.end, Some(HciError::Disconnected { .. })));
 }
 
-fn mutate(mut bytes: Vec<u8>, flips: &[(usize, u8)], cut: usize) -> Vec<u8> {
-    for &(i, b) in flips {
-        let n = bytes.len();
-        if n > 0 {
-            bytes[i % n] = b;
-        }
-    }
-    let keep = cut % (bytes.len() + 1);
-    bytes.truncate(keep);
-    bytes
+fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
+    dynreg_testkit::corpus::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fuzz/corpus")
+            .join(target),
+    )
 }
 
 proptest! {
@@ -156,7 +131,7 @@ proptest! {
         cut in any::<usize>(),
     ) {
         let seeds = corpus("decode");
-        let bytes = mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
+        let bytes = dynreg_testkit::corpus::mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
         prop_assert!(fuzz_decode(&bytes).is_ok(), "{:?}", fuzz_decode(&bytes));
     }
 
@@ -167,7 +142,7 @@ proptest! {
         cut in any::<usize>(),
     ) {
         let seeds = corpus("session");
-        let bytes = mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
+        let bytes = dynreg_testkit::corpus::mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
         let got = fuzz_session(&bytes);
         prop_assert!(got.is_ok(), "{:?}", got.err());
     }

@@ -9,25 +9,6 @@ use dynreg_recording::fuzz_decode;
 use dynreg_recording::read::{Recording, RecordingReader, Tail};
 use proptest::prelude::*;
 
-fn corpus() -> Vec<(String, Vec<u8>)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/decode");
-    let mut out: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| {
-            let p = e.expect("a directory entry").path();
-            (
-                p.file_name()
-                    .expect("a file name")
-                    .to_string_lossy()
-                    .into_owned(),
-                std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-            )
-        })
-        .collect();
-    out.sort();
-    out
-}
-
 fn seed(name: &str) -> Vec<u8> {
     corpus()
         .into_iter()
@@ -237,16 +218,8 @@ fn a_segment_cut_at_any_byte_reads_what_came_before_the_cut() {
     assert_eq!(all.len(), START + CHUNK1 + CHUNK2);
 }
 
-fn mutate(mut bytes: Vec<u8>, flips: &[(usize, u8)], cut: usize) -> Vec<u8> {
-    for &(i, b) in flips {
-        let n = bytes.len();
-        if n > 0 {
-            bytes[i % n] = b;
-        }
-    }
-    let keep = cut % (bytes.len() + 1);
-    bytes.truncate(keep);
-    bytes
+fn corpus() -> Vec<(String, Vec<u8>)> {
+    dynreg_testkit::corpus::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/decode"))
 }
 
 proptest! {
@@ -261,7 +234,7 @@ proptest! {
         cut in any::<usize>(),
     ) {
         let seeds = corpus();
-        let bytes = mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
+        let bytes = dynreg_testkit::corpus::mutate(seeds[pick % seeds.len()].1.clone(), &flips, cut);
         let got = fuzz_decode(&bytes);
         prop_assert!(got.is_ok(), "{:?}", got.err());
     }

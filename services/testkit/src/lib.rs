@@ -1,9 +1,10 @@
 //! What the tests and benchmarks of several crates would otherwise each copy: the seed
-//! paper's DENSO VM-60B1 chain and the MicroScribe-3DX nominal chain, written once and
+//! paper's DENSO VM-60B1 chain and the MicroScribe-3DX nominal chain, fuzz corpora read and mutated by regular tests, written once and
 //! independently of `config/dynreg.toml` (a test that compares the configuration with them
 //! catches an edited table), and this thread's CPU clock as a criterion measurement.
 //!
 //! A dev-dependency only (`publish = false`).
 
 pub mod chains;
+pub mod corpus;
 pub mod cpu;
