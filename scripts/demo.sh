@@ -12,6 +12,7 @@
 # (DIR/host-jitter.json), the floor under every lag figure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 seconds=10
 out=""
@@ -70,19 +71,7 @@ DYNREG_NO_BUILD=1 scripts/start.sh --config "$config" --instance "$instance" --r
   --record "$out/recording.mcap" "${extra[@]}" -- "${acq[@]}"
 
 echo "== registering and arming"
-# Arm exactly the registration just captured: `dynreg register` prints its id.
-registration=""
-reply=""
-for _ in $(seq 1 50); do
-  if reply=$("$bin/dynreg" register); then
-    echo "$reply"
-    registration=$(printf '%s\n' "$reply" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
-    break
-  fi
-  sleep 0.2
-done
-[ -n "$registration" ] || { echo "demo.sh: registration was refused: $reply" >&2; exit 1; }
-"$bin/dynreg" arm --registration "$registration"
+register_and_arm "$bin"
 
 echo "== running for $seconds s"
 sleep "$seconds"

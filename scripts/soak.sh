@@ -16,6 +16,7 @@
 # honoured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 minutes=""
 out=""
@@ -111,17 +112,7 @@ done
 [ -n "$up" ] || { echo "soak.sh: the set did not come up; see $out/supervisor.log:" >&2; tail -n 20 "$out/supervisor.log" >&2; exit 1; }
 
 echo "== registering and arming"
-registration=""
-reply=""
-for _ in $(seq 1 50); do
-  if reply=$("$bin/dynreg" register); then
-    registration=$(printf '%s\n' "$reply" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
-    break
-  fi
-  sleep 0.2
-done
-[ -n "$registration" ] || { echo "soak.sh: registration was refused: $reply" >&2; exit 1; }
-"$bin/dynreg" arm --registration "$registration"
+register_and_arm "$bin"
 
 echo "== soaking for $minutes min ($(date -u +%H:%M:%S) UTC; snapshots every $every_s s)"
 t0=$(date +%s)
