@@ -6,7 +6,7 @@
 
 use serde::Serialize;
 
-use crate::lag::{Dist, LagStats};
+use crate::dist::{Dist, LagStats};
 
 /// What [`measure`] measures.
 #[derive(Debug, Clone, Copy)]

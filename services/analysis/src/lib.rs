@@ -1,12 +1,13 @@
 //! Analysis of recordings: the lag report ([`lag`]) and its per-window form ([`window`]), the series `dynreg plot` draws
 //! ([`tracking`]), synthetic recordings to test them with ([`synthetic`]), and the host's own
-//! wake-up lateness to compare them with ([`host`]).
+//! wake-up lateness to compare them with ([`host`]); the lag distribution they share ([`dist`]).
 //!
 //! Everything works from the recording alone, complete or cut off at the tail by a killed
 //! recorder. The format (writer, reader, segments) is `dynreg_recording`'s, described in
 //! `docs/recording.md`.
 #![deny(missing_docs)]
 
+pub mod dist;
 pub mod host;
 pub mod lag;
 pub mod synthetic;

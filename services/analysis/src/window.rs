@@ -10,7 +10,7 @@
 
 use serde::Serialize;
 
-use crate::lag::{Dist, LagStats};
+use crate::dist::{Dist, LagStats};
 
 /// One window's row.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
