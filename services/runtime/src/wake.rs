@@ -78,13 +78,7 @@ pub fn event_loop<E>(
     shutdown: &Shutdown,
     step: impl FnMut(Wake) -> Result<Flow, E>,
 ) -> Result<(), LoopError<E>> {
-    event_loop_with_step_bound(
-        listener,
-        timeout,
-        Duration::from_nanos(STALL_MARGIN_NS),
-        shutdown,
-        step,
-    )
+    paced_loop(listener, timeout, STEP_BOUND, Pacing::Event, shutdown, step)
 }
 
 /// How a stage waits for the input that paces it (`[wake]` in the configuration).
@@ -120,20 +114,8 @@ impl Pacing {
     }
 }
 
-/// [`event_loop`] for a stage whose step may rightly take longer than 5 ms (the slave
-/// link waits for the controller's cycle): a step is logged as a stall only past
-/// `step_bound`.
-pub fn event_loop_with_step_bound<E>(
-    listener: &Listener<Svc>,
-    timeout: Duration,
-    step_bound: Duration,
-    shutdown: &Shutdown,
-    step: impl FnMut(Wake) -> Result<Flow, E>,
-) -> Result<(), LoopError<E>> {
-    paced_loop(listener, timeout, step_bound, Pacing::Event, shutdown, step)
-}
-
-/// [`event_loop_with_step_bound`] with a choice of [`Pacing`].
+/// [`event_loop`] with a step bound (a step longer than `step_bound` is logged as a stall;
+/// the slave link waits for the controller's cycle) and a choice of [`Pacing`].
 pub fn paced_loop<E>(
     listener: &Listener<Svc>,
     timeout: Duration,
