@@ -341,6 +341,17 @@ pub struct ControlRequest {
     /// The requesting process's uid (as it reports itself; logged by the server).
     #[serde(default)]
     pub uid: u32,
+    /// A pose the request carries (ops that take one say which frame it is, e.g. a plan
+    /// placement or a calibration pose). Read only when `has_pose` is non-zero, so a request
+    /// without one (all zeros) is never taken for a pose.
+    #[serde(default)]
+    pub pose: PoseRows,
+    /// Non-zero when `pose` was set by the requester.
+    #[serde(default)]
+    pub has_pose: u32,
+    /// Reserved, zero.
+    #[serde(default)]
+    pub reserved: u32,
 }
 
 /// The answer to a [`ControlRequest`].
@@ -483,7 +494,7 @@ const _: () = {
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
-    assert!(size_of::<ControlRequest>() == 32);
+    assert!(size_of::<ControlRequest>() == 32 + 96 + 8);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
     assert!(size_of::<DigitizerModel>() == 96 + 16 + 8 * 72 + 32 + 64);

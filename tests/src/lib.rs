@@ -344,6 +344,7 @@ impl Set {
             pid: std::process::id(),
             // SAFETY: getuid has no preconditions.
             uid: unsafe { libc::getuid() },
+            ..ControlRequest::default()
         };
         loop {
             let result = client.request(request, Duration::from_secs(2));

@@ -69,6 +69,7 @@ pub fn request(
             pid: std::process::id(),
             // SAFETY: getuid has no preconditions and cannot fail.
             uid: unsafe { libc::getuid() },
+            ..ControlRequest::default()
         },
         timeout,
     )?;

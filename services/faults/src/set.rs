@@ -246,6 +246,7 @@ impl Set {
             pid: std::process::id(),
             // SAFETY: getuid has no preconditions.
             uid: unsafe { libc::getuid() },
+            ..ControlRequest::default()
         };
         Ok(client.request(request, Duration::from_secs(1)).ok())
     }
