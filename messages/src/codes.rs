@@ -173,6 +173,8 @@ wire_enum! {
         Registered = 11 => "registered",
         /// The treatment-plan step was selected.
         PlanStepSet = 12 => "plan-step-set",
+        /// The plan placement (`T_M6_implant`) was replaced by a `plan-update`.
+        PlanUpdated = 30 => "plan-updated",
         /// Refused: the gate is faulted.
         Faulted = 100 => "faulted",
         /// Refused: no target, or none fresh.
@@ -203,6 +205,9 @@ wire_enum! {
         UnknownPlanStep = 113 => "unknown-plan-step",
         /// Refused: the registration could not be saved.
         StoreFailed = 114 => "store-failed",
+        /// Refused: a `plan-update` whose pose is not a rigid transform (non-finite values,
+        /// or a rotation that is not orthonormal), or that carries no pose.
+        NotRigid = 130 => "not-rigid",
     }
 }
 
@@ -226,6 +231,8 @@ wire_enum! {
         Output = 4 => "denso-output",
         /// `dynreg-recorder`.
         Recorder = 5 => "recorder",
+        /// `dynreg-igtl`: the OpenIGTLink server (3D Slicer).
+        Igtl = 8 => "igtl",
     }
 }
 
@@ -264,6 +271,9 @@ wire_enum! {
         Disarm = 7 => "disarm",
         /// Select the treatment-plan step in `arg` (registration).
         PlanStep = 8 => "plan-step",
+        /// Replace the plan placement `T_M6_implant` with `ControlRequest.pose` (registration;
+        /// refused while the gate tracks). Sent by `dynreg-igtl` for a plan from 3D Slicer.
+        PlanUpdate = 30 => "plan-update",
     }
 }
 
