@@ -22,9 +22,11 @@ pub mod model;
 pub mod qos;
 pub mod service;
 mod text;
+mod truth;
 
 pub use codes::*;
 pub use text::Text;
+pub use truth::{CompensationFlags, Truth, TruthKind};
 
 /// Most joints any arm on the wire may have (the MicroScribe has up to 7 angles, the robot 6).
 pub const MAX_JOINTS: usize = 8;
@@ -184,6 +186,17 @@ pub struct Target {
     /// Reserved, zero.
     #[serde(default)]
     pub reserved: u32,
+    /// `T_D0_D6*` computed from the measured jaw pose, before any latency compensation: with
+    /// compensation off (or not applied to this sample) equal to `T_D0_D6`. Recordings made
+    /// before this field read it as the identity.
+    #[serde(default = "pose_identity")]
+    pub T_D0_D6_measured: PoseRows,
+    /// [`CompensationFlags`] bits: what the latency compensation did (docs/tracking.md).
+    #[serde(default)]
+    pub compensation: u32,
+    /// How far ahead `T_D0_D6` was predicted, µs of the sample's time (0 = not predicted).
+    #[serde(default)]
+    pub horizon_us: u32,
 }
 
 /// What the gate lets the robot do for one sample (`dynreg/command`).
@@ -490,7 +503,8 @@ const _: () = {
     assert!(size_of::<Timeline>() == 72 && align_of::<Timeline>() == 8);
     assert!(size_of::<Header>() == 96 && align_of::<Header>() == 8);
     assert!(size_of::<JointSample>() == 96 + 16 + 64 + 64 + 8);
-    assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8);
+    assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8 + 96 + 8);
+    assert!(size_of::<Truth>() == 96 + 16 + 96 + 64 && align_of::<Truth>() == 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
@@ -531,6 +545,9 @@ impl Default for Target {
             plan_step: 0,
             quality: 0,
             reserved: 0,
+            T_D0_D6_measured: POSE_IDENTITY,
+            compensation: 0,
+            horizon_us: 0,
         }
     }
 }

@@ -15,7 +15,7 @@ pub const fn max_publishers(topic: crate::service::Topic) -> usize {
     use crate::service::Topic;
     match topic {
         Topic::Target | Topic::Command | Topic::Feedback => 1,
-        Topic::Joints | Topic::Status | Topic::Digitizer => MAX_PUBLISHERS,
+        Topic::Joints | Topic::Status | Topic::Digitizer | Topic::Truth => MAX_PUBLISHERS,
     }
 }
 

@@ -25,17 +25,20 @@ pub enum Topic {
     Status,
     /// The digitizer model of each acquisition session, written by acquisition.
     Digitizer,
+    /// What a simulation knows to be true (the jaw, the arm): recorded, read by no stage.
+    Truth,
 }
 
 impl Topic {
-    /// Every topic: the pipeline in order, then heartbeats and the digitizer model.
-    pub const ALL: [Topic; 6] = [
+    /// Every topic: the pipeline in order, then heartbeats, the digitizer model, the truth.
+    pub const ALL: [Topic; 7] = [
         Topic::Joints,
         Topic::Target,
         Topic::Command,
         Topic::Feedback,
         Topic::Status,
         Topic::Digitizer,
+        Topic::Truth,
     ];
 
     /// The last part of the service name, also the recording's channel name suffix.
@@ -47,6 +50,7 @@ impl Topic {
             Topic::Feedback => "feedback",
             Topic::Status => "status",
             Topic::Digitizer => "digitizer",
+            Topic::Truth => "truth",
         }
     }
 }

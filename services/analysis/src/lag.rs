@@ -673,6 +673,8 @@ impl LagAnalyzer {
                 let m = &m.payload;
                 self.models.insert(m.header.session, (m.origin, m.model_id));
             }
+            // The simulation's truth is for the tracking report, not the lag.
+            Entry::Truth(_) => {}
             Entry::Metadata { name, map } => {
                 if name == GAPS_METADATA {
                     // The last record of a segment wins: snapshots are superseded by the

@@ -8,7 +8,8 @@ use std::time::Duration;
 use clap::Parser;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, qos,
+    Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, Truth,
+    qos,
 };
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -71,6 +72,7 @@ struct Inputs {
     feedback: PolledSubscriber<Feedback>,
     status: PolledSubscriber<StageStatus>,
     digitizer: PolledSubscriber<DigitizerModel>,
+    truth: PolledSubscriber<Truth>,
 }
 
 /// Moves everything buffered into the file; the first error is returned after the rest was
@@ -109,6 +111,10 @@ fn drain_all(inputs: &Inputs, recorder: &mut Recorder) -> Result<u64, StepError>
         .status
         .drain(|s| keep(recorder.record_status(s, now_ns())))
         .map_err(StepError::Ports)?;
+    inputs
+        .truth
+        .drain(|s| keep(recorder.record_truth(s, now_ns())))
+        .map_err(StepError::Ports)?;
     match first_error {
         Some(e) => Err(StepError::Record(e)),
         None => Ok(n),
@@ -136,6 +142,8 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         feedback: ports.polled_subscriber(Topic::Feedback, buffer)?,
         status: ports.polled_subscriber(Topic::Status, buffer)?,
         digitizer: ports.polled_subscriber(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?,
+        // The simulation's truth (jaw and arm, 500 Hz each): as deep as the pipeline's.
+        truth: ports.polled_subscriber(Topic::Truth, buffer)?,
     };
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();

@@ -14,7 +14,9 @@ use crate::writer::{
     topic_of_suffix,
 };
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
+use dynreg_messages::{
+    Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
+};
 use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
@@ -86,6 +88,8 @@ pub enum Entry {
     Status(Stamped<StageStatus>),
     /// A `dynreg/digitizer` message.
     Digitizer(Stamped<DigitizerModel>),
+    /// A `dynreg/truth` message.
+    Truth(Stamped<Truth>),
     /// A metadata record.
     Metadata {
         /// The record's name (`dynreg.gaps`, ...).
@@ -417,6 +421,7 @@ fn decode_entry(
         Topic::Feedback => Entry::Feedback(stamped(log, publish, data)?),
         Topic::Status => Entry::Status(stamped(log, publish, data)?),
         Topic::Digitizer => Entry::Digitizer(stamped(log, publish, data)?),
+        Topic::Truth => Entry::Truth(stamped(log, publish, data)?),
     })
 }
 
@@ -443,6 +448,8 @@ pub struct Recording {
     pub status: Vec<Stamped<StageStatus>>,
     /// `dynreg/digitizer`.
     pub digitizer: Vec<Stamped<DigitizerModel>>,
+    /// `dynreg/truth` (simulation only).
+    pub truth: Vec<Stamped<Truth>>,
     /// Metadata records in file order (a name may repeat: `dynreg.gaps` snapshots).
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     /// How the file ended.
@@ -488,6 +495,7 @@ impl Recording {
             r.feedback.extend(part.feedback);
             r.status.extend(part.status);
             r.digitizer.extend(part.digitizer);
+            r.truth.extend(part.truth);
             r.metadata.extend(part.metadata);
             if !r.is_truncated() {
                 r.tail = part.tail;
@@ -508,6 +516,7 @@ impl Recording {
             Entry::Feedback(s) => self.feedback.push(s),
             Entry::Status(s) => self.status.push(s),
             Entry::Digitizer(s) => self.digitizer.push(s),
+            Entry::Truth(s) => self.truth.push(s),
             Entry::Metadata { name, map } => self.metadata.push((name, map)),
         }
     }

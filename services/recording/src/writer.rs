@@ -38,7 +38,9 @@ use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::service::{Instance, Topic};
-use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
+use dynreg_messages::{
+    Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
+};
 
 mod clock;
 mod gaps;
@@ -450,6 +452,7 @@ impl Recorder {
         channel!(Feedback);
         channel!(StageStatus);
         channel!(DigitizerModel);
+        channel!(Truth);
 
         let anchor = options.clock.unwrap_or_else(ClockAnchor::now);
         let mut recorder = Recorder {
@@ -607,6 +610,11 @@ impl Recorder {
         log_time_ns: u64,
     ) -> Result<(), RecordError> {
         self.record(m, log_time_ns)
+    }
+
+    /// Records a true pose of the simulation (`dynreg/truth`).
+    pub fn record_truth(&mut self, t: &Truth, log_time_ns: u64) -> Result<(), RecordError> {
+        self.record(t, log_time_ns)
     }
 
     /// Adds `count` samples the process's subscriber on `topic` dropped on overflow; they are

@@ -192,7 +192,8 @@ fn the_mcap_crate_reads_the_file_strictly() {
             "bench2/feedback",
             "bench2/joints",
             "bench2/status",
-            "bench2/target"
+            "bench2/target",
+            "bench2/truth"
         ]
     );
     for c in summary.channels.values() {

@@ -3,7 +3,7 @@
 
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    Command, DigitizerModel, Feedback, HeaderFlags, JointSample, StageStatus, Target,
+    Command, DigitizerModel, Feedback, HeaderFlags, JointSample, StageStatus, Target, Truth,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -137,6 +137,24 @@ impl Recordable for DigitizerModel {
     }
 }
 
+impl Recordable for Truth {
+    const TOPIC: Topic = Topic::Truth;
+    const SCHEMA_NAME: &'static str = "dynreg.Truth";
+    const DESCRIPTION: &'static str =
+        "What the simulation knows to be true: the jaw's or the arm's pose (dynreg/truth).";
+
+    fn sequence(&self) -> u64 {
+        self.header.seq
+    }
+    fn publish_time_ns(&self) -> u64 {
+        self.header.timeline.t_acq_send_ns
+    }
+    fn gap_stream(&self) -> Option<u64> {
+        // The jaw's truth counts per acquisition session, the arm's per controller process.
+        Some(self.header.session ^ u64::from(self.kind))
+    }
+}
+
 /// The position of a topic in [`Topic::ALL`], used to index per-channel tables.
 pub fn topic_index(topic: Topic) -> usize {
     match topic {
@@ -146,6 +164,7 @@ pub fn topic_index(topic: Topic) -> usize {
         Topic::Feedback => 3,
         Topic::Status => 4,
         Topic::Digitizer => 5,
+        Topic::Truth => 6,
     }
 }
 
@@ -158,6 +177,7 @@ pub fn topic_of_schema(name: &str) -> Option<Topic> {
         (Feedback::SCHEMA_NAME, Topic::Feedback),
         (StageStatus::SCHEMA_NAME, Topic::Status),
         (DigitizerModel::SCHEMA_NAME, Topic::Digitizer),
+        (Truth::SCHEMA_NAME, Topic::Truth),
     ]
     .into_iter()
     .find(|(n, _)| *n == name)

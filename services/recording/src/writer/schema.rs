@@ -170,6 +170,25 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Target", "plan_step") => {
             "Treatment-plan step applied (0 = the captured relation).".into()
         }
+        ("dynreg.Target", "T_D0_D6_measured") => format!(
+            "T_D0_D6* from the measured jaw pose, before latency compensation. {pose}{float_note}"
+        ),
+        ("dynreg.Target", "compensation") => {
+            "CompensationFlags bits: 1 on, 2 predicted, 4 horizon-clamped, 8 distance-clamped, \
+             16 reset, 32 jump (docs/tracking.md)."
+                .into()
+        }
+        ("dynreg.Target", "horizon_us") => {
+            "How far ahead T_D0_D6 was predicted, us (0 = not predicted).".into()
+        }
+        ("dynreg.Truth", "kind") => "TruthKind code: 1 jaw, 2 robot.".into(),
+        ("dynreg.Truth", "t_true_ns") => "When the pose is true, CLOCK_MONOTONIC ns.".into(),
+        ("dynreg.Truth", "pose") => format!(
+            "Jaw: T_D0_implant from exact encoder angles; robot: T_D0_D6 of the arm model. {pose}{float_note}"
+        ),
+        ("dynreg.Truth", "q_rad") => {
+            format!("The exact joints the pose was computed from, rad.{float_note}")
+        }
         ("dynreg.Target", "quality") => format!(
             "SampleQuality bits of the joint sample it came from: {}.",
             bit_list!(SampleQuality)
@@ -296,7 +315,9 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target};
+    use dynreg_messages::{
+        Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
+    };
 
     /// Every field of the serialized value appears in the schema with a matching type, and
     /// every top-level field has a description.
@@ -348,6 +369,7 @@ mod tests {
         check::<Feedback>();
         check::<StageStatus>();
         check::<DigitizerModel>();
+        check::<Truth>();
     }
 
     #[test]
