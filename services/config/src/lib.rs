@@ -18,6 +18,7 @@ mod check;
 pub mod dh;
 pub mod digitizer;
 pub mod gate;
+pub mod igtl;
 pub mod output;
 pub mod plan;
 pub mod recorder;
@@ -88,6 +89,8 @@ struct RawCellConfig {
     supervisor: supervisor::SupervisorConfig,
     #[serde(default)]
     wake: wake::WakeConfig,
+    #[serde(default)]
+    igtl: igtl::IgtlConfig,
 }
 
 /// The whole cell, validated. Made only by [`CellConfig::load`] / [`CellConfig::parse`]; the
@@ -114,6 +117,8 @@ pub struct CellConfig {
     pub supervisor: supervisor::SupervisorConfig,
     /// How the paced stages wait for their input (defaults when absent).
     pub wake: wake::WakeConfig,
+    /// The OpenIGTLink server (off when absent).
+    pub igtl: igtl::IgtlConfig,
     file: PathBuf,
     robot_chain: Chain,
     digitizer_chain: Chain,
@@ -149,6 +154,7 @@ impl CellConfig {
             recorder: raw.recorder,
             supervisor: raw.supervisor,
             wake: raw.wake,
+            igtl: raw.igtl,
             file: file.to_owned(),
             robot_chain,
             digitizer_chain,
@@ -244,6 +250,7 @@ impl RawCellConfig {
         self.recorder.validate(check);
         self.supervisor.validate(check);
         self.wake.validate(self.acquisition.period_us, check);
+        self.igtl.validate(check);
     }
 }
 
