@@ -9,7 +9,7 @@ pub mod microscribe;
 pub mod replay;
 pub mod sim;
 
-use dynreg_messages::{DigitizerModel, JointSample, Source};
+use dynreg_messages::{DigitizerModel, JointSample, Source, Truth};
 
 /// A source could not produce samples.
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +53,13 @@ pub trait SampleSource {
     /// table. It may change (a different arm plugged in); the shell publishes it before the
     /// next sample.
     fn digitizer_model(&self) -> Option<&DigitizerModel> {
+        None
+    }
+
+    /// What a simulated source knows to be true about the sample it returned last (kind,
+    /// time, pose and exact joints; the shell fills the header and publishes it on
+    /// `<instance>/truth` after the sample). `None` for a real device or a replay.
+    fn truth(&self) -> Option<Truth> {
         None
     }
 }

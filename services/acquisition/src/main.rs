@@ -13,7 +13,7 @@ use dynreg_config::CellConfig;
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    DigitizerModel, Health, JointSample, ModelOrigin, SampleQuality, Source, Stage,
+    DigitizerModel, Health, JointSample, ModelOrigin, SampleQuality, Source, Stage, Truth,
 };
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
@@ -102,7 +102,11 @@ fn open_source(args: &Args, config: &CellConfig) -> Result<Box<dyn SampleSource>
                 ));
             }
             tracing::info!(profile = %path.display(), period_us, "simulated digitizer");
-            Ok(Box::new(SimSource::new(generator, period_us as u64 * 1000)))
+            // The truth goes out beside the samples (off their path) for the tracking report.
+            Ok(Box::new(
+                SimSource::new(generator, period_us as u64 * 1000)
+                    .with_truth(config.cell.T_D0_M0.pose(), config.cell.T_M6_implant.pose()),
+            ))
         }
         Source::Replay => {
             let Some(input) = &args.input else {
@@ -165,6 +169,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let ports = Ports::new(instance, Stage::Acquisition.name())?;
     let publisher = ports.publisher::<JointSample>(Topic::Joints)?;
     let model_publisher = ports.publisher::<DigitizerModel>(Topic::Digitizer)?;
+    let truth_publisher = ports.publisher::<Truth>(Topic::Truth)?;
     let configured_model = model_from_chain(
         &config.digitizer_chain(),
         config.counts_per_rev(),
@@ -199,6 +204,12 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 last_seq = seq;
                 sample.header.timeline.t_acq_send_ns = now_ns();
                 publisher.send(sample)?;
+                // After the sample: the truth never delays what the pipeline reads.
+                if let Some(mut truth) = source.truth() {
+                    truth.header = sample.header;
+                    truth.header.timeline.t_acq_send_ns = now_ns();
+                    truth_publisher.send(truth)?;
+                }
                 last_sample_ns = sample.header.timeline.t_sample_ns;
                 heartbeat.count_sample(seq, stamper.session());
                 let quality = SampleQuality(sample.quality);

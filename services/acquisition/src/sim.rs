@@ -1,18 +1,27 @@
 //! The simulated digitizer: a motion profile turned into joint angles and encoder counts by
 //! the digitizer's own kinematics (`dynreg-motion`), one sample per period on an
-//! absolute-deadline clock.
+//! absolute-deadline clock. It also knows the truth: the exact joint angles each sample's
+//! counts were made from, at the period's deadline ([`SampleSource::truth`]).
 
-use dynreg_messages::{JointSample, Source};
+use dynreg_kinematics::Pose;
+use dynreg_messages::{JointSample, Source, Truth, TruthKind};
 use dynreg_motion::JointGenerator;
 use dynreg_runtime::{PeriodicClock, now_ns};
 
 use crate::{SampleSource, SourceError};
 
 /// A simulated MicroScribe moved by a motion profile.
+#[allow(non_snake_case)]
 pub struct SimSource {
     generator: JointGenerator,
     clock: PeriodicClock,
     start_ns: u64,
+    /// The last sample's exact joints and the deadline they are true at.
+    last_truth: Option<(u64, [f64; dynreg_motion::MAX_JOINTS], usize)>,
+    /// The digitizer base in the robot base and the implant site on the tip, as registration
+    /// composes them (`T_D0_M0`, `T_M6_implant`): the truth is the target's jaw pose made
+    /// from exact joints.
+    frames: Option<(Pose, Pose)>,
 }
 
 impl std::fmt::Debug for SimSource {
@@ -31,7 +40,17 @@ impl SimSource {
             generator,
             clock: PeriodicClock::new(period_ns, start_ns),
             start_ns,
+            last_truth: None,
+            frames: None,
         }
+    }
+
+    /// Makes [`SampleSource::truth`] answer, with the jaw in the robot base through
+    /// `T_D0_M0` and `T_M6_implant` (the configuration's, the ones registration uses).
+    #[allow(non_snake_case)]
+    pub fn with_truth(mut self, T_D0_M0: Pose, T_M6_implant: Pose) -> Self {
+        self.frames = Some((T_D0_M0, T_M6_implant));
+        self
     }
 }
 
@@ -48,6 +67,7 @@ impl SampleSource for SimSource {
         let reading = self.generator.joints_at(t_s).map_err(|e| {
             SourceError::Failed(format!("simulated digitizer at t = {t_s:.3} s: {e}"))
         })?;
+        self.last_truth = Some((tick.deadline_ns, reading.q_rad, reading.n));
         // What an encoder reports is its count: the angle is the quantised one.
         let mut sample = JointSample {
             n_joints: reading.n as u32,
@@ -66,6 +86,26 @@ impl SampleSource for SimSource {
 
     fn period_ns(&self) -> Option<u64> {
         Some(self.clock.period_ns())
+    }
+
+    #[allow(non_snake_case)]
+    fn truth(&self) -> Option<Truth> {
+        let (T_D0_M0, T_M6_implant) = self.frames?;
+        let (t_true_ns, q_rad, n) = self.last_truth?;
+        // Joints without an encoder hold their home value in both the reading and the
+        // counts' angles, so the exact chain is the one registration reads the counts with.
+        let T_M0_M6 = self.generator.chain().fk(&q_rad[..n]).ok()?;
+        let T_D0_implant = T_D0_M0 * T_M0_M6 * T_M6_implant;
+        let mut q = [0.0; dynreg_messages::MAX_JOINTS];
+        let k = n.min(q.len());
+        q[..k].copy_from_slice(&q_rad[..k]);
+        Some(Truth {
+            kind: TruthKind::Jaw.code(),
+            t_true_ns,
+            pose: dynreg_kinematics::pose::to_rows(&T_D0_implant),
+            q_rad: q,
+            ..Truth::default()
+        })
     }
 }
 
@@ -92,5 +132,41 @@ mod tests {
         let a = source.next_sample().unwrap().unwrap();
         let b = source.next_sample().unwrap().unwrap();
         assert!(b.header.timeline.t_sample_ns > a.header.timeline.t_sample_ns);
+    }
+
+    #[test]
+    #[allow(non_snake_case)]
+    fn the_truth_is_the_exact_jaw_the_quantised_counts_approximate() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let config = dynreg_config::CellConfig::load(&dir.join("dynreg.toml")).unwrap();
+        let profile = dynreg_motion::Profile::load(&dir.join("profiles/sinusoid.toml")).unwrap();
+        let chain = config.digitizer_chain();
+        let T_M6_implant = config.cell.T_M6_implant.pose();
+        let T_D0_M0 = config.cell.T_D0_M0.pose();
+        let generator = JointGenerator::new(
+            chain.clone(),
+            config.counts_per_rev(),
+            T_M6_implant,
+            &config.digitizer_home_rad(),
+            profile,
+        )
+        .unwrap();
+        let plain = SimSource::new(generator.clone(), 1_000_000);
+        assert!(plain.truth().is_none(), "no truth unless asked for");
+        let mut source = SimSource::new(generator, 1_000_000).with_truth(T_D0_M0, T_M6_implant);
+        assert!(source.truth().is_none(), "no truth before the first sample");
+        let mut worst = 0.0f64;
+        for _ in 0..20 {
+            let sample = source.next_sample().unwrap().unwrap();
+            let truth = source.truth().unwrap();
+            assert_eq!(truth.kind, TruthKind::Jaw.code());
+            assert!(truth.t_true_ns <= sample.header.timeline.t_sample_ns);
+            let exact = dynreg_kinematics::pose::from_rows(&truth.pose).unwrap();
+            let measured = T_D0_M0 * chain.fk(&sample.q_rad[..6]).unwrap() * T_M6_implant;
+            let d = (exact.translation.vector - measured.translation.vector).norm();
+            worst = worst.max(d);
+        }
+        // The counts differ from the truth by the quantisation and noise, no more.
+        assert!(worst > 0.0 && worst < 2.0, "worst {worst} mm");
     }
 }
