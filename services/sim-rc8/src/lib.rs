@@ -54,6 +54,7 @@
 pub mod arm;
 mod controller;
 pub mod motion_log;
+pub mod truth;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -250,6 +251,17 @@ impl SimController {
     /// The goal the joints move toward now (after the servo delay), rad.
     pub fn goal_joints(&self) -> [f64; JOINTS] {
         self.inner.lock().arm.goal()
+    }
+
+    /// The joints now, rad, with the `CLOCK_MONOTONIC` time the model has reached (whole
+    /// ticks, at most one tick before now): the arm's truth ([`truth`]).
+    pub fn true_joints(&self) -> (u64, [f64; JOINTS]) {
+        let mono = dynreg_runtime::now_ns();
+        let model = self.inner.now_ns();
+        // The model's clock is the epoch's Instant, which is CLOCK_MONOTONIC on Linux.
+        let epoch_mono = mono.saturating_sub(model);
+        let st = self.inner.lock();
+        (epoch_mono + st.arm.time_ns(), st.arm.q())
     }
 
     /// The flange (chain end) pose now.

@@ -44,6 +44,10 @@ struct Args {
     /// side of the wire; see the library's `motion_log`).
     #[arg(long)]
     motion_log: Option<PathBuf>,
+    /// Publish the arm's true pose every 2 ms on `<INSTANCE>/truth` (recorded for the
+    /// tracking report; `dynreg up` passes its instance).
+    #[arg(long)]
+    instance: Option<String>,
 }
 
 /// Set by SIGUSR1: drop every connection.
@@ -100,6 +104,17 @@ fn run() -> anyhow::Result<()> {
     if unsafe { libc::signal(libc::SIGUSR1, handler) } == libc::SIG_ERR {
         anyhow::bail!("cannot install the SIGUSR1 handler");
     }
+    let truth = match &args.instance {
+        Some(name) => {
+            let instance = dynreg_messages::service::Instance::new(name)
+                .map_err(|e| anyhow::anyhow!("--instance: {e}"))?;
+            Some(dynreg_sim_rc8::truth::TruthPublisher::start(
+                sim.clone(),
+                instance,
+            ))
+        }
+        None => None,
+    };
     let mut servers = serve(&sim, &args, args.listen)?;
     // The port actually bound (after a port-0 bind): a disconnect serves that one again.
     let listen = servers.first().map_or(args.listen, |s| s.local_addr());
@@ -120,6 +135,9 @@ fn run() -> anyhow::Result<()> {
     }
     for s in servers {
         s.stop();
+    }
+    if let Some(t) = truth {
+        t.stop();
     }
     Ok(())
 }

@@ -249,6 +249,11 @@ impl Plan {
                             .display()
                             .to_string(),
                     ]);
+                    // The arm's truth on `<instance>/truth`, recorded for the tracking report.
+                    args.extend([
+                        "--instance".to_owned(),
+                        options.instance.as_str().to_owned(),
+                    ]);
                     listens_on = Some(listen);
                 }
                 StageKind::Output => {
@@ -347,7 +352,9 @@ mod tests {
                 "--listen",
                 "127.0.0.1:5007",
                 "--motion-log",
-                "/runs/r1/sim-rc8-motion.jsonl"
+                "/runs/r1/sim-rc8-motion.jsonl",
+                "--instance",
+                "bench"
             ]
         );
     }
