@@ -4,7 +4,10 @@
 //!   what the gate commanded, and where the robot reported it was; the drill tip when the
 //!   recording carries `T_D6_tool` in its `dynreg.arm` metadata, else the flange (the title
 //!   says which). As in the seed paper's figures 10-12. A fourth panel shows the tracking
-//!   error: the distance from each actual position to the target at the same time.
+//!   error: the distance from each actual position to the target at the same time. A
+//!   simulated run also draws the truth (the true jaw's demand and where the arm really
+//!   was, `dynreg/truth`) and the error against it, and a compensated run the predicted
+//!   target (docs/tracking.md).
 //! - `<stem>-lag.png`: the end-to-end lag histogram with the deadline (the acquisition's
 //!   period, as the recording says it) marked.
 //!
@@ -17,7 +20,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use dynreg_analysis::lag::ASSUMED_PERIOD_NS;
-use dynreg_analysis::tracking::{TrackPoint, Tracking, e2e_lags_us, recorded_period_ns};
+use dynreg_analysis::tracking::{TrackPoint, Tracking, e2e_lags_us, recorded_period_ns, rms_max};
 use dynreg_recording::read::Recording;
 use plotters::prelude::*;
 
@@ -139,6 +142,8 @@ fn padded((lo, hi): (f64, f64), min_span: f64) -> (f64, f64) {
 const TARGET_COLOR: RGBColor = RGBColor(31, 119, 180);
 const COMMAND_COLOR: RGBColor = RGBColor(255, 127, 14);
 const ACTUAL_COLOR: RGBColor = RGBColor(214, 39, 40);
+const PREDICTED_COLOR: RGBColor = RGBColor(148, 103, 189);
+const TRUTH_COLOR: RGBColor = RGBColor(44, 160, 44);
 
 fn draw_tracking(tracking: &Tracking, out: &Path, text: bool) -> anyhow::Result<()> {
     let root = BitMapBackend::new(out, (1400, 1300)).into_drawing_area();
@@ -155,11 +160,25 @@ fn draw_tracking(tracking: &Tracking, out: &Path, text: bool) -> anyhow::Result<
         root.clone()
     };
     let panels = body.split_evenly((4, 1));
-    let series = [
+    let all = [
         ("target (jaw demand)", TARGET_COLOR, &tracking.target, 2),
+        (
+            "predicted (compensated)",
+            PREDICTED_COLOR,
+            &tracking.predicted,
+            1,
+        ),
         ("commanded (gate)", COMMAND_COLOR, &tracking.commanded, 1),
         ("actual (robot)", ACTUAL_COLOR, &tracking.actual, 2),
+        (
+            "true jaw demand (sim)",
+            TRUTH_COLOR,
+            &tracking.true_target,
+            1,
+        ),
     ];
+    // Only what the recording has, so an old recording's legend stays as it was.
+    let series: Vec<_> = all.into_iter().filter(|s| !s.2.is_empty()).collect();
     let t_range = range_of(
         series
             .iter()
@@ -195,7 +214,7 @@ fn draw_tracking(tracking: &Tracking, out: &Path, text: bool) -> anyhow::Result<
             mesh.x_labels(0).y_labels(0);
         }
         mesh.draw()?;
-        for (label, color, points, width) in series {
+        for &(label, color, points, width) in &series {
             let drawn = chart.draw_series(LineSeries::new(
                 thin(points, 4000).into_iter().map(|(t, p)| (t, p[axis])),
                 color.stroke_width(width),
@@ -218,7 +237,14 @@ fn draw_tracking(tracking: &Tracking, out: &Path, text: bool) -> anyhow::Result<
     }
     // The fourth panel: how far the robot is from where the jaw wants it, at each feedback.
     let error = tracking.error_mm(0.05);
-    let e_max = error.iter().map(|(_, e)| *e).fold(0.0, f64::max).max(0.1) * 1.1;
+    let truth_error = tracking.truth_error_mm(0.05);
+    let e_max = error
+        .iter()
+        .chain(&truth_error)
+        .map(|(_, e)| *e)
+        .fold(0.0, f64::max)
+        .max(0.1)
+        * 1.1;
     let mut builder = ChartBuilder::on(&panels[3]);
     builder.margin(12);
     if text {
@@ -239,10 +265,34 @@ fn draw_tracking(tracking: &Tracking, out: &Path, text: bool) -> anyhow::Result<
     }
     mesh.draw()?;
     let step = error.len().div_ceil(4000).max(1);
-    chart.draw_series(LineSeries::new(
+    let drawn = chart.draw_series(LineSeries::new(
         error.iter().step_by(step).copied(),
         BLACK.stroke_width(1),
     ))?;
+    if !truth_error.is_empty() {
+        if text {
+            drawn.label("against the target").legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(3))
+            });
+        }
+        let step = truth_error.len().div_ceil(4000).max(1);
+        let drawn = chart.draw_series(LineSeries::new(
+            truth_error.iter().step_by(step).copied(),
+            TRUTH_COLOR.stroke_width(1),
+        ))?;
+        if text {
+            drawn.label("against the truth (sim)").legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], TRUTH_COLOR.stroke_width(3))
+            });
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FONT_FAMILY, 14))
+                .draw()?;
+        }
+    }
     root.present()
         .with_context(|| format!("{}: cannot write", out.display()))?;
     Ok(())
@@ -405,19 +455,32 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("{}: cannot draw", lag_png.display()))?;
     println!("{}", tracking_png.display());
     println!("{}", lag_png.display());
-    let errors: Vec<f64> = tracking
-        .error_mm(0.05)
-        .into_iter()
-        .map(|(_, e)| e)
-        .collect();
-    if !errors.is_empty() {
+    let errors = tracking.error_mm(0.05);
+    if let Some((rms, max)) = rms_max(&errors) {
         // The figure the paper's tracking plots are about, from the recorded poses alone.
-        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
-        let max = errors.iter().copied().fold(0.0, f64::max);
         println!(
             "tracking error ({}, robot actual vs jaw target at the same time): rms {rms:.2} mm, max {max:.2} mm over {} points",
             tracking.point.name(),
             errors.len()
+        );
+    }
+    // A simulated run knows the truth: the error a perfect digitizer would show.
+    let truth_errors = tracking.truth_error_mm(0.05);
+    if let Some((rms, max)) = rms_max(&truth_errors) {
+        let robot = if tracking.true_actual.is_empty() {
+            "robot actual (reported)"
+        } else {
+            "true arm"
+        };
+        println!(
+            "tracking error against the truth ({}, {robot} vs true jaw target): rms {rms:.3} mm, max {max:.3} mm over {} points",
+            tracking.point.name(),
+            truth_errors.len()
+        );
+    }
+    if let Some((rms, max)) = rms_max(&tracking.target_noise_mm(0.05)) {
+        println!(
+            "the measured target against the truth (the digitizer's quantisation and noise): rms {rms:.3} mm, max {max:.3} mm"
         );
     }
     Ok(ExitCode::SUCCESS)
