@@ -1,0 +1,156 @@
+//! The TCP side with real loopback sockets and a mock clock: a client that never reads
+//! loses frames, then its connection, while another keeps receiving every frame; a client
+//! that sends garbage is dropped with the reason; the client limit holds. Nothing here may
+//! block: a write that waited for a reader would hang the test.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+
+use dynreg_igtl::clients::{Clients, DropReason, Limits, Polled};
+use dynreg_igtl::wire::{Content, DecodeError, DeviceName, Message, Name, decode, encode};
+
+const MS: u64 = 1_000_000;
+
+fn limits() -> Limits {
+    Limits {
+        max_clients: 2,
+        queue_bytes: 16 * 1024,
+        stall_timeout_ns: 2000 * MS,
+        max_body: 1 << 16,
+    }
+}
+
+fn server() -> (Clients, SocketAddr) {
+    let clients = Clients::bind("127.0.0.1:0".parse().unwrap(), limits()).unwrap();
+    let address = clients.local_addr().unwrap();
+    (clients, address)
+}
+
+/// Polls until `n` clients are connected (the kernel completes connects asynchronously).
+fn accept(clients: &mut Clients, n: usize, now: u64) -> Polled {
+    let mut all = Polled::default();
+    for _ in 0..10_000 {
+        let mut polled = Polled::default();
+        clients.poll(now, &mut polled);
+        all.accepted.extend(polled.accepted);
+        all.dropped.extend(polled.dropped);
+        if clients.len() >= n {
+            break;
+        }
+        std::thread::yield_now();
+    }
+    all
+}
+
+fn frame(i: u32) -> Vec<u8> {
+    // 4 KiB frames fill socket buffers quickly.
+    encode(&Message {
+        version: 2,
+        device: DeviceName::new("Bulk").unwrap(),
+        timestamp: 0,
+        message_id: i,
+        content: Content::Other {
+            type_name: Name::new("BULK").unwrap(),
+            content: vec![7u8; 4096],
+        },
+    })
+    .unwrap()
+}
+
+#[test]
+fn a_client_that_never_reads_loses_frames_then_its_connection_and_stalls_nobody() {
+    let (mut clients, address) = server();
+    let _silent = TcpStream::connect(address).unwrap();
+    let mut reader = TcpStream::connect(address).unwrap();
+    reader.set_nonblocking(true).unwrap();
+    accept(&mut clients, 2, 0);
+    let mut inbox = Vec::new();
+    let mut got = Vec::new();
+    let mut dropped = Vec::new();
+    let mut now = 0;
+    // Far more than the silent client's socket buffers and queue hold.
+    for i in 0..8000u32 {
+        now = u64::from(i) * MS;
+        clients.broadcast(&frame(i));
+        clients.flush(now, &mut dropped);
+        let mut buf = [0u8; 65536];
+        while let Ok(n) = reader.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            inbox.extend_from_slice(&buf[..n]);
+        }
+        while let Ok((m, used)) = decode(&inbox, 1 << 16) {
+            got.push(m.message_id);
+            inbox.drain(..used);
+        }
+    }
+    assert!(
+        clients.counters().dropped_frames > 0,
+        "the silent client's queue overflowed"
+    );
+    assert_eq!(dropped.len(), 1, "{dropped:?}");
+    assert!(
+        matches!(dropped[0].2, DropReason::Stalled { .. }),
+        "{:?}",
+        dropped[0]
+    );
+    assert_eq!(clients.len(), 1);
+    // The reading client lost nothing: every frame, in order, CRCs valid (decode checks).
+    for _ in 0..1000 {
+        clients.flush(now, &mut dropped);
+        let mut buf = [0u8; 65536];
+        while let Ok(n) = reader.read(&mut buf) {
+            inbox.extend_from_slice(&buf[..n]);
+            if n == 0 {
+                break;
+            }
+        }
+        while let Ok((m, used)) = decode(&inbox, 1 << 16) {
+            got.push(m.message_id);
+            inbox.drain(..used);
+        }
+        if got.len() == 8000 {
+            break;
+        }
+        std::thread::yield_now();
+    }
+    assert_eq!(got, (0..8000).collect::<Vec<u32>>());
+}
+
+#[test]
+fn garbage_drops_that_client_with_the_reason_and_the_limit_holds() {
+    let (mut clients, address) = server();
+    let mut a = TcpStream::connect(address).unwrap();
+    let _b = TcpStream::connect(address).unwrap();
+    accept(&mut clients, 2, 0);
+    let _c = TcpStream::connect(address).unwrap();
+    let mut too_many = None;
+    for _ in 0..10_000 {
+        let mut polled = Polled::default();
+        clients.poll(0, &mut polled);
+        if let Some(d) = polled.dropped.into_iter().next() {
+            too_many = Some(d.2);
+            break;
+        }
+        std::thread::yield_now();
+    }
+    assert_eq!(too_many, Some(DropReason::TooMany));
+    let mut bytes = frame(1);
+    bytes[100] ^= 0xff;
+    a.write_all(&bytes).unwrap();
+    let mut reason = None;
+    for _ in 0..10_000 {
+        let mut polled = Polled::default();
+        clients.poll(0, &mut polled);
+        if let Some(d) = polled.dropped.into_iter().next() {
+            reason = Some(d.2);
+            break;
+        }
+        std::thread::yield_now();
+    }
+    let Some(DropReason::Garbage(DecodeError::Crc { .. })) = reason else {
+        panic!("{reason:?}")
+    };
+    assert_eq!(clients.len(), 1);
+}
