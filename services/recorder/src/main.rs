@@ -8,15 +8,18 @@ use std::time::Duration;
 use clap::Parser;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, Truth,
-    qos,
+    Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, Truth, qos,
 };
+use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{
     ExitReason, Failure, PolledSubscriber, Ports, PortsError, Shutdown, now_ns, run_stage, trace,
 };
+
+mod frames;
+use frames::FrameRecorder;
 
 /// Recorder of dynreg.
 #[derive(Debug, Parser)]
@@ -77,7 +80,11 @@ struct Inputs {
 
 /// Moves everything buffered into the file; the first error is returned after the rest was
 /// written, so one bad write loses as little as possible.
-fn drain_all(inputs: &Inputs, recorder: &mut Recorder) -> Result<u64, StepError> {
+fn drain_all(
+    inputs: &Inputs,
+    recorder: &mut Recorder,
+    frames: &mut FrameRecorder,
+) -> Result<u64, StepError> {
     let mut first_error: Option<RecordError> = None;
     let mut n = 0u64;
     let mut keep = |r: Result<(), RecordError>| {
@@ -97,15 +104,27 @@ fn drain_all(inputs: &Inputs, recorder: &mut Recorder) -> Result<u64, StepError>
         .map_err(StepError::Ports)?;
     inputs
         .target
-        .drain(|s| keep(recorder.record_target(s, now_ns())))
+        .drain(|s| {
+            let now = now_ns();
+            let r = recorder.record_target(s, now);
+            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.target(s, out))))
+        })
         .map_err(StepError::Ports)?;
     inputs
         .command
-        .drain(|s| keep(recorder.record_command(s, now_ns())))
+        .drain(|s| {
+            let now = now_ns();
+            let r = recorder.record_command(s, now);
+            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.command(s, out))))
+        })
         .map_err(StepError::Ports)?;
     inputs
         .feedback
-        .drain(|s| keep(recorder.record_feedback(s, now_ns())))
+        .drain(|s| {
+            let now = now_ns();
+            let r = recorder.record_feedback(s, now);
+            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.feedback(s, out))))
+        })
         .map_err(StepError::Ports)?;
     inputs
         .status
@@ -148,7 +167,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
     let mut options = RecorderOptions::default();
+    let mut cell_frames = None;
     if let Ok(cell) = dynreg_config::CellConfig::load(&args.stage.config) {
+        // The cell's frames for Foxglove's 3D panel (docs/foxglove.md).
+        cell_frames = Some(CellFrames::new(
+            cell.cell.T_D0_M0.pose(),
+            cell.cell.T_D6_tool.pose(),
+        ));
         let rows = dynreg_kinematics::pose::to_rows(&cell.cell.T_D6_tool.pose());
         let text: Vec<String> = rows.iter().map(|v| format!("{v:?}")).collect();
         arm.insert("T_D6_tool".to_owned(), format!("[{}]", text.join(",")));
@@ -176,12 +201,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut recorder = created.map_err(|e| fail(&mut heartbeat, e))?;
     tracing::info!(file = %recorder.path().display(), "recording");
 
+    let mut frames = FrameRecorder::new(cell_frames);
     let mut last_input_ns = 0u64;
     // Drained on its own timer, never woken by a publisher: the recorder costs the pipeline
     // no wake-up per sample. Its buffers hold RECORDER_SUBSCRIBER_BUFFER samples a topic
     // (2 s at 4 kHz), far more than one drain period.
     let result = timer_loop(DRAIN_PERIOD, &shutdown, |wake| -> Result<Flow, StepError> {
-        let n = drain_all(&inputs, &mut recorder)?;
+        let n = drain_all(&inputs, &mut recorder, &mut frames)?;
         if n > 0 {
             last_input_ns = wake.now_ns;
             heartbeat.count_messages(n);
@@ -203,12 +229,12 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     });
     // Whatever stopped the loop, what is buffered still goes into the file before it is
     // finished; after a stop request, also what comes during the grace.
-    let mut tail = drain_all(&inputs, &mut recorder);
+    let mut tail = drain_all(&inputs, &mut recorder, &mut frames);
     if result.is_ok() && shutdown.requested() {
         let until = now_ns() + STOP_GRACE_NS;
         while tail.is_ok() && now_ns() < until {
             std::thread::sleep(Duration::from_millis(10));
-            tail = drain_all(&inputs, &mut recorder);
+            tail = drain_all(&inputs, &mut recorder, &mut frames);
         }
     }
     if let Err(dynreg_runtime::wake::LoopError::Step(StepError::Record(e))) = &result

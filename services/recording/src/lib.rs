@@ -7,6 +7,7 @@
 //! `docs/recording.md`.
 #![deny(missing_docs)]
 
+pub mod frames;
 pub mod fuzz;
 pub mod read;
 pub mod replay;

@@ -38,9 +38,7 @@ use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::service::{Instance, Topic};
-use dynreg_messages::{
-    Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
-};
+use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth};
 
 mod clock;
 mod gaps;
@@ -319,6 +317,9 @@ pub struct Recorder {
     flush_interval_ns: u64,
     flush_every_messages: u64,
     gaps_written: Option<GapReport>,
+    /// The `<instance>/tf` channel of the cell's frames (`crate::frames`), and its count.
+    frames_channel: u16,
+    frames_sequence: u32,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -453,6 +454,30 @@ impl Recorder {
         channel!(StageStatus);
         channel!(DigitizerModel);
         channel!(Truth);
+        // The cell's frames for Foxglove: Foxglove's schema, not a dynreg payload, so the
+        // dynreg reader skips the channel (a foreign one) and counts no gaps on it.
+        let frames_schema = writer
+            .add_schema(
+                crate::frames::FRAME_TRANSFORM_SCHEMA,
+                schema::SCHEMA_ENCODING,
+                crate::frames::frame_transform_schema().as_bytes(),
+            )
+            .map_err(write_err)?;
+        let frames_channel = writer
+            .add_channel(
+                frames_schema,
+                &format!(
+                    "{}/{}",
+                    options.instance.as_str(),
+                    crate::frames::FRAMES_SUFFIX
+                ),
+                schema::MESSAGE_ENCODING,
+                &BTreeMap::from([(
+                    CHANNEL_TOPIC_KEY.to_string(),
+                    crate::frames::FRAMES_SUFFIX.to_string(),
+                )]),
+            )
+            .map_err(write_err)?;
 
         let anchor = options.clock.unwrap_or_else(ClockAnchor::now);
         let mut recorder = Recorder {
@@ -470,6 +495,8 @@ impl Recorder {
             flush_interval_ns: options.flush_interval_ns,
             flush_every_messages: options.flush_every_messages,
             gaps_written: None,
+            frames_channel,
+            frames_sequence: 0,
         };
         recorder.add_metadata(
             RECORDING_METADATA,
@@ -601,6 +628,35 @@ impl Recorder {
     /// Records a heartbeat (`dynreg/status`).
     pub fn record_status(&mut self, s: &StageStatus, log_time_ns: u64) -> Result<(), RecordError> {
         self.record(s, log_time_ns)
+    }
+
+    /// Records one of the cell's frames (`dynreg/tf`, see [`crate::frames`]), received with
+    /// the payload it came from at `log_time_ns`; its publish time is its own stamp.
+    pub fn record_frame(
+        &mut self,
+        frame: &crate::frames::FrameTransform,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, frame).map_err(|source| RecordError::Encode {
+            topic: crate::frames::FRAMES_SUFFIX.to_owned(),
+            source,
+        })?;
+        self.frames_sequence = self.frames_sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: self.frames_channel,
+            sequence: self.frames_sequence,
+            log_time: log_time_ns,
+            publish_time: frame.timestamp.to_ns(),
+        };
+        let buf = std::mem::take(&mut self.buf);
+        let result = self.writer().write_to_known_channel(&header, &buf);
+        self.buf = buf;
+        result.map_err(|e| self.write_err(e))?;
+        self.messages += 1;
+        self.since_flush += 1;
+        self.latest_ns = self.latest_ns.max(log_time_ns);
+        Ok(())
     }
 
     /// Records a digitizer model (`dynreg/digitizer`).

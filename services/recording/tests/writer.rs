@@ -193,6 +193,7 @@ fn the_mcap_crate_reads_the_file_strictly() {
             "bench2/joints",
             "bench2/status",
             "bench2/target",
+            "bench2/tf",
             "bench2/truth"
         ]
     );
@@ -200,7 +201,12 @@ fn the_mcap_crate_reads_the_file_strictly() {
         assert_eq!(c.message_encoding, "json");
         let schema = c.schema.as_ref().expect("every channel has a schema");
         assert_eq!(schema.encoding, "jsonschema");
-        assert!(schema.name.starts_with("dynreg."));
+        // The cell's frames carry Foxglove's own schema (frames.rs).
+        assert!(
+            schema.name.starts_with("dynreg.") || schema.name == "foxglove.FrameTransform",
+            "{}",
+            schema.name
+        );
         let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         assert_eq!(s["type"], "object");
     }
