@@ -13,8 +13,10 @@ use dynreg_kinematics::{Chain, Pose};
 use serde::Deserialize;
 
 pub mod acquisition;
+pub mod calibration;
 pub mod cell;
 mod check;
+pub mod compensation;
 pub mod dh;
 pub mod digitizer;
 pub mod gate;
@@ -90,7 +92,11 @@ struct RawCellConfig {
     #[serde(default)]
     wake: wake::WakeConfig,
     #[serde(default)]
+    calibration: calibration::CalibrationConfig,
+    #[serde(default)]
     igtl: igtl::IgtlConfig,
+    #[serde(default)]
+    registration: compensation::RegistrationConfig,
 }
 
 /// The whole cell, validated. Made only by [`CellConfig::load`] / [`CellConfig::parse`]; the
@@ -117,8 +123,15 @@ pub struct CellConfig {
     pub supervisor: supervisor::SupervisorConfig,
     /// How the paced stages wait for their input (defaults when absent).
     pub wake: wake::WakeConfig,
+    /// The calibration files in use (their transforms are already in `cell`) and the
+    /// thresholds of `dynreg calibrate`.
+    pub calibration: calibration::CalibrationConfig,
+    /// `[cell]` as written, before the calibration files replaced any of it.
+    pub nominal_cell: cell::CellTransforms,
     /// The OpenIGTLink server (off when absent).
     pub igtl: igtl::IgtlConfig,
+    /// Registration's latency compensation (off when absent).
+    pub registration: compensation::RegistrationConfig,
     file: PathBuf,
     robot_chain: Chain,
     digitizer_chain: Chain,
@@ -137,9 +150,15 @@ impl CellConfig {
     /// Parses and validates `text`, naming `file` in errors (relative paths inside the config,
     /// such as `acquisition.profile`, are resolved against `file`'s folder).
     pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        let raw: RawCellConfig = parse_strict(text, file)?;
+        let mut raw: RawCellConfig = parse_strict(text, file)?;
         let mut check = Check::new(file);
         raw.validate(&mut check);
+        check.finish()?;
+        // The calibration files replace [cell]'s nominal values (relative to this file).
+        let nominal_cell = raw.cell.clone();
+        let mut check = Check::new(file);
+        let dir = file.parent().unwrap_or_else(|| Path::new("")).to_owned();
+        raw.calibration.apply(&dir, &mut raw.cell, &mut check);
         check.finish()?;
         let robot_chain = chain(file, "robot.dh", &raw.robot.dh)?;
         let digitizer_chain = chain(file, "digitizer.dh", &raw.digitizer.dh)?;
@@ -154,7 +173,10 @@ impl CellConfig {
             recorder: raw.recorder,
             supervisor: raw.supervisor,
             wake: raw.wake,
+            calibration: raw.calibration,
+            nominal_cell,
             igtl: raw.igtl,
+            registration: raw.registration,
             file: file.to_owned(),
             robot_chain,
             digitizer_chain,
@@ -250,7 +272,10 @@ impl RawCellConfig {
         self.recorder.validate(check);
         self.supervisor.validate(check);
         self.wake.validate(self.acquisition.period_us, check);
+        self.calibration.validate(check);
         self.igtl.validate(check);
+        self.registration
+            .validate(self.gate.max_step_mm, self.gate.max_step_deg, check);
     }
 }
 
