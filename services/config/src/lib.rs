@@ -20,6 +20,7 @@ pub mod compensation;
 pub mod dh;
 pub mod digitizer;
 pub mod gate;
+pub mod foxglove;
 pub mod igtl;
 pub mod output;
 pub mod plan;
@@ -96,6 +97,8 @@ struct RawCellConfig {
     #[serde(default)]
     igtl: igtl::IgtlConfig,
     #[serde(default)]
+    foxglove: foxglove::FoxgloveConfig,
+    #[serde(default)]
     registration: compensation::RegistrationConfig,
 }
 
@@ -130,6 +133,8 @@ pub struct CellConfig {
     pub nominal_cell: cell::CellTransforms,
     /// The OpenIGTLink server (off when absent).
     pub igtl: igtl::IgtlConfig,
+    /// The Foxglove live view (off when absent).
+    pub foxglove: foxglove::FoxgloveConfig,
     /// Registration's latency compensation (off when absent).
     pub registration: compensation::RegistrationConfig,
     file: PathBuf,
@@ -176,6 +181,7 @@ impl CellConfig {
             calibration: raw.calibration,
             nominal_cell,
             igtl: raw.igtl,
+            foxglove: raw.foxglove,
             registration: raw.registration,
             file: file.to_owned(),
             robot_chain,
@@ -274,6 +280,7 @@ impl RawCellConfig {
         self.wake.validate(self.acquisition.period_us, check);
         self.calibration.validate(check);
         self.igtl.validate(check);
+        self.foxglove.validate(check);
         self.registration
             .validate(self.gate.max_step_mm, self.gate.max_step_deg, check);
     }
