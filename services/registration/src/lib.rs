@@ -5,10 +5,12 @@
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
-//! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking).
+//! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking);
+//! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking.
 #![deny(missing_docs)]
 
 pub mod gate_watch;
+pub mod plan_update;
 pub mod registration;
 pub mod reply;
 pub mod stage;

@@ -85,7 +85,8 @@ impl PlanStep {
     }
 }
 
-fn relation_id(p: &Pose) -> u64 {
+/// The id of a pose as [`Registration::id`] reads a relation (also a plan placement's).
+pub fn relation_id(p: &Pose) -> u64 {
     const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
     const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
     let rows = pose::to_rows(p);

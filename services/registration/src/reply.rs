@@ -49,6 +49,7 @@ impl fmt::Display for Summary {
 
 /// Registration's answer to one operator request.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(non_snake_case)]
 pub enum Reply {
     /// `register`: captured and saved; the new registration.
     Registered(Summary),
@@ -84,6 +85,17 @@ pub enum Reply {
     NotRegistered,
     /// `register` refused: the registration could not be saved (not resumable, not used).
     StoreFailed(String),
+    /// `plan-update`: the placement replaced; the registration in use (if any) has a new id.
+    PlanUpdated {
+        /// Translation of the new `T_M6_implant`, mm.
+        T_M6_implant_mm: [f64; 3],
+        /// The registration's id before (0: none).
+        previous: u64,
+        /// Its id now (0: none).
+        now: u64,
+    },
+    /// `plan-update` refused: no pose, or not a rigid transform.
+    NotRigid(String),
     /// A request that belongs to the gate.
     WrongService(ControlOp),
     /// An unknown request code.
@@ -104,6 +116,8 @@ impl Reply {
             Reply::UnknownPlanStep { .. } => ReplyCode::UnknownPlanStep,
             Reply::NotRegistered => ReplyCode::NotRegistered,
             Reply::StoreFailed(_) => ReplyCode::StoreFailed,
+            Reply::PlanUpdated { .. } => ReplyCode::PlanUpdated,
+            Reply::NotRigid(_) => ReplyCode::NotRigid,
             Reply::WrongService(_) => ReplyCode::WrongService,
             Reply::UnknownRequest(_) => ReplyCode::UnknownRequest,
         }
@@ -150,6 +164,18 @@ impl fmt::Display for Reply {
             }
             Reply::NotRegistered => f.write_str("not registered"),
             Reply::StoreFailed(e) => f.write_str(e),
+            Reply::PlanUpdated {
+                T_M6_implant_mm: [x, y, z],
+                previous,
+                now,
+            } => {
+                // The new id first: the message is cut at 120 bytes.
+                if *now != 0 {
+                    write!(f, "registration {now:016x} (was {previous:016x}): arm it; ")?;
+                }
+                write!(f, "plan placement T_M6_implant ({x:.2}, {y:.2}, {z:.2}) mm")
+            }
+            Reply::NotRigid(e) => write!(f, "not a rigid transform: {e}"),
             Reply::WrongService(op) => {
                 write!(f, "{op} is not a registration request (ask the gate)")
             }

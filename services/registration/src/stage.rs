@@ -12,6 +12,7 @@ use dynreg_messages::{
 };
 
 use crate::gate_watch::{GateView, GateWatch};
+use crate::plan_update;
 use crate::registration::{Cell, Registration};
 use crate::reply::{Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
@@ -79,6 +80,10 @@ pub struct RegistrationStage {
     last_refusal: Option<Refusal>,
     /// The gate's state, from its commands: `register` is refused while it tracks.
     gate: GateWatch,
+    /// `[cell] T_M6_implant`, the plan placement configured.
+    configured_placement: Pose,
+    /// A placement a `plan-update` set in its stead (`None`: the configured one).
+    placement: Option<Pose>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -143,6 +148,7 @@ impl RegistrationStage {
         plan: Vec<(String, Pose)>,
         store: Option<PathBuf>,
     ) -> Result<Self, StageError> {
+        let configured_placement = cell.T_M6_implant;
         let mut stage = Self {
             cell,
             plan,
@@ -158,6 +164,8 @@ impl RegistrationStage {
             registration_model_id: None,
             last_refusal: None,
             gate: GateWatch::default(),
+            configured_placement,
+            placement: None,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -173,6 +181,11 @@ impl RegistrationStage {
             };
             stage.registration_model_id = saved.digitizer_model_id;
             stage.reloaded = true;
+            if let Some(rows) = &saved.T_M6_implant {
+                let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
+                stage.cell.T_M6_implant = p;
+                stage.placement = plan_update::as_override(p, &configured_placement);
+            }
         }
         Ok(stage)
     }
@@ -329,6 +342,7 @@ impl RegistrationStage {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns, now_unix_s),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
             None => Reply::UnknownRequest(request.op),
@@ -383,7 +397,7 @@ impl RegistrationStage {
             Ok(r) => r,
             Err(e) => return Reply::CaptureFailed(e.to_string()),
         };
-        let id = registration.id();
+        let id = plan_update::registration_id(registration.id(), self.placement.as_ref());
         if let Some(path) = &self.store {
             let saved = SavedRegistration {
                 version: STORE_VERSION,
@@ -392,6 +406,7 @@ impl RegistrationStage {
                 plan_step,
                 captured_unix_s: now_unix_s,
                 digitizer_model_id: Some(self.cell_model_id),
+                T_M6_implant: self.placement.as_ref().map(pose::to_rows),
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
@@ -407,6 +422,50 @@ impl RegistrationStage {
             Some(s) => Reply::Registered(s),
             None => Reply::NotRegistered,
         }
+    }
+
+    /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
+    /// gate tracks or when not rigid; the registration in use gets a new id, saved.
+    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
+        let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
+            Ok(p) => p,
+            Err(refusal) => return refusal,
+        };
+        let over = plan_update::as_override(placement, &self.configured_placement);
+        let previous = self.registration_id;
+        let mut now = 0;
+        if let Some(r) = &self.registration {
+            now = plan_update::registration_id(r.id(), over.as_ref());
+            if let Some(path) = &self.store {
+                let saved = SavedRegistration {
+                    version: STORE_VERSION,
+                    id: now,
+                    T_implant_tool: pose::to_rows(&r.T_implant_tool),
+                    plan_step: self.plan_step,
+                    captured_unix_s: now_unix_s,
+                    digitizer_model_id: self.registration_model_id,
+                    T_M6_implant: over.as_ref().map(pose::to_rows),
+                };
+                // Not saved means a restart would return to the old plan: refuse instead.
+                if let Err(e) = store::save(path, &saved) {
+                    return Reply::StoreFailed(e.to_string());
+                }
+            }
+            self.registration_id = now;
+        }
+        self.cell.T_M6_implant = placement;
+        self.placement = over;
+        let t = placement.translation.vector;
+        Reply::PlanUpdated {
+            T_M6_implant_mm: [t.x, t.y, t.z],
+            previous,
+            now,
+        }
+    }
+
+    /// The plan placement targets are computed with (`T_M6_implant`).
+    pub fn plan_placement(&self) -> Pose {
+        self.cell.T_M6_implant
     }
 
     fn select_plan_step(&mut self, step: u32) -> Reply {

@@ -27,6 +27,10 @@ pub struct SavedRegistration {
     /// (such a registration is never applied: capture again).
     #[serde(default)]
     pub digitizer_model_id: Option<u64>,
+    /// The plan placement `T_M6_implant` (rows, mm) a `plan-update` set, when it is not the
+    /// configured one; the id above is computed with it. Absent in older files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub T_M6_implant: Option<[f64; 12]>,
 }
 
 /// The format version [`save`] writes.
@@ -123,6 +127,7 @@ mod tests {
             plan_step: 0,
             captured_unix_s: 1,
             digitizer_model_id: Some(0xfeed),
+            T_M6_implant: None,
         }
     }
 

@@ -1,0 +1,65 @@
+//! `plan-update`: a new plan placement `T_M6_implant` (the implant site in the digitizer's
+//! stylus-tip frame), sent by dynreg-igtl when 3D Slicer pushes the plan transform.
+//!
+//! The rules, checked in this order:
+//! - refused (`tracking`) while the gate is known to track: the target would jump under a
+//!   robot that follows it;
+//! - refused (`not-rigid`) without a pose, or for a pose with a non-finite value or a
+//!   rotation that is not orthonormal within 1e-6 (`pose::from_rows`);
+//! - otherwise the placement replaces the one targets are computed with, and the
+//!   registration in use gets a new id (the captured relation's id mixed with the
+//!   placement's), saved with it. A gate that tracks unheard (registration's view of it is
+//!   older than 100 ms) therefore holds on `not-registered` rather than follow the moved
+//!   plan, and nothing moves until an operator arms the new id. Sending the configured
+//!   placement back restores the original id.
+
+#![allow(non_snake_case)]
+
+use dynreg_kinematics::{Pose, pose};
+use dynreg_messages::ControlRequest;
+
+use crate::gate_watch::GateView;
+use crate::registration::relation_id;
+use crate::reply::Reply;
+
+/// The placement a `plan-update` request asks for, or the refusal.
+pub fn vet(request: &ControlRequest, gate: GateView) -> Result<Pose, Reply> {
+    if let GateView::Known {
+        registration_id, ..
+    } = gate
+        && gate.is_tracking()
+    {
+        return Err(Reply::Tracking {
+            armed_registration: registration_id,
+        });
+    }
+    if request.has_pose == 0 {
+        return Err(Reply::NotRigid("the request carries no pose".into()));
+    }
+    pose::from_rows(&request.pose).map_err(|e| Reply::NotRigid(e.to_string()))
+}
+
+/// The id of a registration whose relation has id `relation` under `placement` (`None`:
+/// the configured one, whose ids are the relation's own, as before plan updates existed).
+pub fn registration_id(relation: u64, placement: Option<&Pose>) -> u64 {
+    let Some(p) = placement else {
+        return relation;
+    };
+    // FNV-1a over both ids.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in relation
+        .to_le_bytes()
+        .into_iter()
+        .chain(relation_id(p).to_le_bytes())
+    {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h.max(1)
+}
+
+/// `placement` as an override of `configured`: `None` when they are the same at the ids'
+/// resolution (1e-9, 1e-6 mm).
+pub fn as_override(placement: Pose, configured: &Pose) -> Option<Pose> {
+    (relation_id(&placement) != relation_id(configured)).then_some(placement)
+}

@@ -1,0 +1,234 @@
+//! `plan-update` (the plan from 3D Slicer through dynreg-igtl): refused while the gate
+//! tracks and for a matrix that is not rigid; otherwise the placement `T_M6_implant` moves
+//! the target, the registration gets a new id, and a restart keeps both.
+#![allow(non_snake_case)]
+
+use std::path::Path;
+
+use dynreg_config::CellConfig;
+use dynreg_kinematics::pose;
+use dynreg_messages::model::model_from_chain;
+use dynreg_messages::{
+    Command, ControlOp, ControlRequest, Feedback, GateState, JointSample, ModelOrigin, PoseRows,
+    ReplyCode,
+};
+use dynreg_registration::registration::Cell;
+use dynreg_registration::reply::Reply;
+use dynreg_registration::stage::RegistrationStage;
+
+const MS: u64 = 1_000_000;
+const NOW: u64 = 10_000 * MS;
+
+fn config() -> CellConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
+    CellConfig::load(&path).expect("shipped config")
+}
+
+fn stage(config: &CellConfig, store: Option<std::path::PathBuf>) -> RegistrationStage {
+    let cell = Cell {
+        digitizer: config.digitizer_chain(),
+        T_D0_M0: config.cell.T_D0_M0.pose(),
+        T_M6_implant: config.cell.T_M6_implant.pose(),
+        T_D6_tool: config.cell.T_D6_tool.pose(),
+    };
+    let mut stage = RegistrationStage::new(cell, Vec::new(), store).unwrap();
+    let model = model_from_chain(
+        &config.digitizer_chain(),
+        config.counts_per_rev(),
+        ModelOrigin::Configured,
+        "configured",
+    );
+    stage.on_model(&model).unwrap();
+    let q = config.digitizer_home_rad();
+    let mut s = JointSample::default();
+    s.header.seq = 1;
+    s.n_joints = q.len() as u32;
+    s.q_rad[..q.len()].copy_from_slice(&q);
+    stage.on_joints(&s, 1);
+    let flange = config.robot_chain().fk(&config.robot_home_rad()).unwrap();
+    stage.on_feedback(&Feedback {
+        pose_valid: 1,
+        T_D0_D6_actual: pose::to_rows(&flange),
+        ..Feedback::default()
+    });
+    stage
+}
+
+fn sample(config: &CellConfig) -> JointSample {
+    let q = config.digitizer_home_rad();
+    let mut s = JointSample::default();
+    s.header.seq = 2;
+    s.n_joints = q.len() as u32;
+    s.q_rad[..q.len()].copy_from_slice(&q);
+    s
+}
+
+fn request(op: ControlOp, pose: Option<PoseRows>) -> ControlRequest {
+    ControlRequest {
+        op: op.code(),
+        token: 1,
+        pose: pose.unwrap_or_default(),
+        has_pose: u32::from(pose.is_some()),
+        ..ControlRequest::default()
+    }
+}
+
+/// The configured placement moved 2 mm along x.
+fn moved(config: &CellConfig) -> PoseRows {
+    let mut rows = pose::to_rows(&config.cell.T_M6_implant.pose());
+    rows[3] += 2.0;
+    rows
+}
+
+fn tracking(stage: &mut RegistrationStage, registration_id: u64) {
+    stage.on_command(
+        &Command {
+            state: GateState::Tracking.code(),
+            registration_id,
+            ..Command::default()
+        },
+        NOW - MS,
+    );
+}
+
+#[test]
+fn refused_while_the_gate_tracks_and_nothing_changes() {
+    let config = config();
+    let mut s = stage(&config, None);
+    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 0) else {
+        panic!("register refused")
+    };
+    let before = s.on_joints(&sample(&config), 2);
+    tracking(&mut s, summary.id);
+    let reply = s.control(
+        &request(ControlOp::PlanUpdate, Some(moved(&config))),
+        NOW,
+        0,
+    );
+    assert_eq!(
+        reply,
+        Reply::Tracking {
+            armed_registration: summary.id
+        }
+    );
+    assert_eq!(reply.code(), ReplyCode::Tracking);
+    assert!(!reply.is_accepted());
+    // The target and the registration are as they were.
+    assert_eq!(s.registration_id(), summary.id);
+    assert_eq!(s.on_joints(&sample(&config), 3).T_D0_D6, before.T_D0_D6);
+}
+
+#[test]
+fn refused_without_a_pose_or_for_one_that_is_not_rigid() {
+    let config = config();
+    let mut s = stage(&config, None);
+    let placement = s.plan_placement();
+    let no_pose = s.control(&request(ControlOp::PlanUpdate, None), NOW, 0);
+    assert_eq!(no_pose.code(), ReplyCode::NotRigid);
+    let mut nan = moved(&config);
+    nan[7] = f64::NAN;
+    let r = s.control(&request(ControlOp::PlanUpdate, Some(nan)), NOW, 0);
+    assert!(
+        matches!(&r, Reply::NotRigid(e) if e.contains("not finite") || e.contains("NaN")),
+        "{r}"
+    );
+    let mut scaled = moved(&config);
+    for i in [0, 5, 10] {
+        scaled[i] *= 1.01;
+    }
+    let r = s.control(&request(ControlOp::PlanUpdate, Some(scaled)), NOW, 0);
+    assert_eq!(r.code(), ReplyCode::NotRigid, "{r}");
+    assert_eq!(s.plan_placement(), placement);
+}
+
+#[test]
+fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration() {
+    let config = config();
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("registration.json");
+    let mut s = stage(&config, Some(store.clone()));
+    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 0) else {
+        panic!("register refused")
+    };
+    let before = s.on_joints(&sample(&config), 2);
+    // The gate holds (not tracking): accepted.
+    s.on_command(
+        &Command {
+            state: GateState::Holding.code(),
+            registration_id: summary.id,
+            ..Command::default()
+        },
+        NOW - MS,
+    );
+    let reply = s.control(
+        &request(ControlOp::PlanUpdate, Some(moved(&config))),
+        NOW,
+        0,
+    );
+    let Reply::PlanUpdated { previous, now, .. } = reply.clone() else {
+        panic!("refused: {reply}")
+    };
+    assert_eq!(reply.code(), ReplyCode::PlanUpdated);
+    assert_eq!(previous, summary.id);
+    assert!(
+        now != 0 && now != summary.id,
+        "a moved plan is another registration"
+    );
+    assert!(
+        reply
+            .to_string()
+            .starts_with(&format!("registration {now:016x}")),
+        "{reply}"
+    );
+    let after = s.on_joints(&sample(&config), 3);
+    assert_eq!(after.registration_id, now);
+    // The implant site moved with the placement; so did the flange target.
+    let d = |a: &PoseRows, b: &PoseRows| {
+        pose::translation_distance_mm(&pose::from_rows(a).unwrap(), &pose::from_rows(b).unwrap())
+    };
+    assert!((d(&after.T_D0_implant, &before.T_D0_implant) - 2.0).abs() < 1e-6);
+    assert!((d(&after.T_D0_D6, &before.T_D0_D6) - 2.0).abs() < 1e-6);
+    // A restarted registration resumes the placement and the id.
+    let mut restarted = stage(&config, Some(store.clone()));
+    assert_eq!(restarted.registration_id(), now);
+    let resumed = restarted.on_joints(&sample(&config), 4);
+    assert_eq!(resumed.T_D0_D6, after.T_D0_D6);
+    // The configured placement back: the original id again.
+    let configured = pose::to_rows(&config.cell.T_M6_implant.pose());
+    let back = s.control(&request(ControlOp::PlanUpdate, Some(configured)), NOW, 0);
+    assert!(
+        matches!(back, Reply::PlanUpdated { now, .. } if now == summary.id),
+        "{back}"
+    );
+}
+
+#[test]
+fn a_plan_before_any_registration_is_taken_and_the_capture_uses_it() {
+    let config = config();
+    let mut s = stage(&config, None);
+    let reply = s.control(
+        &request(ControlOp::PlanUpdate, Some(moved(&config))),
+        NOW,
+        0,
+    );
+    assert!(
+        matches!(
+            reply,
+            Reply::PlanUpdated {
+                previous: 0,
+                now: 0,
+                ..
+            }
+        ),
+        "{reply}"
+    );
+    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 0) else {
+        panic!("register refused")
+    };
+    // Captured relative to the moved implant: the tool stays where it is.
+    let t = s.on_joints(&sample(&config), 2);
+    assert_eq!(t.registration_id, summary.id);
+    let flange = config.robot_chain().fk(&config.robot_home_rad()).unwrap();
+    let target = pose::from_rows(&t.T_D0_D6).unwrap();
+    assert!(pose::translation_distance_mm(&target, &flange) < 1e-6);
+}
