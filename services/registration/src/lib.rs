@@ -2,6 +2,7 @@
 //! tool-in-implant relation (docs/frames.md).
 //!
 //! - [`registration`]: the mathematics, pure functions;
+//! - [`calibration`]: which calibration files the cell computes with, as reported;
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
@@ -9,6 +10,7 @@
 //! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking.
 #![deny(missing_docs)]
 
+pub mod calibration;
 pub mod gate_watch;
 pub mod plan_update;
 pub mod registration;

@@ -12,6 +12,7 @@ use dynreg_messages::{
     Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
     qos,
 };
+use dynreg_registration::calibration::CalibrationInUse;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -54,6 +55,17 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .collect();
     let mut stage = RegistrationStage::new(cell, plan, args.store.clone())
         .map_err(|e| Failure::new(ExitReason::Input, e))?;
+    // Which calibration the cell computes with: every file in the log, its id in replies.
+    let calibration = CalibrationInUse::of(&config);
+    match &calibration {
+        Some(c) => {
+            for line in &c.lines {
+                tracing::info!(calibration = c.short(), "calibration in use: {line}");
+            }
+        }
+        None => tracing::info!("no calibration files: the nominal [cell] transforms are used"),
+    }
+    stage.set_calibration(calibration.as_ref().map(|c| c.id));
     if stage.registration_id() != 0 {
         tracing::info!(
             registration = format!("{:016x}", stage.registration_id()),
@@ -172,6 +184,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                     None if stage.registration_id() == 0 => "not registered".into(),
                     None if stage.reloaded() => "registered (reloaded)".into(),
                     None => "registered".into(),
+                };
+                let detail = match &calibration {
+                    Some(c) => format!("{detail}, {}", c.short()),
+                    None => detail,
                 };
                 heartbeat.set_health(health, &detail);
             }

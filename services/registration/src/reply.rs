@@ -22,16 +22,24 @@ pub struct Summary {
     pub model_id: Option<u64>,
     /// That model's origin, when a session with it is known.
     pub origin: Option<ModelOrigin>,
+    /// The calibration in use ([`crate::calibration::CalibrationInUse::id`]; `None`: the
+    /// nominal `[cell]`).
+    pub calibration: Option<u64>,
 }
 
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let [x, y, z] = self.T_implant_tool_mm;
-        // The id first: the message is cut at 120 bytes, the id must survive.
+        // The id first: the message is cut at 120 bytes, the id must survive, and the
+        // calibration (short; the log names its files) with it.
+        write!(f, "registration {:016x}", self.id)?;
+        if let Some(c) = self.calibration {
+            write!(f, ", cal {:08x}", c >> 32)?;
+        }
         write!(
             f,
-            "registration {:016x}, T_implant_tool ({x:.2}, {y:.2}, {z:.2}) mm, plan step {}",
-            self.id, self.plan_step
+            ", T_implant_tool ({x:.2}, {y:.2}, {z:.2}) mm, plan step {}",
+            self.plan_step
         )?;
         if self.reloaded {
             f.write_str(", reloaded")?;

@@ -80,6 +80,8 @@ pub struct RegistrationStage {
     last_refusal: Option<Refusal>,
     /// The gate's state, from its commands: `register` is refused while it tracks.
     gate: GateWatch,
+    /// The calibration the cell computes with (`None`: the nominal `[cell]`), as reported.
+    calibration: Option<u64>,
     /// `[cell] T_M6_implant`, the plan placement configured.
     configured_placement: Pose,
     /// A placement a `plan-update` set in its stead (`None`: the configured one).
@@ -164,6 +166,7 @@ impl RegistrationStage {
             registration_model_id: None,
             last_refusal: None,
             gate: GateWatch::default(),
+            calibration: None,
             configured_placement,
             placement: None,
         };
@@ -188,6 +191,12 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// Notes the calibration the cell was built with
+    /// ([`crate::calibration::CalibrationInUse::id`]), for replies.
+    pub fn set_calibration(&mut self, id: Option<u64>) {
+        self.calibration = id;
     }
 
     /// The registration in use (0 = none).
@@ -365,6 +374,7 @@ impl RegistrationStage {
             reloaded: self.reloaded,
             model_id: self.registration_model_id,
             origin,
+            calibration: self.calibration,
         })
     }
 
