@@ -124,6 +124,7 @@ impl SetArgs {
             no_record: self.no_record,
             sim_rc8: self.sim_rc8,
             output,
+            igtl: cell.igtl.enabled,
         };
         let plan = Plan::new(&cell.output, &options);
         Ok((cell, instance, plan))

@@ -23,19 +23,24 @@ pub enum StageKind {
     Registration,
     /// `dynreg-acquisition`: the digitizer (or its simulation, or a replay).
     Acquisition,
+    /// `dynreg-igtl`: the OpenIGTLink server for 3D Slicer (`[igtl] enabled`), off the hot
+    /// path: started after the pipeline, stopped first.
+    Igtl,
 }
 
 impl StageKind {
     /// The start order: the recorder first (it records everything that follows), the
     /// controller before the output that connects to it, then downstream first so that every
-    /// stage's consumer is listening before its first sample, the acquisition last.
-    pub const START_ORDER: [StageKind; 6] = [
+    /// stage's consumer is listening before its first sample, the acquisition last of the
+    /// pipeline; then the viewers.
+    pub const START_ORDER: [StageKind; 7] = [
         StageKind::Recorder,
         StageKind::SimRc8,
         StageKind::Output,
         StageKind::Safety,
         StageKind::Registration,
         StageKind::Acquisition,
+        StageKind::Igtl,
     ];
 
     /// The stop order, the start order reversed: upstream first, so the gate sees its input
@@ -55,6 +60,7 @@ impl StageKind {
             StageKind::Safety => "safety",
             StageKind::Registration => "registration",
             StageKind::Acquisition => "acquisition",
+            StageKind::Igtl => "igtl",
         }
     }
 
@@ -72,6 +78,7 @@ impl StageKind {
             StageKind::Safety => "dynreg-safety",
             StageKind::Registration => "dynreg-registration",
             StageKind::Acquisition => "dynreg-acquisition",
+            StageKind::Igtl => "dynreg-igtl",
         }
     }
 
@@ -85,6 +92,7 @@ impl StageKind {
             StageKind::Safety => Some(Stage::Safety),
             StageKind::Registration => Some(Stage::Registration),
             StageKind::Acquisition => Some(Stage::Acquisition),
+            StageKind::Igtl => Some(Stage::Igtl),
         }
     }
 
@@ -97,7 +105,7 @@ impl StageKind {
             StageKind::Safety => Some(30),
             StageKind::Output => Some(25),
             StageKind::Registration | StageKind::Acquisition => Some(20),
-            StageKind::Recorder | StageKind::SimRc8 => None,
+            StageKind::Recorder | StageKind::SimRc8 | StageKind::Igtl => None,
         }
     }
 
@@ -155,6 +163,8 @@ pub struct PlanOptions {
     pub sim_rc8: SimRc8Choice,
     /// The output mode, overriding `[output] mode`.
     pub output: Option<OutputMode>,
+    /// Run the OpenIGTLink server (`[igtl] enabled`).
+    pub igtl: bool,
 }
 
 /// One process of the plan.
@@ -262,6 +272,11 @@ impl Plan {
                     }
                 }
                 StageKind::Safety | StageKind::Acquisition => {}
+                StageKind::Igtl => {
+                    if !options.igtl {
+                        continue;
+                    }
+                }
                 StageKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
@@ -322,6 +337,7 @@ mod tests {
             no_record: false,
             sim_rc8: SimRc8Choice::Auto,
             output: None,
+            igtl: true,
         }
     }
 
@@ -421,6 +437,12 @@ mod tests {
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_record);
         assert!(plan.get(StageKind::Recorder).is_none());
+        let no_igtl = PlanOptions {
+            igtl: false,
+            ..options()
+        };
+        let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_igtl);
+        assert!(plan.get(StageKind::Igtl).is_none());
     }
 
     #[test]
@@ -429,6 +451,7 @@ mod tests {
         assert_eq!(
             stop,
             [
+                "igtl",
                 "acquisition",
                 "registration",
                 "safety",
@@ -455,7 +478,8 @@ mod tests {
                 "denso-output",
                 "safety",
                 "registration",
-                "acquisition"
+                "acquisition",
+                "igtl"
             ]
         );
         for kind in StageKind::START_ORDER {
