@@ -233,6 +233,8 @@ wire_enum! {
         Recorder = 5 => "recorder",
         /// `dynreg-igtl`: the OpenIGTLink server (3D Slicer).
         Igtl = 8 => "igtl",
+        /// `dynreg-foxglove`: the live view for the Foxglove app.
+        Foxglove = 9 => "foxglove",
     }
 }
 
