@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
-use dynreg_igtl::clients::{Clients, Limits, Polled};
+use dynreg_igtl::clients::{Clients, DropReason, Limits, Polled};
 use dynreg_igtl::task::{Devices, IgtlTask, Input, Note, Output, PlanAnswer, TaskConfig};
 use dynreg_igtl::wire::{DeviceName, HEADER_SIZE};
 use dynreg_messages::service::{ControlService, Topic};
@@ -207,7 +207,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             clients.flush(now_ns(), &mut dropped);
         }
         for (id, peer, why) in polled.dropped.iter().chain(dropped.iter()) {
-            tracing::warn!(client = id, %peer, "client dropped: {why}");
+            match why {
+                DropReason::Closed => tracing::info!(client = id, %peer, "client left"),
+                _ => tracing::warn!(client = id, %peer, "client dropped: {why}"),
+            }
         }
         dropped.clear();
         let now = now_ns();
