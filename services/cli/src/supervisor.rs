@@ -125,6 +125,7 @@ impl SetArgs {
             sim_rc8: self.sim_rc8,
             output,
             igtl: cell.igtl.enabled,
+            foxglove: cell.foxglove.enabled,
         };
         let plan = Plan::new(&cell.output, &options);
         Ok((cell, instance, plan))

@@ -26,6 +26,9 @@ pub enum StageKind {
     /// `dynreg-igtl`: the OpenIGTLink server for 3D Slicer (`[igtl] enabled`), off the hot
     /// path: started after the pipeline, stopped first.
     Igtl,
+    /// `dynreg-foxglove`: the live view for the Foxglove app (`[foxglove] enabled`), off
+    /// the hot path like the OpenIGTLink server.
+    Foxglove,
 }
 
 impl StageKind {
@@ -33,7 +36,7 @@ impl StageKind {
     /// controller before the output that connects to it, then downstream first so that every
     /// stage's consumer is listening before its first sample, the acquisition last of the
     /// pipeline; then the viewers.
-    pub const START_ORDER: [StageKind; 7] = [
+    pub const START_ORDER: [StageKind; 8] = [
         StageKind::Recorder,
         StageKind::SimRc8,
         StageKind::Output,
@@ -41,6 +44,7 @@ impl StageKind {
         StageKind::Registration,
         StageKind::Acquisition,
         StageKind::Igtl,
+        StageKind::Foxglove,
     ];
 
     /// The stop order, the start order reversed: upstream first, so the gate sees its input
@@ -61,6 +65,7 @@ impl StageKind {
             StageKind::Registration => "registration",
             StageKind::Acquisition => "acquisition",
             StageKind::Igtl => "igtl",
+            StageKind::Foxglove => "foxglove",
         }
     }
 
@@ -79,6 +84,7 @@ impl StageKind {
             StageKind::Registration => "dynreg-registration",
             StageKind::Acquisition => "dynreg-acquisition",
             StageKind::Igtl => "dynreg-igtl",
+            StageKind::Foxglove => "dynreg-foxglove",
         }
     }
 
@@ -93,6 +99,7 @@ impl StageKind {
             StageKind::Registration => Some(Stage::Registration),
             StageKind::Acquisition => Some(Stage::Acquisition),
             StageKind::Igtl => Some(Stage::Igtl),
+            StageKind::Foxglove => Some(Stage::Foxglove),
         }
     }
 
@@ -105,7 +112,7 @@ impl StageKind {
             StageKind::Safety => Some(30),
             StageKind::Output => Some(25),
             StageKind::Registration | StageKind::Acquisition => Some(20),
-            StageKind::Recorder | StageKind::SimRc8 | StageKind::Igtl => None,
+            StageKind::Recorder | StageKind::SimRc8 | StageKind::Igtl | StageKind::Foxglove => None,
         }
     }
 
@@ -165,6 +172,8 @@ pub struct PlanOptions {
     pub output: Option<OutputMode>,
     /// Run the OpenIGTLink server (`[igtl] enabled`).
     pub igtl: bool,
+    /// Run the Foxglove live view (`[foxglove] enabled`).
+    pub foxglove: bool,
 }
 
 /// One process of the plan.
@@ -277,6 +286,11 @@ impl Plan {
                         continue;
                     }
                 }
+                StageKind::Foxglove => {
+                    if !options.foxglove {
+                        continue;
+                    }
+                }
                 StageKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
@@ -338,6 +352,7 @@ mod tests {
             sim_rc8: SimRc8Choice::Auto,
             output: None,
             igtl: true,
+            foxglove: true,
         }
     }
 
@@ -443,6 +458,13 @@ mod tests {
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_igtl);
         assert!(plan.get(StageKind::Igtl).is_none());
+        let no_foxglove = PlanOptions {
+            foxglove: false,
+            ..options()
+        };
+        let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_foxglove);
+        assert!(plan.get(StageKind::Foxglove).is_none());
+        assert!(plan.get(StageKind::Igtl).is_some());
     }
 
     #[test]
@@ -451,6 +473,7 @@ mod tests {
         assert_eq!(
             stop,
             [
+                "foxglove",
                 "igtl",
                 "acquisition",
                 "registration",
@@ -479,7 +502,8 @@ mod tests {
                 "safety",
                 "registration",
                 "acquisition",
-                "igtl"
+                "igtl",
+                "foxglove"
             ]
         );
         for kind in StageKind::START_ORDER {
