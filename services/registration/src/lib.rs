@@ -7,12 +7,17 @@
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
 //! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking);
-//! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking.
+//! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking;
+//! - [`predict`], [`loop_delay`], [`compensation`]: the jaw filtered and predicted ahead by
+//!   the loop's measured delay, bounded (docs/tracking.md).
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod compensation;
 pub mod gate_watch;
+pub mod loop_delay;
 pub mod plan_update;
+pub mod predict;
 pub mod registration;
 pub mod reply;
 pub mod stage;

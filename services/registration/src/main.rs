@@ -72,6 +72,19 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             "resumed the saved registration"
         );
     }
+    // `[registration.compensation]`: the jaw filtered and predicted (docs/tracking.md).
+    stage.set_compensation(dynreg_registration::compensation::Compensation::from_config(&config));
+    if stage.compensation().is_some() {
+        let c = &config.registration.compensation;
+        tracing::info!(
+            bandwidth_hz = c.bandwidth_hz,
+            max_horizon_ms = c.max_horizon_ms,
+            max_distance_mm = c.max_distance_mm,
+            max_angle_deg = c.max_angle_deg,
+            "latency compensation on"
+        );
+    }
+    let mut last_compensation_log_ns = 0u64;
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("registration", 20);
@@ -139,6 +152,19 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             })?;
             if let Some(e) = send_error {
                 return Err(e);
+            }
+            // A filter restart is logged, at most once a second (a stream of NaN would flood).
+            if let Some(cause) = stage.take_compensation_reset() {
+                let now = now_ns();
+                if now.saturating_sub(last_compensation_log_ns) >= 1_000_000_000 {
+                    last_compensation_log_ns = now;
+                    let delay = stage.compensation().map(|c| c.delay());
+                    tracing::info!(
+                        horizon_ms = delay.map(|d| d.horizon_ns() as f64 / 1e6),
+                        robot_delay_measured = delay.map(|d| d.robot_measured()),
+                        "compensation filter restarted: {cause}"
+                    );
+                }
             }
             if stage.last_refusal() != last_refusal {
                 last_refusal = stage.last_refusal();

@@ -80,6 +80,10 @@ pub struct RegistrationStage {
     last_refusal: Option<Refusal>,
     /// The gate's state, from its commands: `register` is refused while it tracks.
     gate: GateWatch,
+    /// The latency compensation, when switched on (docs/tracking.md).
+    compensation: Option<crate::compensation::Compensation>,
+    /// Why the compensation's filter last started again, for the process's log.
+    compensation_reset: Option<crate::predict::ResetCause>,
     /// The calibration the cell computes with (`None`: the nominal `[cell]`), as reported.
     calibration: Option<u64>,
     /// `[cell] T_M6_implant`, the plan placement configured.
@@ -166,6 +170,8 @@ impl RegistrationStage {
             registration_model_id: None,
             last_refusal: None,
             gate: GateWatch::default(),
+            compensation: None,
+            compensation_reset: None,
             calibration: None,
             configured_placement,
             placement: None,
@@ -197,6 +203,21 @@ impl RegistrationStage {
     /// ([`crate::calibration::CalibrationInUse::id`]), for replies.
     pub fn set_calibration(&mut self, id: Option<u64>) {
         self.calibration = id;
+    }
+
+    /// Switches the latency compensation on (`Some`) or off.
+    pub fn set_compensation(&mut self, compensation: Option<crate::compensation::Compensation>) {
+        self.compensation = compensation;
+    }
+
+    /// The latency compensation in use, if any.
+    pub fn compensation(&self) -> Option<&crate::compensation::Compensation> {
+        self.compensation.as_ref()
+    }
+
+    /// Why the compensation's filter started again since the last call, if it did.
+    pub fn take_compensation_reset(&mut self) -> Option<crate::predict::ResetCause> {
+        self.compensation_reset.take()
     }
 
     /// The registration in use (0 = none).
@@ -311,6 +332,14 @@ impl RegistrationStage {
             match self.cell.flange_target(&relation, &q[..n]) {
                 Ok(T_D0_D6) => {
                     target.T_D0_D6 = pose::to_rows(&T_D0_D6);
+                    target.T_D0_D6_measured = target.T_D0_D6;
+                    if let Some(c) = &mut self.compensation
+                        && let Ok(T_D0_implant) = pose::from_rows(&target.T_D0_implant)
+                        && let Some(cause) =
+                            c.apply(&mut target, &T_D0_implant, &T_D0_D6, t_recv_ns)
+                    {
+                        self.compensation_reset = Some(cause);
+                    }
                     flags.insert(TargetFlags::REGISTERED);
                     if self.reloaded {
                         flags.insert(TargetFlags::RELOADED);
@@ -325,8 +354,11 @@ impl RegistrationStage {
         target
     }
 
-    /// Keeps the robot's reported pose for the next capture.
+    /// Keeps the robot's reported pose for the next capture (and the loop's delay).
     pub fn on_feedback(&mut self, feedback: &Feedback) {
+        if let Some(c) = &mut self.compensation {
+            c.on_feedback(feedback);
+        }
         if feedback.pose_valid != 0
             && let Ok(p) = pose::from_rows(&feedback.T_D0_D6_actual)
         {
