@@ -7,7 +7,11 @@
 //! - [`conditioning`]: refusal of point sets that cannot determine a rigid transform (too few,
 //!   too close together, collinear), judged by the singular values of the centred cloud;
 //! - [`pivot`]: a tip offset from poses pivoting about a fixed point (algebraic least squares);
+//! - [`pointer`]: the stylus tip in the digitizer's base, from the joints;
+//! - [`touch`]: points taken by pressing the digitizer's button;
+//! - [`plan`]: plan registration from fiducials, through the stylus clamped to the splint;
 //! - [`tre`]: Fitzpatrick's estimate of the target registration error from the FRE;
+//! - [`record`]: calibration files from fits, with provenance;
 //! - [`file`]: the calibration file (TOML) with its provenance, written atomically;
 //! - [`error`]: why a calibration was refused, one typed variant each.
 //!
@@ -18,7 +22,11 @@ pub mod conditioning;
 pub mod error;
 pub mod file;
 pub mod pivot;
+pub mod plan;
+pub mod pointer;
+pub mod record;
 pub mod rigid;
+pub mod touch;
 pub mod tre;
 
 pub use conditioning::{PointSetLimits, Spread};

@@ -5,6 +5,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod calibrate;
+mod calibrate_pivot;
+mod calibrate_plan;
 mod config_cmd;
 mod host_jitter;
 mod instance_args;
@@ -26,6 +29,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Calibrate the cell: pivot (a tool tip), plan (the implant plan on the jaw).
+    #[command(subcommand)]
+    Calibrate(calibrate::CalibrateCommand),
     /// Check a configuration file.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
@@ -46,6 +52,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     dynreg_runtime::trace::quiet_iceoryx2();
     let result = match cli.command {
+        Command::Calibrate(c) => calibrate::run(c),
         Command::Config(c) => config_cmd::run(c),
         Command::Kin(c) => kin::run(c),
         Command::Lag(a) => lag::run(a),

@@ -389,7 +389,13 @@ impl CalibrationConfig {
                 }
             };
             let t = &file.transform;
-            if file.kind != e.kind || t.to_frame != e.to_frame || t.from_frame != e.from_frame {
+            // The stylus tip is in the last encoder's frame: M5 on a five-encoder MicroScribe.
+            let to_frame_ok = if e.field == "calibration.stylus_tip" {
+                t.to_frame.starts_with('M')
+            } else {
+                t.to_frame == e.to_frame
+            };
+            if file.kind != e.kind || !to_frame_ok || t.from_frame != e.from_frame {
                 check.fail(
                     e.field,
                     format!(
