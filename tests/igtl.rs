@@ -1,0 +1,241 @@
+//! dynreg-igtl against an OpenIGTLink client that is not dynreg's own code: Python's pyigtl
+//! (0.3.4, installed by scripts/test.sh into target/pydeps). It receives the transforms with
+//! valid CRC-64s and values that agree with the recording; its plan transform is refused
+//! while the gate tracks and accepted once it holds. And a client that never reads stalls
+//! nothing: the pipeline keeps its rate and the reading client keeps receiving.
+//!
+//! `DYNREG_PYTHON` and `DYNREG_PYDEPS` override the interpreter and the folder. Without
+//! pyigtl the test fails and says what is missing: it never skips.
+
+use std::net::TcpStream;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+use dynreg_messages::service::ControlService;
+use dynreg_messages::{ControlOp, GateState, ReplyCode, Stage};
+use dynreg_recording::read::Recording;
+use dynreg_system_tests::{Set, free_port, repo, wait_for_tcp};
+
+const HOW: &str =
+    "python3 -m pip install --target target/pydeps pyigtl==0.3.4 (scripts/test.sh does it)";
+
+fn python(args: &[&str]) -> Vec<serde_json::Value> {
+    let exe = std::env::var("DYNREG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let pydeps = std::env::var("DYNREG_PYDEPS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| repo().join("target/pydeps"));
+    let out = Command::new(exe)
+        .env("PYTHONPATH", pydeps)
+        .arg(repo().join("tests/python/igtl_client.py"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run python3 ({e}); {HOW}"));
+    assert!(
+        out.status.success(),
+        "igtl_client.py {args:?} failed ({HOW}): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect()
+}
+
+/// A simulated set (null output) with dynreg-igtl on a free port; registered and armed.
+fn start(tag: &str) -> (Set, u16) {
+    let port = free_port();
+    let mut set = Set::new(tag, |t| {
+        t.replace(
+            "[igtl]\nenabled = true\n",
+            &format!("[igtl]\nenabled = true\nport = {port}\n"),
+        )
+    });
+    let recording = set.path("recording.mcap").display().to_string();
+    let store = set.path("registration.json").display().to_string();
+    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
+    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
+    set.start("safety", "dynreg-safety", &[]);
+    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start(
+        "acquisition",
+        "dynreg-acquisition",
+        &["--source", "sim", "--profile", "slow-drift"],
+    );
+    set.start("igtl", "dynreg-igtl", &[]);
+    assert!(
+        wait_for_tcp(&format!("127.0.0.1:{port}"), Duration::from_secs(20)),
+        "dynreg-igtl does not listen on {port}:\n{}",
+        set.log("igtl")
+    );
+    set.register();
+    set.arm();
+    (set, port)
+}
+
+fn close(a: f64, b: f64) -> bool {
+    // float32 on the wire: 1e-7 relative, about 1e-4 mm at 1 m.
+    (a - b).abs() <= 1e-4 * (1.0 + b.abs())
+}
+
+/// The 4x4 a JSON record carries, as dynreg's row-major 3x4.
+fn rows_of(record: &serde_json::Value) -> [f64; 12] {
+    let m = record["matrix"].as_array().expect("matrix");
+    let mut rows = [0.0; 12];
+    for r in 0..3 {
+        for c in 0..4 {
+            rows[4 * r + c] = m[r][c].as_f64().unwrap();
+        }
+    }
+    rows
+}
+
+#[test]
+fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
+    let (mut set, port) = start("igtl");
+    let port_s = port.to_string();
+    let records = python(&[&port_s, "receive", "3"]);
+    let summary = records.last().expect("a summary line");
+    let checked = summary["crc_checked"].as_u64().unwrap();
+    assert!(checked > 100, "{summary}");
+    assert_eq!(
+        summary["crc_bad"].as_u64(),
+        Some(0),
+        "every CRC-64 valid: {summary}"
+    );
+    let of = |device: &str| -> Vec<&serde_json::Value> {
+        records.iter().filter(|r| r["device"] == device).collect()
+    };
+    let targets = of("ImplantTarget");
+    let commanded = of("DrillCommanded");
+    let actual = of("DrillActual");
+    let status = of("GateStatus");
+    assert!(
+        targets.len() > 20 && commanded.len() > 20 && actual.len() > 20,
+        "{summary}"
+    );
+    assert!(
+        status
+            .iter()
+            .any(|s| s["error_name"] == "tracking" && s["code"] == 1),
+        "{status:?}"
+    );
+    assert!(
+        records[..records.len() - 1]
+            .iter()
+            .all(|r| r["header_version"] == 2)
+    );
+
+    // The plan: refused while tracking ...
+    let refused = &python(&[&port_s, "plan", "1", "2", "3"])[0];
+    assert_eq!(refused["type"], "STATUS");
+    assert_eq!(
+        refused["error_name"],
+        ReplyCode::Tracking.name(),
+        "{refused}"
+    );
+    assert_eq!(
+        refused["subcode"].as_u64(),
+        Some(u64::from(ReplyCode::Tracking.code()))
+    );
+    // ... accepted once the gate holds, as a new registration the gate holds on.
+    let before = set.registration_in_use();
+    set.require(
+        ControlService::Gate,
+        ControlOp::Hold,
+        Duration::from_secs(5),
+        &["safety"],
+    );
+    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+        s.state == GateState::Holding.code()
+    });
+    // Registration hears the hold from the gate's commands within a few ms.
+    std::thread::sleep(Duration::from_millis(50));
+    let accepted = &python(&[&port_s, "plan", "1", "2", "3"])[0];
+    assert_eq!(
+        accepted["error_name"],
+        ReplyCode::PlanUpdated.name(),
+        "{accepted}"
+    );
+    assert_eq!(accepted["code"].as_u64(), Some(1));
+    let after = set.registration_in_use();
+    assert!(
+        after != 0 && after != before,
+        "a new id: {before:016x} -> {after:016x}"
+    );
+    assert!(set.log("registration").contains("plan-update"));
+
+    // Values that agree with the recording: each message's id is the payload's seq.
+    set.stop_all();
+    let rec = Recording::read(&set.path("recording.mcap")).expect("recording");
+    let check = |received: &[&serde_json::Value], recorded: &dyn Fn(u64) -> Vec<[f64; 12]>| {
+        let mut matched = 0;
+        for r in received {
+            let seq = r["message_id"].as_u64().unwrap();
+            let got = rows_of(r);
+            let candidates = recorded(seq);
+            assert!(!candidates.is_empty(), "seq {seq} is not in the recording");
+            if candidates
+                .iter()
+                .any(|c| c.iter().zip(got.iter()).all(|(a, b)| close(*b, *a)))
+            {
+                matched += 1;
+            }
+        }
+        matched
+    };
+    let tool = dynreg_config::CellConfig::load(&set.config)
+        .unwrap()
+        .T_D6_tool();
+    let drill = |rows: &[f64; 12]| {
+        let flange = dynreg_kinematics::pose::from_rows(rows).unwrap();
+        dynreg_kinematics::pose::to_rows(&(flange * tool))
+    };
+    let n = check(&targets, &|seq| {
+        rec.targets
+            .iter()
+            .filter(|t| t.payload.header.seq as u32 as u64 == seq)
+            .map(|t| t.payload.T_D0_implant)
+            .collect()
+    });
+    assert_eq!(n, targets.len(), "every target as recorded");
+    let n = check(&commanded, &|seq| {
+        rec.commands
+            .iter()
+            .filter(|c| c.payload.header.seq as u32 as u64 == seq && c.payload.motion_allowed != 0)
+            .map(|c| drill(&c.payload.T_D0_D6))
+            .collect()
+    });
+    assert_eq!(n, commanded.len(), "every commanded drill tip as recorded");
+    let n = check(&actual, &|seq| {
+        rec.feedback
+            .iter()
+            .filter(|f| f.payload.header.seq as u32 as u64 == seq && f.payload.pose_valid != 0)
+            .map(|f| drill(&f.payload.T_D0_D6_actual))
+            .collect()
+    });
+    assert_eq!(n, actual.len(), "every actual drill tip as recorded");
+}
+
+#[test]
+fn a_client_that_never_reads_stalls_nothing() {
+    let (set, port) = start("igtlslow");
+    // Connects and never reads a byte.
+    let silent = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    let from = set.wait_for_heartbeat(Stage::Igtl, Duration::from_secs(5), |_| true);
+    // The pipeline goes on (3 s of samples through to the output) while the server keeps
+    // queueing for a client that takes nothing. (Its dropping once the socket buffers and
+    // the queue are full is services/igtl/tests/clients.rs, on a mock clock.)
+    set.wait_for_samples(Stage::Output, 1500, Duration::from_secs(30));
+    let records = python(&[&port.to_string(), "receive", "2"]);
+    let targets = records
+        .iter()
+        .filter(|r| r["device"] == "ImplantTarget")
+        .count();
+    assert!(targets > 20, "the reading client still receives: {targets}");
+    let now = set.wait_for_heartbeat(Stage::Igtl, Duration::from_secs(5), |s| {
+        s.beat > from.beat + 5
+    });
+    assert!(now.samples > from.samples, "the server kept producing");
+    drop(silent);
+}
