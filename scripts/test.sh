@@ -11,6 +11,9 @@ cd "$(dirname "$0")/.."
 # standard reader); that test fails, naming this command, when it is missing.
 [ -d target/pydeps/mcap-1.6.0.dist-info ] ||
   python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps mcap==1.6.0
+# The iceoryx2 Python package, for tests/python_example.rs (examples/python/follow.py).
+[ -d target/pydeps/iceoryx2-0.10.0.dist-info ] ||
+  python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps iceoryx2==0.10.0
 # pyigtl (with numpy and crcmod), an OpenIGTLink client that is not dynreg's, for
 # tests/igtl.rs (tests/python/igtl_client.py).
 [ -d target/pydeps/pyigtl-0.3.4.dist-info ] ||

@@ -153,7 +153,10 @@ impl Set {
     pub fn start_sim_rc8(&mut self, extra: &[&str]) -> String {
         let address = format!("127.0.0.1:{}", free_port());
         let config = self.config.display().to_string();
+        let instance = self.instance.clone();
         let mut args = vec!["--config", config.as_str(), "--listen", address.as_str()];
+        // The arm's truth on this set's `<instance>/truth` (recorded, for tracking figures).
+        args.extend_from_slice(&["--instance", instance.as_str()]);
         args.extend_from_slice(extra);
         self.start_with("sim-rc8", "dynreg-sim-rc8", &args, false);
         assert!(
@@ -589,4 +592,18 @@ impl Drop for HostWitness {
             let _ = t.join();
         }
     }
+}
+
+/// `python3` with the test's Python packages importable (`target/pydeps`, where
+/// scripts/test.sh installs `mcap` and `iceoryx2`); `DYNREG_PYTHON` and `DYNREG_PYDEPS`
+/// override the interpreter and the folder. A test that uses it fails, naming
+/// scripts/test.sh, when a package is missing: it never skips.
+pub fn python() -> Command {
+    let exe = std::env::var("DYNREG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let pydeps = std::env::var("DYNREG_PYDEPS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| repo().join("target/pydeps"));
+    let mut command = Command::new(exe);
+    command.env("PYTHONPATH", pydeps);
+    command
 }
