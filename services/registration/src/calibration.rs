@@ -5,6 +5,26 @@
 use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 
+use crate::registration::Cell;
+
+/// The id of the cell's configured (calibrated) `T_D0_M0`, `T_M6_implant` and `T_D6_tool`
+/// (FNV-1a over their rows read at 1e-9 / 1e-6 mm, as a relation's id): a captured relation
+/// is applied only under the transforms it was captured with. Call it with the configured
+/// cell, before a saved `plan-update` placement replaces `T_M6_implant`.
+pub fn cell_id(cell: &Cell) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in [&cell.T_D0_M0, &cell.T_M6_implant, &cell.T_D6_tool] {
+        for (i, v) in pose::to_rows(p).iter().enumerate() {
+            let quantum = if i % 4 == 3 { 1e-6 } else { 1e-9 };
+            for b in ((v / quantum).round() as i64).to_le_bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    if h == 0 { 1 } else { h }
+}
+
 /// The calibration in use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationInUse {

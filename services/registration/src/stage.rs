@@ -86,6 +86,10 @@ pub struct RegistrationStage {
     compensation_reset: Option<crate::predict::ResetCause>,
     /// The calibration the cell computes with (`None`: the nominal `[cell]`), as reported.
     calibration: Option<u64>,
+    /// [`crate::calibration::cell_id`] of the cell, and of the registration in use when it
+    /// was captured (`None`: a save from before the id was kept).
+    cell_id: u64,
+    registration_cell_id: Option<u64>,
     /// `[cell] T_M6_implant`, the plan placement configured.
     configured_placement: Pose,
     /// A placement a `plan-update` set in its stead (`None`: the configured one).
@@ -99,6 +103,14 @@ pub enum Refusal {
     NoModel {
         /// The session.
         session: u64,
+    },
+    /// The registration was captured under another calibration of `T_D0_M0`,
+    /// `T_M6_implant` or `T_D6_tool` ([`crate::calibration::cell_id`]) than the cell's now.
+    CellMismatch {
+        /// The registration's.
+        registered: u64,
+        /// The cell's.
+        current: u64,
     },
     /// The registration was captured with another digitizer model than the session's.
     ModelMismatch {
@@ -123,6 +135,15 @@ impl std::fmt::Display for Refusal {
                 f,
                 "model {:08x} ≠ session's {:08x}: register again",
                 r >> 32,
+                current >> 32
+            ),
+            Refusal::CellMismatch {
+                registered,
+                current,
+            } => write!(
+                f,
+                "cell {:08x} ≠ {:08x}: calibration changed, register again",
+                registered >> 32,
                 current >> 32
             ),
             Refusal::ModelMismatch {
@@ -155,6 +176,7 @@ impl RegistrationStage {
         store: Option<PathBuf>,
     ) -> Result<Self, StageError> {
         let configured_placement = cell.T_M6_implant;
+        let cell_id = crate::calibration::cell_id(&cell);
         let mut stage = Self {
             cell,
             plan,
@@ -173,6 +195,8 @@ impl RegistrationStage {
             compensation: None,
             compensation_reset: None,
             calibration: None,
+            cell_id,
+            registration_cell_id: None,
             configured_placement,
             placement: None,
         };
@@ -189,6 +213,7 @@ impl RegistrationStage {
                 0
             };
             stage.registration_model_id = saved.digitizer_model_id;
+            stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
             if let Some(rows) = &saved.T_M6_implant {
                 let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
@@ -324,6 +349,16 @@ impl RegistrationStage {
                 registered: self.registration_model_id,
                 current: self.cell_model_id,
             });
+        } else if self.registration.is_some()
+            && let Some(registered) = self.registration_cell_id
+            && registered != self.cell_id
+        {
+            // Captured under another calibration of the cell's transforms: the relation
+            // would place the drill elsewhere than where it was captured.
+            self.last_refusal = Some(Refusal::CellMismatch {
+                registered,
+                current: self.cell_id,
+            });
         } else if let Some(registration) = &self.registration {
             let relation = match self.plan_step {
                 0 => registration.T_implant_tool,
@@ -449,6 +484,7 @@ impl RegistrationStage {
                 captured_unix_s: now_unix_s,
                 digitizer_model_id: Some(self.cell_model_id),
                 T_M6_implant: self.placement.as_ref().map(pose::to_rows),
+                cell_id: Some(self.cell_id),
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
@@ -458,6 +494,7 @@ impl RegistrationStage {
         self.registration = Some(registration);
         self.registration_id = id;
         self.registration_model_id = Some(self.cell_model_id);
+        self.registration_cell_id = Some(self.cell_id);
         self.plan_step = plan_step;
         self.reloaded = false;
         match self.summary() {
@@ -487,6 +524,7 @@ impl RegistrationStage {
                     captured_unix_s: now_unix_s,
                     digitizer_model_id: self.registration_model_id,
                     T_M6_implant: over.as_ref().map(pose::to_rows),
+                    cell_id: self.registration_cell_id,
                 };
                 // Not saved means a restart would return to the old plan: refuse instead.
                 if let Err(e) = store::save(path, &saved) {

@@ -31,6 +31,11 @@ pub struct SavedRegistration {
     /// configured one; the id above is computed with it. Absent in older files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub T_M6_implant: Option<[f64; 12]>,
+    /// The cell's configured `T_D0_M0`, `T_M6_implant`, `T_D6_tool` it was captured with
+    /// ([`crate::calibration::cell_id`]): a relation captured under another calibration is
+    /// not applied. Absent in older files (applied as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cell_id: Option<u64>,
 }
 
 /// The format version [`save`] writes.
@@ -128,6 +133,7 @@ mod tests {
             captured_unix_s: 1,
             digitizer_model_id: Some(0xfeed),
             T_M6_implant: None,
+            cell_id: Some(0xcafe),
         }
     }
 

@@ -8,11 +8,11 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_kinematics::pose::from_translation_xyz_fixed_deg;
 use dynreg_messages::model::model_from_chain;
-use dynreg_messages::{ControlOp, ControlRequest, Feedback, JointSample, ModelOrigin};
+use dynreg_messages::{ControlOp, ControlRequest, Feedback, JointSample, ModelOrigin, TargetFlags};
 use dynreg_registration::calibration::CalibrationInUse;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::Reply;
-use dynreg_registration::stage::RegistrationStage;
+use dynreg_registration::stage::{Refusal, RegistrationStage};
 
 fn shipped_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config")
@@ -62,13 +62,26 @@ fn calibrated(dir: &Path) -> CellConfig {
 }
 
 fn stage(config: &CellConfig) -> RegistrationStage {
+    stage_with_store(config, None)
+}
+
+fn home_sample(config: &CellConfig, seq: u64) -> JointSample {
+    let q = config.digitizer_home_rad();
+    let mut sample = JointSample::default();
+    sample.header.seq = seq;
+    sample.n_joints = q.len() as u32;
+    sample.q_rad[..q.len()].copy_from_slice(&q);
+    sample
+}
+
+fn stage_with_store(config: &CellConfig, store: Option<PathBuf>) -> RegistrationStage {
     let cell = Cell {
         digitizer: config.digitizer_chain(),
         T_D0_M0: config.T_D0_M0(),
         T_M6_implant: config.T_M6_implant(),
         T_D6_tool: config.T_D6_tool(),
     };
-    let mut s = RegistrationStage::new(cell, vec![], None).unwrap();
+    let mut s = RegistrationStage::new(cell, vec![], store).unwrap();
     let mut m = model_from_chain(
         &config.digitizer_chain(),
         config.counts_per_rev(),
@@ -77,12 +90,7 @@ fn stage(config: &CellConfig) -> RegistrationStage {
     );
     m.header.session = 0;
     s.on_model(&m).unwrap();
-    let q = config.digitizer_home_rad();
-    let mut sample = JointSample::default();
-    sample.header.seq = 1;
-    sample.n_joints = q.len() as u32;
-    sample.q_rad[..q.len()].copy_from_slice(&q);
-    s.on_joints(&sample, 1);
+    s.on_joints(&home_sample(config, 1), 1);
     let flange = config.robot_chain().fk(&config.robot_home_rad()).unwrap();
     s.on_feedback(&Feedback {
         pose_valid: 1,
@@ -151,4 +159,49 @@ fn the_nominal_cell_reports_no_calibration() {
     };
     assert_eq!(summary.calibration, None);
     assert!(!reply.to_string().contains("cal "), "{reply}");
+}
+
+/// A registration captured under one calibration is not applied under another: a restarted
+/// registration reloads it, but computes no registered target (`CellMismatch`) until the
+/// operator registers again; under the same calibration it is applied as before.
+#[test]
+fn a_registration_captured_under_another_calibration_is_not_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("registration.json");
+    let nominal = CellConfig::load(&shipped_dir().join("dynreg.toml")).unwrap();
+    let mut s = stage_with_store(&nominal, Some(store.clone()));
+    let Reply::Registered(summary) = register(&mut s) else {
+        panic!("register refused");
+    };
+    // Restarted with the same cell: applied.
+    let mut same = stage_with_store(&nominal, Some(store.clone()));
+    let t = same.on_joints(&home_sample(&nominal, 2), 2);
+    assert_eq!(t.registration_id, summary.id);
+    assert_eq!(same.last_refusal(), None);
+    // Restarted after a base calibration: reloaded, not applied.
+    let calibrated = calibrated(dir.path());
+    let mut other = stage_with_store(&calibrated, Some(store.clone()));
+    assert_eq!(other.registration_id(), summary.id);
+    let t = other.on_joints(&home_sample(&calibrated, 2), 2);
+    assert_eq!(
+        t.registration_id, 0,
+        "a stale relation must not give a target"
+    );
+    assert_eq!(t.flags & TargetFlags::REGISTERED.bits(), 0);
+    let why = other.last_refusal().expect("a refusal");
+    assert!(matches!(why, Refusal::CellMismatch { .. }), "{why}");
+    assert!(
+        why.to_string()
+            .ends_with("calibration changed, register again"),
+        "{why}"
+    );
+    assert!(
+        why.to_string().len() <= 64,
+        "the heartbeat's detail holds 64 bytes"
+    );
+    // Registering again clears it.
+    assert!(matches!(register(&mut other), Reply::Registered(_)));
+    let t = other.on_joints(&home_sample(&calibrated, 3), 3);
+    assert_ne!(t.registration_id, 0);
+    assert_eq!(other.last_refusal(), None);
 }
