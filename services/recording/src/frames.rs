@@ -5,7 +5,7 @@
 //!
 //! [`CellFrames`] turns the pipeline's payloads into transforms at a bounded rate: each
 //! frame at most once per [`FRAME_PERIOD_NS`] of the payload's own time (50 Hz, not every
-//! 2 ms sample: a 3D view needs no more, and the recording grows by about 1 % for it), the
+//! 2 ms sample: a 3D view needs no more, and the frames are 2 % of a recording's message bytes), the
 //! constant digitizer base once per [`STATIC_FRAME_PERIOD_NS`] so that a player seeking
 //! anywhere finds it. Only poses that mean something are sent: the implant site of a target
 //! computed from a valid sample, the target tool of a registered one, the commanded tool of
