@@ -35,7 +35,11 @@ macro_rules! fields {
     };
 }
 
-fn rust_layouts() -> HashMap<&'static str, (usize, HashMap<String, (usize, usize)>)> {
+/// Field path → (offset, size).
+type Fields = HashMap<String, (usize, usize)>;
+
+/// Payload → (size, fields).
+fn rust_layouts() -> HashMap<&'static str, (usize, Fields)> {
     use dynreg_messages::{Header, PoseRows, Timeline};
     macro_rules! header {
         ($t:ty) => {
