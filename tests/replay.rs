@@ -14,7 +14,9 @@ fn registered_targets(path: &std::path::Path) -> Vec<([u64; 8], [f64; 12])> {
         .iter()
         .map(|s| &s.payload)
         .filter(|t| TargetFlags(t.flags).contains(TargetFlags::REGISTERED))
-        .map(|t| (t.q_digitizer_rad.map(f64::to_bits), t.T_D0_D6))
+        // The measured target: a pure function of the joints and the registration. The
+        // compensated one (`T_D0_D6`) depends on the run's timing and feedback as well.
+        .map(|t| (t.q_digitizer_rad.map(f64::to_bits), t.T_D0_D6_measured))
         .collect()
 }
 

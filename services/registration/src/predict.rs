@@ -782,6 +782,46 @@ mod tests {
         assert!(offset(&out, &inp).0 <= 0.5 + 1e-9);
     }
 
+    proptest::proptest! {
+        /// Whatever comes (jumps, gaps, stamps from the future or the past, NaN, degraded
+        /// samples, sessions, horizons), every published target lies within the bound of
+        /// its measurement.
+        #[test]
+        fn no_input_moves_the_target_beyond_the_bound(
+            events in proptest::collection::vec((0u8..10, -3.0f64..3.0, 0u64..200), 50..400)
+        ) {
+            let mut pr = Predictor::new(params());
+            let mut t = 1_000 * MS;
+            let mut x = Vector3::zeros();
+            let mut session = 1;
+            for (kind, v, h) in events {
+                t += 2 * MS;
+                x.y += 0.03;
+                let mut now = t;
+                let mut inp = input(t, jaw(x, 0.0), h * MS / 4);
+                match kind {
+                    0 => { x.x += v; inp = input(t, jaw(x, 0.0), h * MS); }
+                    1 => { t += (v.abs() * 50.0) as u64 * MS; inp.t_sample_ns = t; now = t; }
+                    2 => now = t.saturating_sub((v.abs() * 10.0) as u64 * MS),
+                    3 => inp.t_sample_ns = t.saturating_sub((v.abs() * 10.0) as u64 * MS),
+                    4 => { inp.implant.translation.vector.z = f64::NAN; inp.flange.translation.vector.z = f64::NAN; }
+                    5 => inp.good = false,
+                    6 if v > 2.5 => { session += 1; }
+                    7 => { inp.implant.rotation = UnitQuaternion::from_scaled_axis(Vector3::new(v * 0.01, 0.0, 0.0)); inp.flange = inp.implant * relation(); }
+                    _ => {}
+                }
+                inp.session = session;
+                let out = pr.step(&inp, now);
+                if inp.flange.translation.vector.iter().all(|c| c.is_finite()) {
+                    let (d, a) = offset(&out, &inp);
+                    proptest::prop_assert!(d <= 0.5 + 1e-9, "{} mm", d);
+                    proptest::prop_assert!(a <= 0.5f64.to_radians() + 1e-9, "{} rad", a);
+                    proptest::prop_assert!(out.horizon_ns <= 30 * MS);
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_new_session_and_a_degraded_sample_start_again() {
         let (mut pr, _, out, inp) = moving_then(|t, mut i| {
