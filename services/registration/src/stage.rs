@@ -94,6 +94,8 @@ pub struct RegistrationStage {
     configured_placement: Pose,
     /// A placement a `plan-update` set in its stead (`None`: the configured one).
     placement: Option<Pose>,
+    /// When the registration in use was captured (Unix s; saved again by a plan-update).
+    captured_unix_s: u64,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -199,6 +201,7 @@ impl RegistrationStage {
             registration_cell_id: None,
             configured_placement,
             placement: None,
+            captured_unix_s: 0,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -215,6 +218,7 @@ impl RegistrationStage {
             stage.registration_model_id = saved.digitizer_model_id;
             stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
+            stage.captured_unix_s = saved.captured_unix_s;
             if let Some(rows) = &saved.T_M6_implant {
                 let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
                 stage.cell.T_M6_implant = p;
@@ -418,7 +422,7 @@ impl RegistrationStage {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
-            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns, now_unix_s),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
             None => Reply::UnknownRequest(request.op),
@@ -496,6 +500,7 @@ impl RegistrationStage {
         self.registration_model_id = Some(self.cell_model_id);
         self.registration_cell_id = Some(self.cell_id);
         self.plan_step = plan_step;
+        self.captured_unix_s = now_unix_s;
         self.reloaded = false;
         match self.summary() {
             Some(s) => Reply::Registered(s),
@@ -505,7 +510,7 @@ impl RegistrationStage {
 
     /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
     /// gate tracks or when not rigid; the registration in use gets a new id, saved.
-    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
+    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
         let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
             Ok(p) => p,
             Err(refusal) => return refusal,
@@ -521,7 +526,7 @@ impl RegistrationStage {
                     id: now,
                     T_implant_tool: pose::to_rows(&r.T_implant_tool),
                     plan_step: self.plan_step,
-                    captured_unix_s: now_unix_s,
+                    captured_unix_s: self.captured_unix_s,
                     digitizer_model_id: self.registration_model_id,
                     T_M6_implant: over.as_ref().map(pose::to_rows),
                     cell_id: self.registration_cell_id,

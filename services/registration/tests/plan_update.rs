@@ -147,7 +147,8 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("registration.json");
     let mut s = stage(&config, Some(store.clone()));
-    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 0) else {
+    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 1234)
+    else {
         panic!("register refused")
     };
     let before = s.on_joints(&sample(&config), 2);
@@ -163,7 +164,7 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
     let reply = s.control(
         &request(ControlOp::PlanUpdate, Some(moved(&config))),
         NOW,
-        0,
+        9999,
     );
     let Reply::PlanUpdated { previous, now, .. } = reply.clone() else {
         panic!("refused: {reply}")
@@ -188,6 +189,10 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
     };
     assert!((d(&after.T_D0_implant, &before.T_D0_implant) - 2.0).abs() < 1e-6);
     assert!((d(&after.T_D0_D6, &before.T_D0_D6) - 2.0).abs() < 1e-6);
+    // Saved with the new id and placement; the capture's time is the capture's.
+    let saved = dynreg_registration::store::load(&store).unwrap().unwrap();
+    assert_eq!((saved.id, saved.captured_unix_s), (now, 1234));
+    assert!(saved.T_M6_implant.is_some());
     // A restarted registration resumes the placement and the id.
     let mut restarted = stage(&config, Some(store.clone()));
     assert_eq!(restarted.registration_id(), now);
