@@ -1,6 +1,7 @@
 //! dynreg-foxglove against a running set: a WebSocket client (tungstenite, not the
 //! Foxglove SDK) connects to the process, subscribes to `<instance>/tf` and receives the
-//! cell's frames; the implant site it receives is one the recorder recorded.
+//! cell's frames; the implant site it receives is one the recorder recorded. A view stopped
+//! with SIGSTOP delays nothing, and serves again when continued.
 
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
@@ -109,7 +110,29 @@ fn a_websocket_client_receives_the_cell_s_frames_from_a_running_set() {
             _ => {}
         }
     }
+    // A stalled view (stopped, with a client connected) slows nothing: the output goes on
+    // handling every sample while the view's subscribers overflow.
+    let pid = set.pid("foxglove").expect("dynreg-foxglove runs") as i32;
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let before = set.wait_for_heartbeat(Stage::Output, Duration::from_secs(10), |_| true);
+    let after = set.wait_for_samples(Stage::Output, 1000, Duration::from_secs(20));
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    assert!(after.samples >= before.samples + 1000);
+    // And it resumes serving.
+    let resumed = set.wait_for_heartbeat(Stage::Foxglove, Duration::from_secs(10), |_| true);
+    assert_eq!(resumed.pid, pid as u32);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut more = 0;
+    while more < 5 {
+        assert!(Instant::now() < deadline, "no frames after SIGCONT");
+        if let Some(Message::Binary(_)) = read(&mut client) {
+            more += 1;
+        }
+    }
     drop(client);
+    assert!(set.running("foxglove"), "{}", set.log("foxglove"));
     set.stop_all();
 
     // Live frames are stamped in wall time; the values are the recording's. Every implant
