@@ -14,9 +14,7 @@ use crate::writer::{
     topic_of_suffix,
 };
 use dynreg_messages::service::Topic;
-use dynreg_messages::{
-    Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
-};
+use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth};
 use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
