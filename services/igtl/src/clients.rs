@@ -9,7 +9,7 @@ use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 
 use crate::task::ClientId;
-use crate::wire::{DecodeError, Message, decode};
+use crate::wire::{DecodeError, HEADER_SIZE, Message, decode, decode_header};
 
 /// The bounds every client is held to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,6 +81,9 @@ pub struct Polled {
     pub received: Vec<(ClientId, Message)>,
     /// Clients let go, and why.
     pub dropped: Vec<(ClientId, SocketAddr, DropReason)>,
+    /// Whole messages with a valid CRC that could not be read (a device name that is not
+    /// ASCII, a content of the wrong size): skipped, the client stays.
+    pub skipped: Vec<(ClientId, DecodeError)>,
 }
 
 struct Client {
@@ -193,7 +196,7 @@ impl Clients {
         let mut i = 0;
         while i < self.clients.len() {
             let client = &mut self.clients[i];
-            match read_client(client, max_body, &mut polled.received) {
+            match read_client(client, max_body, &mut polled.received, &mut polled.skipped) {
                 Ok(n) => {
                     self.counters.received += n;
                     i += 1;
@@ -294,6 +297,7 @@ fn read_client(
     c: &mut Client,
     max_body: u64,
     out: &mut Vec<(ClientId, Message)>,
+    skipped: &mut Vec<(ClientId, DecodeError)>,
 ) -> Result<u64, DropReason> {
     let mut buf = [0u8; 16 * 1024];
     // Bounded per poll: one client cannot keep the loop reading forever.
@@ -316,7 +320,15 @@ fn read_client(
                 out.push((c.id, message));
             }
             Err(DecodeError::Incomplete { .. }) => break,
-            Err(e) => return Err(DropReason::Garbage(e)),
+            Err(e) if e.is_framing() => return Err(DropReason::Garbage(e)),
+            Err(e) => {
+                // Whole and CRC-checked: its size is known, skip it.
+                let size = decode_header(&c.inbox[at..], max_body)
+                    .map(|h| HEADER_SIZE + h.body_size as usize)
+                    .map_err(DropReason::Garbage)?;
+                at += size;
+                skipped.push((c.id, e));
+            }
         }
     }
     c.inbox.drain(..at);

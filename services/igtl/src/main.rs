@@ -96,6 +96,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let mut output = Output::default();
     let mut dropped = Vec::new();
     let mut new_clients = Vec::new();
+    let mut last_input_ns = 0u64;
     let period = Duration::from_nanos(igtl.period_ns().min(10_000_000));
     tracing::info!(%address, rate_hz = igtl.rate_hz, "running");
     timer_loop(period, &shutdown, |wake| -> Result<Flow, PortsError> {
@@ -126,12 +127,19 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         commands.drain(|x| c.push(*x))?;
         feedback.drain(|x| f.push(*x))?;
         status.drain(|x| h.push(*x))?;
+        if !(t.is_empty() && c.is_empty() && f.is_empty()) {
+            last_input_ns = now;
+        }
         polled.accepted.clear();
         polled.received.clear();
         polled.dropped.clear();
+        polled.skipped.clear();
         new_clients.clear();
         if let Some(clients) = clients.as_mut() {
             clients.poll(now, &mut polled);
+        }
+        for (id, e) in &polled.skipped {
+            tracing::warn!(client = id, "message skipped: {e}");
         }
         for (id, peer) in &polled.accepted {
             tracing::info!(client = id, %peer, "client connected");
@@ -231,6 +239,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 }
             };
             heartbeat.set_health(health, &detail);
+            heartbeat.status_mut().input_age_ns = match last_input_ns {
+                0 => u64::MAX,
+                t => now.saturating_sub(t),
+            };
         }
         heartbeat.maybe_send(now)?;
         Ok(Flow::Continue)

@@ -145,6 +145,10 @@ pub enum EncodeError {
 }
 
 /// Why bytes are not an OpenIGTLink message.
+///
+/// [`DecodeError::is_framing`] tells the two kinds apart: a framing error leaves a stream
+/// without a trustworthy next message boundary; any other error is about one whole message
+/// with a valid CRC, which a stream can skip.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
     /// Not all of the message is there (yet): a stream waits for more, a datagram is cut.
@@ -199,6 +203,21 @@ pub enum DecodeError {
     /// A STATUS whose message has no terminating NUL.
     #[error("STATUS message has no terminating NUL")]
     StatusUnterminated,
+}
+
+impl DecodeError {
+    /// True when the stream's next message boundary is lost (or not yet there:
+    /// `Incomplete`): the version, type or body size cannot be trusted, or the CRC failed.
+    pub fn is_framing(&self) -> bool {
+        matches!(
+            self,
+            DecodeError::Incomplete { .. }
+                | DecodeError::Version(_)
+                | DecodeError::TypeName
+                | DecodeError::BodyTooLarge { .. }
+                | DecodeError::Crc { .. }
+        )
+    }
 }
 
 /// The OpenIGTLink timestamp of a Unix time in ns.
@@ -299,8 +318,9 @@ pub struct Header {
     pub version: u16,
     /// `TYPE`.
     pub type_name: String,
-    /// `DEVICE_NAME`.
-    pub device: String,
+    /// `DEVICE_NAME`, when it is NUL-padded printable ASCII (checked by [`decode`] after
+    /// the CRC, so that a stream can skip a whole message it cannot read).
+    pub device: Option<String>,
     /// `TIMESTAMP`.
     pub timestamp: u64,
     /// `BODY_SIZE`.
@@ -325,7 +345,7 @@ pub fn decode_header(bytes: &[u8], max_body: u64) -> Result<Header, DecodeError>
     let type_name = read_name(&bytes[2..14])
         .filter(|t| !t.is_empty())
         .ok_or(DecodeError::TypeName)?;
-    let device = read_name(&bytes[14..34]).ok_or(DecodeError::DeviceName)?;
+    let device = read_name(&bytes[14..34]);
     let body_size = be_u64(bytes, 42);
     if body_size > max_body {
         return Err(DecodeError::BodyTooLarge {
@@ -364,6 +384,7 @@ pub fn decode(bytes: &[u8], max_body: u64) -> Result<(Message, usize), DecodeErr
             body: crc,
         });
     }
+    let device = header.device.ok_or(DecodeError::DeviceName)?;
     let (content, message_id) = match header.version {
         2 => {
             if body.len() < EXT_HEADER_SIZE {
@@ -412,7 +433,7 @@ pub fn decode(bytes: &[u8], max_body: u64) -> Result<(Message, usize), DecodeErr
     Ok((
         Message {
             version: header.version,
-            device: Name(header.device),
+            device: Name(device),
             timestamp: header.timestamp,
             message_id,
             content,

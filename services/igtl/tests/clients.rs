@@ -154,3 +154,41 @@ fn garbage_drops_that_client_with_the_reason_and_the_limit_holds() {
     };
     assert_eq!(clients.len(), 1);
 }
+
+#[test]
+fn a_whole_message_it_cannot_read_is_skipped_and_the_client_stays() {
+    let (mut clients, address) = server();
+    let mut a = TcpStream::connect(address).unwrap();
+    accept(&mut clients, 1, 0);
+    // A STATUS whose message lacks its NUL, with a valid CRC; then a good message.
+    let mut bad = encode(&Message {
+        version: 1,
+        device: DeviceName::new("Slicer").unwrap(),
+        timestamp: 0,
+        message_id: 0,
+        content: Content::Other {
+            type_name: Name::new("STATUS").unwrap(),
+            content: vec![
+                0, 1, 0, 0, 0, 0, 0, 0, 0, 0, b'x', 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                0, 0, 0, b'n', b'o',
+            ],
+        },
+    })
+    .unwrap();
+    bad.extend_from_slice(&frame(9));
+    a.write_all(&bad).unwrap();
+    let mut polled = Polled::default();
+    for _ in 0..10_000 {
+        clients.poll(0, &mut polled);
+        if !polled.received.is_empty() {
+            break;
+        }
+        std::thread::yield_now();
+    }
+    assert_eq!(polled.skipped.len(), 1, "{:?}", polled.skipped);
+    assert_eq!(polled.skipped[0].1, DecodeError::StatusUnterminated);
+    assert_eq!(polled.received.len(), 1);
+    assert_eq!(polled.received[0].1.message_id, 9);
+    assert!(polled.dropped.is_empty());
+    assert_eq!(clients.len(), 1);
+}
