@@ -175,6 +175,10 @@ wire_enum! {
         PlanStepSet = 12 => "plan-step-set",
         /// The plan placement (`T_M6_implant`) was replaced by a `plan-update`.
         PlanUpdated = 30 => "plan-updated",
+        /// A `calibration-pose` was accepted: the calibration target moves there.
+        CalibrationMoving = 40 => "calibration-moving",
+        /// A `calibration-pose` with `arg` 0: the calibration ended.
+        CalibrationEnded = 41 => "calibration-ended",
         /// Refused: the gate is faulted.
         Faulted = 100 => "faulted",
         /// Refused: no target, or none fresh.
@@ -208,6 +212,10 @@ wire_enum! {
         /// Refused: a `plan-update` whose pose is not a rigid transform (non-finite values,
         /// or a rotation that is not orthonormal), or that carries no pose.
         NotRigid = 130 => "not-rigid",
+        /// Refused: a `calibration-pose` that registration will not send (no or no rigid pose,
+        /// the gate tracking another registration, no robot pose, outside the workspace,
+        /// unreachable, too far); the message says which.
+        PoseRefused = 140 => "pose-refused",
     }
 }
 
@@ -276,6 +284,10 @@ wire_enum! {
         /// Replace the plan placement `T_M6_implant` with `ControlRequest.pose` (registration;
         /// refused while the gate tracks). Sent by `dynreg-igtl` for a plan from 3D Slicer.
         PlanUpdate = 30 => "plan-update",
+        /// `dynreg calibrate base` (registration): `arg` 1 moves the calibration target
+        /// slowly to the flange pose `ControlRequest.pose` under the calibration's own
+        /// registration id; `arg` 0 ends the calibration.
+        CalibrationPose = 40 => "calibration-pose",
     }
 }
 

@@ -71,6 +71,13 @@ pub struct BaseCalibrationConfig {
     pub max_rms_mm: f64,
     /// The robot's tool-tip positions for `dynreg calibrate base`, robot base frame, mm.
     pub pattern_mm: Vec<[f64; 3]>,
+    /// Farthest a calibration pose may be from the robot's reported pose, mm.
+    pub max_move_mm: f64,
+    /// Peak speed of a calibration move, mm/s: below `gate.motion_speed_mm_s`, so a stylus
+    /// that follows the robot's tip does not trip the jaw-motion rule.
+    pub speed_mm_s: f64,
+    /// Peak angular speed of a calibration move, deg/s (below `gate.motion_speed_deg_s`).
+    pub speed_deg_s: f64,
 }
 
 impl Default for BaseCalibrationConfig {
@@ -96,6 +103,9 @@ impl Default for BaseCalibrationConfig {
                 [780.0, 0.0, 200.0],
                 [780.0, 30.0, 240.0],
             ],
+            max_move_mm: 400.0,
+            speed_mm_s: 10.0,
+            speed_deg_s: 5.0,
         }
     }
 }
@@ -319,6 +329,9 @@ impl CalibrationConfig {
                 );
             }
         }
+        check.range("calibration.base.max_move_mm", b.max_move_mm, 1.0, 2000.0);
+        check.range("calibration.base.speed_mm_s", b.speed_mm_s, 0.1, 100.0);
+        check.range("calibration.base.speed_deg_s", b.speed_deg_s, 0.1, 100.0);
         let p = &self.plan;
         check.int_range("calibration.plan.min_points", p.min_points as i64, 3, 100);
         check.range(

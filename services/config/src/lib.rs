@@ -279,6 +279,23 @@ impl RawCellConfig {
         self.supervisor.validate(check);
         self.wake.validate(self.acquisition.period_us, check);
         self.calibration.validate(check);
+        // A calibration move must never look like jaw motion to the gate (docs/calibration.md).
+        check.require(
+            "calibration.base.speed_mm_s",
+            self.calibration.base.speed_mm_s < self.gate.motion_speed_mm_s,
+            format!(
+                "expected below gate.motion_speed_mm_s ({}): the stylus follows the robot's tip",
+                self.gate.motion_speed_mm_s
+            ),
+        );
+        check.require(
+            "calibration.base.speed_deg_s",
+            self.calibration.base.speed_deg_s < self.gate.motion_speed_deg_s,
+            format!(
+                "expected below gate.motion_speed_deg_s ({})",
+                self.gate.motion_speed_deg_s
+            ),
+        );
         self.igtl.validate(check);
         self.foxglove.validate(check);
         self.registration

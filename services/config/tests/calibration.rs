@@ -43,7 +43,10 @@ fn config_with(dir: &Path, section: &str) -> PathBuf {
     let profiles = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/profiles/still.toml");
     // The shipped file ends with its (all commented) [calibration] section: replaced.
     let shipped = shipped();
-    let head = shipped.split("\n[calibration]\n").next().unwrap_or(&shipped);
+    let head = shipped
+        .split("\n[calibration]\n")
+        .next()
+        .unwrap_or(&shipped);
     let text = head.replace(
         "profile = \"profiles/still.toml\"",
         &format!("profile = {:?}", profiles.display().to_string()),
@@ -134,6 +137,11 @@ fn every_wrong_reference_is_one_line_at_its_key() {
             "[calibration.base]\npattern_mm = [[700.0, 0.0, 200.0]]",
             "calibration.base.pattern_mm",
             "expected at least calibration.base.min_points = 6 positions, found 1",
+        ),
+        (
+            "[calibration.base]\nspeed_mm_s = 40.0",
+            "calibration.base.speed_mm_s",
+            "expected below gate.motion_speed_mm_s (30): the stylus follows the robot's tip",
         ),
         (
             "[calibration.pivot]\nmin_rotation_deg = 0.0",

@@ -3,6 +3,7 @@
 //!
 //! - [`registration`]: the mathematics, pure functions;
 //! - [`calibration`]: which calibration files the cell computes with, as reported;
+//! - [`calibration_pose`]: the slow, vetted calibration target of `dynreg calibrate base`;
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
@@ -13,6 +14,7 @@
 #![deny(missing_docs)]
 
 pub mod calibration;
+pub mod calibration_pose;
 pub mod compensation;
 pub mod gate_watch;
 pub mod loop_delay;

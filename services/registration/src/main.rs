@@ -7,12 +7,14 @@ use std::time::Duration;
 use clap::Parser;
 use dynreg_config::CellConfig;
 use dynreg_config::wake::WakeMode;
+use dynreg_kinematics::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
     Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
     qos,
 };
 use dynreg_registration::calibration::CalibrationInUse;
+use dynreg_registration::calibration_pose::{CalibrationMotion, MoveLimits};
 use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -66,6 +68,22 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         None => tracing::info!("no calibration files: the nominal [cell] transforms are used"),
     }
     stage.set_calibration(calibration.as_ref().map(|c| c.id));
+    // `dynreg calibrate base`'s moves, vetted with the robot's inverse kinematics.
+    let limits = MoveLimits {
+        workspace_min_mm: config.gate.workspace_min_mm,
+        workspace_max_mm: config.gate.workspace_max_mm,
+        max_move_mm: config.calibration.base.max_move_mm,
+        speed_mm_s: config.calibration.base.speed_mm_s,
+        speed_deg_s: config.calibration.base.speed_deg_s,
+    };
+    match RobotIk::new(config.robot_chain()) {
+        Ok(ik) => stage.set_calibration_motion(CalibrationMotion::new(
+            limits,
+            ik,
+            config.robot_home_rad(),
+        )),
+        Err(e) => tracing::warn!("no calibration moves: the robot's inverse kinematics: {e}"),
+    }
     if stage.registration_id() != 0 {
         tracing::info!(
             registration = format!("{:016x}", stage.registration_id()),

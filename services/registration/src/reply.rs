@@ -104,6 +104,12 @@ pub enum Reply {
     },
     /// `plan-update` refused: no pose, or not a rigid transform.
     NotRigid(String),
+    /// `calibration-pose`: accepted, the calibration target moves there.
+    CalibrationMoving(crate::calibration_pose::Accepted),
+    /// `calibration-pose` with `arg` 0: ended (`false`: none was running).
+    CalibrationEnded(bool),
+    /// `calibration-pose` refused.
+    PoseRefused(crate::calibration_pose::PoseRefusal),
     /// A request that belongs to the gate.
     WrongService(ControlOp),
     /// An unknown request code.
@@ -126,6 +132,9 @@ impl Reply {
             Reply::StoreFailed(_) => ReplyCode::StoreFailed,
             Reply::PlanUpdated { .. } => ReplyCode::PlanUpdated,
             Reply::NotRigid(_) => ReplyCode::NotRigid,
+            Reply::CalibrationMoving(_) => ReplyCode::CalibrationMoving,
+            Reply::CalibrationEnded(_) => ReplyCode::CalibrationEnded,
+            Reply::PoseRefused(_) => ReplyCode::PoseRefused,
             Reply::WrongService(_) => ReplyCode::WrongService,
             Reply::UnknownRequest(_) => ReplyCode::UnknownRequest,
         }
@@ -184,6 +193,14 @@ impl fmt::Display for Reply {
                 write!(f, "plan placement T_M6_implant ({x:.2}, {y:.2}, {z:.2}) mm")
             }
             Reply::NotRigid(e) => write!(f, "not a rigid transform: {e}"),
+            Reply::CalibrationMoving(a) => write!(
+                f,
+                "calibration {:016x}: moving {:.1} mm in {:.1} s (arm exactly this id)",
+                a.id, a.distance_mm, a.duration_s
+            ),
+            Reply::CalibrationEnded(true) => f.write_str("calibration ended"),
+            Reply::CalibrationEnded(false) => f.write_str("no calibration was running"),
+            Reply::PoseRefused(r) => write!(f, "calibration pose refused: {r}"),
             Reply::WrongService(op) => {
                 write!(f, "{op} is not a registration request (ask the gate)")
             }

@@ -90,6 +90,8 @@ pub struct RegistrationStage {
     /// was captured (`None`: a save from before the id was kept).
     cell_id: u64,
     registration_cell_id: Option<u64>,
+    /// `dynreg calibrate base`'s slow target, when this process offers it.
+    calibration_motion: Option<crate::calibration_pose::CalibrationMotion>,
     /// `[cell] T_M6_implant`, the plan placement configured.
     configured_placement: Pose,
     /// A placement a `plan-update` set in its stead (`None`: the configured one).
@@ -199,6 +201,7 @@ impl RegistrationStage {
             calibration: None,
             cell_id,
             registration_cell_id: None,
+            calibration_motion: None,
             configured_placement,
             placement: None,
             captured_unix_s: 0,
@@ -226,6 +229,16 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// Offers calibration moves (`calibration-pose`) with `motion`.
+    pub fn set_calibration_motion(&mut self, motion: crate::calibration_pose::CalibrationMotion) {
+        self.calibration_motion = Some(motion);
+    }
+
+    /// The running calibration's registration id, if one runs.
+    pub fn calibration_id(&self) -> Option<u64> {
+        self.calibration_motion.as_ref().and_then(|m| m.id())
     }
 
     /// Notes the calibration the cell was built with
@@ -348,6 +361,20 @@ impl RegistrationStage {
                 return target;
             }
         }
+        // A running base calibration replaces the target: its own slow trajectory under its
+        // own registration id (the jaw pose stays the digitizer's, for the gate's rules).
+        if let Some(m) = &self.calibration_motion
+            && let Some(id) = m.id()
+            && let Some(p) = m.target(sample.header.timeline.t_sample_ns)
+        {
+            target.T_D0_D6 = pose::to_rows(&p);
+            target.T_D0_D6_measured = target.T_D0_D6;
+            target.registration_id = id;
+            target.plan_step = 0;
+            flags.insert(TargetFlags::REGISTERED);
+            target.flags = flags.bits();
+            return target;
+        }
         if self.registration.is_some() && self.registration_model_id != Some(self.cell_model_id) {
             self.last_refusal = Some(Refusal::ModelMismatch {
                 registered: self.registration_model_id,
@@ -423,6 +450,7 @@ impl RegistrationStage {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
             Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
+            Some(ControlOp::CalibrationPose) => self.calibration_pose(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
             None => Reply::UnknownRequest(request.op),
@@ -551,6 +579,21 @@ impl RegistrationStage {
     /// The plan placement targets are computed with (`T_M6_implant`).
     pub fn plan_placement(&self) -> Pose {
         self.cell.T_M6_implant
+    }
+
+    /// `calibration-pose` (see [`crate::calibration_pose`]).
+    fn calibration_pose(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
+        let gate = self.gate.view(now_ns);
+        let Some(m) = &mut self.calibration_motion else {
+            return Reply::PoseRefused(crate::calibration_pose::PoseRefusal::Unavailable);
+        };
+        if request.arg == 0 {
+            return Reply::CalibrationEnded(m.end());
+        }
+        match m.request(request, self.T_D0_D6_actual.as_ref(), gate, now_ns) {
+            Ok(a) => Reply::CalibrationMoving(a),
+            Err(r) => Reply::PoseRefused(r),
+        }
     }
 
     fn select_plan_step(&mut self, step: u32) -> Reply {

@@ -22,9 +22,10 @@ impl Gate {
             ControlOp::Query => GateReply::Report {
                 summary: self.summary(now_ns),
             },
-            ControlOp::Register | ControlOp::PlanStep | ControlOp::PlanUpdate => {
-                GateReply::WrongService { op }
-            }
+            ControlOp::Register
+            | ControlOp::PlanStep
+            | ControlOp::PlanUpdate
+            | ControlOp::CalibrationPose => GateReply::WrongService { op },
         };
         self.refresh_state(now_ns);
         reply
