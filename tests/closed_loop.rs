@@ -49,6 +49,21 @@ fn run(mode: &str, seconds: u64) -> (f64, f64) {
         !tracking.actual.is_empty(),
         "no robot pose was read back in {mode} mode"
     );
+    // The simulation's truth reached the recording: the true jaw after every sample, the
+    // arm's own pose every 2 ms; the error against it is the tracking's own.
+    assert!(
+        tracking.true_target.len() > 1000 && tracking.true_actual.len() > 1000,
+        "truth: {} jaw, {} arm points",
+        tracking.true_target.len(),
+        tracking.true_actual.len()
+    );
+    let truth = dynreg_analysis::tracking::rms_max(&tracking.truth_error_mm(0.1))
+        .expect("an error against the truth");
+    println!(
+        "{mode}: against the truth rms {:.3} mm, max {:.3} mm",
+        truth.0, truth.1
+    );
+    assert!(truth.0 < 2.0, "against the truth: rms {:.3} mm", truth.0);
     let errors: Vec<f64> = tracking
         .error_mm(0.1)
         .into_iter()
