@@ -126,7 +126,8 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
             .all(|r| r["header_version"] == 2)
     );
 
-    // The plan: refused while tracking ...
+    // The plan: refused while tracking, and nothing changes ...
+    let armed = set.registration_in_use();
     let refused = &python(&[&port_s, "plan", "1", "2", "3"])[0];
     assert_eq!(refused["type"], "STATUS");
     assert_eq!(
@@ -138,8 +139,12 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
         refused["subcode"].as_u64(),
         Some(u64::from(ReplyCode::Tracking.code()))
     );
-    // ... accepted once the gate holds, as a new registration the gate holds on.
     let before = set.registration_in_use();
+    assert_eq!(before, armed, "a refused plan changes no registration");
+    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+        s.state == GateState::Tracking.code() && s.registration_id == armed
+    });
+    // ... accepted once the gate holds, as a new registration the gate holds on.
     set.require(
         ControlService::Gate,
         ControlOp::Hold,
@@ -164,6 +169,17 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
         "a new id: {before:016x} -> {after:016x}"
     );
     assert!(set.log("registration").contains("plan-update"));
+    // The gate does not take the moved plan under the old id: re-arming it is refused.
+    set.wait_for_heartbeat(Stage::Registration, Duration::from_secs(5), |s| {
+        s.registration_id == after
+    });
+    let rearm = set.arm_naming(before);
+    assert_eq!(
+        rearm.code,
+        ReplyCode::RegistrationMismatch.code(),
+        "{}",
+        rearm.message
+    );
 
     // Values that agree with the recording: each message's id is the payload's seq.
     set.stop_all();
