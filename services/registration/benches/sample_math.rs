@@ -12,6 +12,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use dynreg_kinematics::RobotIk;
 use dynreg_kinematics::denso::pose_to_denso_p;
 use dynreg_kinematics::pose::from_translation_xyz_fixed_deg;
+use dynreg_registration::predict::{PredictInput, PredictParams, Predictor};
 use dynreg_registration::registration::Cell;
 use dynreg_testkit::chains::{denso_chain, microscribe_chain};
 use dynreg_testkit::cpu::ThreadCpuTime;
@@ -79,6 +80,45 @@ fn sample_math<M: Measurement + 'static>(c: &mut Criterion<M>, clock: &str) {
     });
     c.bench_function(&format!("{clock}/part/denso_p"), |b| {
         b.iter(|| black_box(pose_to_denso_p(black_box(&target), 5)))
+    });
+    // The latency compensation's step (docs/tracking.md): filter, predict, bound.
+    let params = PredictParams {
+        bandwidth_hz: 4.0,
+        rotation_bandwidth_hz: 4.0,
+        noise_mm: 0.1,
+        noise_rad: 0.05f64.to_radians(),
+        period_ns: 2_000_000,
+        max_horizon_ns: 30_000_000,
+        max_distance_mm: 0.5,
+        max_angle_rad: 0.5f64.to_radians(),
+        reset_gap_ns: 20_000_000,
+        reset_innovation_mm: 1.5,
+        reset_innovation_rad: 1.5f64.to_radians(),
+        jump_mm: 1.0,
+        jump_rad: 1f64.to_radians(),
+        settle_samples: 50,
+    };
+    let mut predictor = Predictor::new(params);
+    let implants: Vec<_> = jaw
+        .iter()
+        .map(|q| cell.T_D0_implant(q).expect("implant"))
+        .collect();
+    let mut t = 1_000_000_000u64;
+    c.bench_function(&format!("{clock}/part/predict_step"), |b| {
+        b.iter(|| {
+            t += 2_000_000;
+            let implant = implants[k & 63];
+            k += 1;
+            let input = PredictInput {
+                session: 1,
+                t_sample_ns: t,
+                implant,
+                flange: implant * reg.T_implant_tool,
+                good: true,
+                horizon_ns: 10_000_000,
+            };
+            black_box(predictor.step(black_box(&input), t))
+        })
     });
 }
 
