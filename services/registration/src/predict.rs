@@ -483,6 +483,10 @@ impl Predictor {
             };
             flags.insert(CompensationFlags::DISTANCE_CLAMPED);
         }
+        // Whatever path led here: a target that differs from its measurement says so.
+        if offset_t != Vector3::zeros() || offset_r.angle() != 0.0 {
+            flags.insert(CompensationFlags::PREDICTED);
+        }
         let flange = Pose::from_parts(
             Translation3::from(input.flange.translation.vector + offset_t),
             input.flange.rotation * offset_r,
@@ -734,6 +738,8 @@ mod tests {
             out.reset
         );
         assert!(out.flags.contains(CompensationFlags::JUMP));
+        // The offset kept is the moving jaw's lead: the target differs from its measurement.
+        assert!(out.flags.contains(CompensationFlags::PREDICTED));
         // The previous published target: replay it.
         let mut replay = Predictor::new(params());
         let mut last_out = None;
