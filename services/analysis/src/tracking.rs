@@ -414,7 +414,8 @@ mod tests {
         let (rms, _) = rms_max(&tr.target_noise_mm(0.05)).unwrap();
         assert!((rms - 0.3).abs() < 1e-9, "{rms}");
         // Without the arm's truth, the reported poses stand in (none here: nothing to say).
-        rec.truth.retain(|s| s.payload.kind == TruthKind::Jaw.code());
+        rec.truth
+            .retain(|s| s.payload.kind == TruthKind::Jaw.code());
         let (tr, _) = Tracking::from_recording(&rec);
         assert!(tr.truth_error_mm(0.05).is_empty());
     }

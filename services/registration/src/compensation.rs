@@ -119,7 +119,9 @@ mod tests {
             c.apply(&mut target, &implant, &flange, t);
         }
         let flags = CompensationFlags(target.compensation);
-        assert!(flags.contains(CompensationFlags::ON) && flags.contains(CompensationFlags::PREDICTED));
+        assert!(
+            flags.contains(CompensationFlags::ON) && flags.contains(CompensationFlags::PREDICTED)
+        );
         // The prior robot delay (9 ms) and no pipeline measured yet: 9 ms ahead.
         assert_eq!(target.horizon_us, 9_000);
         let measured = pose::from_rows(&target.T_D0_D6_measured).unwrap();
