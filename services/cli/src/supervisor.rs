@@ -33,6 +33,7 @@ use dynreg_messages::{OutputMode, Stage, StageStatus, qos};
 use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
 use dynreg_runtime::signals::Shutdown;
 use dynreg_runtime::{PolledSubscriber, Ports, now_ns};
+use dynreg_supervision::exits::{PidFd, wait_any_exit};
 use dynreg_supervision::{
     AfterExit, Exit, Plan, PlanOptions, PlannedStage, RestartPolicy, RunDir, RunProcess,
     SimRc8Choice, StageKind, StageLife, Watch,
@@ -254,6 +255,8 @@ struct Supervised {
     planned: PlannedStage,
     program: PathBuf,
     child: Option<Child>,
+    /// Readable once `child` has exited (cleared with `child`): the loop sleeps on it.
+    exit_fd: Option<PidFd>,
     started: Instant,
     life: StageLife,
     /// Started once already (the simulated controller's port is waited for only then).
@@ -354,6 +357,7 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
             program: planned.program(&bins),
             planned: planned.clone(),
             child: None,
+            exit_fd: None,
             started: Instant::now(),
             life: StageLife::new(policy, planned.kind.heartbeat().is_some()),
             ever_started: false,
@@ -377,9 +381,12 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
     outcome.map(|()| ExitCode::SUCCESS)
 }
 
-/// How late the loop may wake (beyond its 20 ms sleep) before the time counts as the
+/// How late the loop may wake (beyond the sleep it asked for) before the time counts as the
 /// supervisor's own stall, excused from every stage's silence.
 const OWN_STALL: Duration = Duration::from_millis(100);
+/// The longest the loop sleeps: heartbeats, hung stages, the acquisition's arguments and a
+/// shutdown are checked at least this often. A child's exit and a restart's due time wake it
+/// at once.
 const TICK: Duration = Duration::from_millis(20);
 
 fn supervise(
@@ -390,6 +397,7 @@ fn supervise(
 ) -> anyhow::Result<()> {
     let mut args_mtime = mtime(args_file);
     let mut last_tick = now_ns();
+    let mut asked = TICK;
     loop {
         if shutdown.requested() {
             return Ok(());
@@ -397,9 +405,9 @@ fn supervise(
         let now = now_ns();
         let gap = Duration::from_nanos(now.saturating_sub(last_tick));
         last_tick = now;
-        if gap > TICK + OWN_STALL {
+        if gap > asked + OWN_STALL {
             for s in set.stages.iter_mut() {
-                s.life.excuse(gap - TICK);
+                s.life.excuse(gap - asked);
             }
         }
         status.drain(|beat| {
@@ -469,8 +477,28 @@ fn supervise(
                 stage.ever_started = true;
             }
         }
-        std::thread::sleep(TICK);
+        asked = sleep_until_due(set);
     }
+}
+
+/// Sleeps until a child exits, the next restart falls due, or one `TICK`; returns the
+/// sleep it asked for (a stall is judged against it).
+fn sleep_until_due(set: &Set) -> Duration {
+    let now = now_ns();
+    let due = set
+        .stages
+        .iter()
+        .filter(|s| s.child.is_none())
+        .filter_map(|s| s.life.next_start_ns())
+        .min()
+        .map(|at| Duration::from_nanos(at.saturating_sub(now)));
+    let timeout = due.map_or(TICK, |d| d.min(TICK));
+    let fds = set.stages.iter().filter_map(|s| s.exit_fd.as_ref());
+    if wait_any_exit(fds, timeout).is_err() {
+        // A failed ppoll (it cannot on valid descriptors) degrades to the plain tick.
+        std::thread::sleep(timeout);
+    }
+    timeout
 }
 
 /// A stage's process ended: log it and apply the policy. Repeated shared-memory failures
@@ -479,6 +507,7 @@ fn reap(run: &mut Run, stage: &mut Supervised, exit: Exit) -> anyhow::Result<()>
     let name = stage.planned.kind.name();
     let ran = stage.started.elapsed().as_secs_f64();
     stage.child = None;
+    stage.exit_fd = None;
     let _ = fs::remove_file(run.dir.pid_file(stage.planned.kind));
     match stage.life.exited(exit, now_ns()) {
         AfterExit::Restart { after } => run.event(&format!(
@@ -551,6 +580,8 @@ fn start(run: &mut Run, stage: &mut Supervised, extra: &[String]) -> anyhow::Res
         Ok(child) => {
             let pid = child.id();
             stage.child = Some(child);
+            // Without a pidfd (a kernel before 5.3) the exit is seen on the next tick.
+            stage.exit_fd = PidFd::open(pid).ok();
             stage.started = Instant::now();
             stage.life.started(pid, now_ns());
             fs::write(run.dir.pid_file(kind), format!("{pid}\n"))?;
@@ -581,6 +612,7 @@ fn start(run: &mut Run, stage: &mut Supervised, extra: &[String]) -> anyhow::Res
 }
 
 fn stop_stage(run: &mut Run, stage: &mut Supervised, grace: Duration) {
+    stage.exit_fd = None;
     let Some(mut child) = stage.child.take() else {
         return;
     };

@@ -5,12 +5,14 @@
 //!   real-time priorities, and the start and stop order, declared once;
 //! - [`policy`]: the restart policy (backoff, exit codes not restarted, repeated
 //!   shared-memory failures, hung stages), pure and driven by the caller's clock;
-//! - [`process`]: which processes of a run folder are alive.
+//! - [`process`]: which processes of a run folder are alive;
+//! - [`exits`]: sleeping until a child exits (pidfds), so a death is seen at once.
 //!
 //! Starting and stopping processes is the supervisor's (services/cli/src/supervisor.rs);
 //! nothing here starts one.
 #![deny(missing_docs)]
 
+pub mod exits;
 pub mod plan;
 pub mod policy;
 pub mod process;

@@ -304,6 +304,16 @@ impl StageLife {
         }
     }
 
+    /// When the stage is next due to start (`Some(0)`: now), or `None` while it runs or is
+    /// parked: the supervisor sleeps no longer than that.
+    pub fn next_start_ns(&self) -> Option<u64> {
+        match self.state {
+            State::Down => Some(0),
+            State::Waiting { at_ns } => Some(at_ns),
+            State::Running { .. } | State::Parked => None,
+        }
+    }
+
     /// The stage's arguments changed (a swapped acquisition): it starts at once, with the
     /// backoff and the failure count started over, whether it was parked, waiting or
     /// running (the caller has stopped the running process).
@@ -360,6 +370,22 @@ mod tests {
             assert!(s.start_due(now));
         }
         assert_eq!(delays, [200, 400, 800, 1600, 3200, 5000, 5000, 5000]);
+    }
+
+    #[test]
+    fn the_next_start_is_the_backoffs_end_and_none_while_running_or_parked() {
+        let mut s = life();
+        assert_eq!(s.next_start_ns(), Some(0));
+        s.started(7, 50 * MS);
+        assert_eq!(s.next_start_ns(), None);
+        let AfterExit::Restart { after } = s.exited(Exit::Signal(libc::SIGKILL), 60 * MS) else {
+            panic!("not restarted");
+        };
+        assert_eq!(s.next_start_ns(), Some(60 * MS + ns(after)));
+        s.started(8, 60 * MS + ns(after));
+        s.exited(Exit::Code(2), 70 * MS + ns(after));
+        assert!(s.is_parked());
+        assert_eq!(s.next_start_ns(), None);
     }
 
     #[test]
