@@ -21,7 +21,8 @@ use dynreg_messages::{
     Command, Feedback, GateMode, GateState, Health, OutputMode, OutputStatus, Reasons,
     SampleQuality, Source, Stage, StageStatus, Target,
 };
-use dynreg_runtime::ports::node_name;
+use dynreg_runtime::ports::Svc;
+use dynreg_runtime::ports::{ipc_config, node_name};
 use dynreg_runtime::{PortHolder, Ports, now_ns};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -166,7 +167,8 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
     // Liveness from iceoryx2's node list: a node whose process died is reported Dead.
     let prefix = format!("dynreg.{}.", instance.as_str());
     let mut nodes: Vec<(String, u32, bool)> = Vec::new();
-    Node::<ipc::Service>::list(Config::global_config(), |state| {
+    // dynreg's own service type and root: the stages' nodes are listed there.
+    Node::<Svc>::list(ipc_config(), |state| {
         let (details, alive) = match &state {
             NodeState::Alive(view) => (view.details().clone(), true),
             NodeState::Dead(view) => (view.details().clone(), false),

@@ -21,6 +21,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 
@@ -282,6 +283,26 @@ fn with_retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> 
     Err(last.expect("at least one attempt"))
 }
 
+/// Where every dynreg process keeps iceoryx2's node and service files: on tmpfs. iceoryx2
+/// `fsync`s each file it creates (a node's details, and a tag per service and port it
+/// opens: about twenty for a stage), which on a disk-backed `/tmp` (its default root,
+/// `/tmp/iceoryx2/`) cost 2-6 ms each on the development VM: most of a restarted stage's
+/// start-up. The shared memory itself is in `/dev/shm` either way. Another program that
+/// wants to open dynreg's services must use this root too (docs/payloads.md).
+pub const IPC_ROOT: &str = "/dev/shm/iceoryx2/";
+
+/// iceoryx2's configuration with dynreg's [`IPC_ROOT`]; the same for every process.
+pub fn ipc_config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        let mut config = Config::global_config().clone();
+        if let Ok(root) = iceoryx2_bb_system_types::path::Path::new(IPC_ROOT.as_bytes()) {
+            config.global.set_root_path(&root);
+        }
+        config
+    })
+}
+
 impl Ports {
     /// Creates this process's node, named after `stage`, for `instance`'s services.
     ///
@@ -293,6 +314,7 @@ impl Ports {
             detail: format!("{e:?}"),
         })?;
         let node = NodeBuilder::new()
+            .config(ipc_config())
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
@@ -329,7 +351,7 @@ impl Ports {
                 .max_subscribers(qos::MAX_SUBSCRIBERS)
                 .max_nodes(qos::MAX_NODES)
                 .subscriber_max_buffer_size(qos::MAX_SUBSCRIBER_BUFFER)
-                .history_size(qos::HISTORY_SIZE)
+                .history_size(qos::history_size(topic))
                 .enable_safe_overflow(qos::SAFE_OVERFLOW)
                 .open_or_create()
         })
@@ -585,6 +607,43 @@ impl<T: Payload> TopicPublisher<T> {
                 service: self.name.clone(),
                 detail: format!("{e:?}"),
             })?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(qos::EVENT_SAMPLE))
+            .map_err(|e| PortsError::Send {
+                service: self.name.clone(),
+                detail: format!("notify: {e:?}"),
+            })?;
+        Ok(delivered)
+    }
+
+    /// Connects subscribers that joined since the last send and hands them the topic's
+    /// history (see `qos::history_size`) now rather than with the next send. Without a new
+    /// subscriber it reads one counter in shared memory: no system call.
+    pub fn update_connections(&self) -> Result<(), PortsError> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| PortsError::Send {
+                service: self.name.clone(),
+                detail: format!("connecting new subscribers: {e:?}"),
+            })
+    }
+
+    /// Builds the sample in the loaned shared memory: `fill` writes it there, starting from
+    /// `T::default()` constructed in place, so nothing is assembled elsewhere and copied in.
+    /// Sends it and wakes the listeners like [`TopicPublisher::send`].
+    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, PortsError>
+    where
+        T: Default,
+    {
+        let mut sample = self.publisher.loan().map_err(|e| PortsError::Send {
+            service: self.name.clone(),
+            detail: format!("{e:?}"),
+        })?;
+        fill(sample.payload_mut());
+        let delivered = sample.send().map_err(|e| PortsError::Send {
+            service: self.name.clone(),
+            detail: format!("{e:?}"),
+        })?;
         self.notifier
             .notify_with_custom_event_id(EventId::new(qos::EVENT_SAMPLE))
             .map_err(|e| PortsError::Send {

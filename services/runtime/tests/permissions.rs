@@ -33,7 +33,7 @@ fn walk(dir: &Path, out: &mut BTreeMap<PathBuf, u32>) {
 }
 
 fn iceoryx2_root() -> PathBuf {
-    let root = *Config::global_config().global.root_path();
+    let root = *dynreg_runtime::ports::ipc_config().global.root_path();
     PathBuf::from(String::from_utf8_lossy(root.as_bytes()).into_owned())
 }
 
