@@ -39,9 +39,19 @@ pub const STAGE_SUBSCRIBER_BUFFER: usize = 256;
 /// The buffer of the recorder's subscribers.
 pub const RECORDER_SUBSCRIBER_BUFFER: usize = MAX_SUBSCRIBER_BUFFER;
 
-/// Samples a late-joining subscriber receives on connect: none. A restarted stage gets the
-/// next fresh sample within a period; a replayed old sample would look fresh to the gate.
-pub const HISTORY_SIZE: usize = 0;
+/// Samples a late-joining subscriber receives on connect. For the data topics none: a
+/// restarted stage gets the next fresh sample within a period, and a replayed old sample
+/// would look fresh to the gate. For `digitizer` the last model of each acquisition: a
+/// model is a session's state, not a sample (registration applies it only to samples of
+/// its session), and a restarted registration or recorder needs it before its first
+/// target, not at the next heartbeat up to 100 ms later.
+pub const fn history_size(topic: crate::service::Topic) -> usize {
+    use crate::service::Topic;
+    match topic {
+        Topic::Digitizer => 1,
+        Topic::Joints | Topic::Target | Topic::Command | Topic::Feedback | Topic::Status => 0,
+    }
+}
 
 /// Samples a publisher may hold loaned at once.
 pub const MAX_LOANED_SAMPLES: usize = 2;

@@ -195,6 +195,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                     send_model(&model_publisher, model, &stamper, last_seq)?;
                     published_model_id = model.model_id;
                 }
+                // A registration or recorder that (re)started since gets the session's model
+                // from the topic's history before this sample, not at the next heartbeat.
+                model_publisher.update_connections()?;
                 let seq = stamper.stamp(&mut sample);
                 last_seq = seq;
                 sample.header.timeline.t_acq_send_ns = now_ns();
