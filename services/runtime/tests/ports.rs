@@ -283,3 +283,41 @@ fn a_second_control_server_cannot_open_and_names_the_holder() {
     // The registration service is another service: its server opens.
     let _reg = second.control_server(ControlService::Registration).unwrap();
 }
+
+#[test]
+fn a_sample_written_in_the_loan_arrives_as_written() {
+    let inst = instance("inplace");
+    let ports = Ports::new(inst, "both").unwrap();
+    let subscriber = ports
+        .polled_subscriber::<JointSample>(Topic::Joints, 16)
+        .unwrap();
+    let publisher = ports.publisher::<JointSample>(Topic::Joints).unwrap();
+    let delivered = publisher
+        .send_with(|s| {
+            // Starts from the default, whatever the loaned memory held before.
+            assert_eq!(*s, JointSample::default());
+            s.header.seq = 9;
+            s.n_joints = 6;
+            s.q_rad[4] = -1.25;
+        })
+        .unwrap();
+    assert_eq!(delivered, 1);
+    let mut got = Vec::new();
+    subscriber.drain(|s| got.push(*s)).unwrap();
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].header.seq, 9);
+    assert_eq!(got[0].n_joints, 6);
+    assert_eq!(got[0].q_rad[4], -1.25);
+    assert_eq!(got[0].q_rad[3], 0.0);
+}
+
+#[test]
+fn nodes_and_services_live_under_the_tmpfs_root() {
+    let root = dynreg_runtime::ports::ipc_config().global.root_path();
+    assert_eq!(root.to_string(), dynreg_runtime::ports::IPC_ROOT);
+    let inst = instance("root");
+    let ports = Ports::new(inst, "rooted").unwrap();
+    let _p = ports.publisher::<JointSample>(Topic::Joints).unwrap();
+    let nodes = std::path::Path::new(dynreg_runtime::ports::IPC_ROOT).join("nodes");
+    assert!(nodes.is_dir(), "{} was not created", nodes.display());
+}
