@@ -12,6 +12,7 @@ use dynreg_messages::{
     Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
     qos,
 };
+use dynreg_registration::calibration::CalibrationInUse;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -54,12 +55,36 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .collect();
     let mut stage = RegistrationStage::new(cell, plan, args.store.clone())
         .map_err(|e| Failure::new(ExitReason::Input, e))?;
+    // Which calibration the cell computes with: every file in the log, its id in replies.
+    let calibration = CalibrationInUse::of(&config);
+    match &calibration {
+        Some(c) => {
+            for line in &c.lines {
+                tracing::info!(calibration = c.short(), "calibration in use: {line}");
+            }
+        }
+        None => tracing::info!("no calibration files: the nominal [cell] transforms are used"),
+    }
+    stage.set_calibration(calibration.as_ref().map(|c| c.id));
     if stage.registration_id() != 0 {
         tracing::info!(
             registration = format!("{:016x}", stage.registration_id()),
             "resumed the saved registration"
         );
     }
+    // `[registration.compensation]`: the jaw filtered and predicted (docs/tracking.md).
+    stage.set_compensation(dynreg_registration::compensation::Compensation::from_config(&config));
+    if stage.compensation().is_some() {
+        let c = &config.registration.compensation;
+        tracing::info!(
+            bandwidth_hz = c.bandwidth_hz,
+            max_horizon_ms = c.max_horizon_ms,
+            max_distance_mm = c.max_distance_mm,
+            max_angle_deg = c.max_angle_deg,
+            "latency compensation on"
+        );
+    }
+    let mut last_compensation_log_ns = 0u64;
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("registration", 20);
@@ -128,6 +153,19 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             if let Some(e) = send_error {
                 return Err(e);
             }
+            // A filter restart is logged, at most once a second (a stream of NaN would flood).
+            if let Some(cause) = stage.take_compensation_reset() {
+                let now = now_ns();
+                if now.saturating_sub(last_compensation_log_ns) >= 1_000_000_000 {
+                    last_compensation_log_ns = now;
+                    let delay = stage.compensation().map(|c| c.delay());
+                    tracing::info!(
+                        horizon_ms = delay.map(|d| d.horizon_ns() as f64 / 1e6),
+                        robot_delay_measured = delay.map(|d| d.robot_measured()),
+                        "compensation filter restarted: {cause}"
+                    );
+                }
+            }
             if stage.last_refusal() != last_refusal {
                 last_refusal = stage.last_refusal();
                 match last_refusal {
@@ -172,6 +210,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                     None if stage.registration_id() == 0 => "not registered".into(),
                     None if stage.reloaded() => "registered (reloaded)".into(),
                     None => "registered".into(),
+                };
+                let detail = match &calibration {
+                    Some(c) => format!("{detail}, {}", c.short()),
+                    None => detail,
                 };
                 heartbeat.set_health(health, &detail);
             }

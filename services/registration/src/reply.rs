@@ -22,16 +22,24 @@ pub struct Summary {
     pub model_id: Option<u64>,
     /// That model's origin, when a session with it is known.
     pub origin: Option<ModelOrigin>,
+    /// The calibration in use ([`crate::calibration::CalibrationInUse::id`]; `None`: the
+    /// nominal `[cell]`).
+    pub calibration: Option<u64>,
 }
 
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let [x, y, z] = self.T_implant_tool_mm;
-        // The id first: the message is cut at 120 bytes, the id must survive.
+        // The id first: the message is cut at 120 bytes, the id must survive, and the
+        // calibration (short; the log names its files) with it.
+        write!(f, "registration {:016x}", self.id)?;
+        if let Some(c) = self.calibration {
+            write!(f, ", cal {:08x}", c >> 32)?;
+        }
         write!(
             f,
-            "registration {:016x}, T_implant_tool ({x:.2}, {y:.2}, {z:.2}) mm, plan step {}",
-            self.id, self.plan_step
+            ", T_implant_tool ({x:.2}, {y:.2}, {z:.2}) mm, plan step {}",
+            self.plan_step
         )?;
         if self.reloaded {
             f.write_str(", reloaded")?;
@@ -49,6 +57,7 @@ impl fmt::Display for Summary {
 
 /// Registration's answer to one operator request.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(non_snake_case)]
 pub enum Reply {
     /// `register`: captured and saved; the new registration.
     Registered(Summary),
@@ -84,6 +93,17 @@ pub enum Reply {
     NotRegistered,
     /// `register` refused: the registration could not be saved (not resumable, not used).
     StoreFailed(String),
+    /// `plan-update`: the placement replaced; the registration in use (if any) has a new id.
+    PlanUpdated {
+        /// Translation of the new `T_M6_implant`, mm.
+        T_M6_implant_mm: [f64; 3],
+        /// The registration's id before (0: none).
+        previous: u64,
+        /// Its id now (0: none).
+        now: u64,
+    },
+    /// `plan-update` refused: no pose, or not a rigid transform.
+    NotRigid(String),
     /// A request that belongs to the gate.
     WrongService(ControlOp),
     /// An unknown request code.
@@ -104,6 +124,8 @@ impl Reply {
             Reply::UnknownPlanStep { .. } => ReplyCode::UnknownPlanStep,
             Reply::NotRegistered => ReplyCode::NotRegistered,
             Reply::StoreFailed(_) => ReplyCode::StoreFailed,
+            Reply::PlanUpdated { .. } => ReplyCode::PlanUpdated,
+            Reply::NotRigid(_) => ReplyCode::NotRigid,
             Reply::WrongService(_) => ReplyCode::WrongService,
             Reply::UnknownRequest(_) => ReplyCode::UnknownRequest,
         }
@@ -150,6 +172,18 @@ impl fmt::Display for Reply {
             }
             Reply::NotRegistered => f.write_str("not registered"),
             Reply::StoreFailed(e) => f.write_str(e),
+            Reply::PlanUpdated {
+                T_M6_implant_mm: [x, y, z],
+                previous,
+                now,
+            } => {
+                // The new id first: the message is cut at 120 bytes.
+                if *now != 0 {
+                    write!(f, "registration {now:016x} (was {previous:016x}): arm it; ")?;
+                }
+                write!(f, "plan placement T_M6_implant ({x:.2}, {y:.2}, {z:.2}) mm")
+            }
+            Reply::NotRigid(e) => write!(f, "not a rigid transform: {e}"),
             Reply::WrongService(op) => {
                 write!(f, "{op} is not a registration request (ask the gate)")
             }

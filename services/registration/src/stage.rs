@@ -12,6 +12,7 @@ use dynreg_messages::{
 };
 
 use crate::gate_watch::{GateView, GateWatch};
+use crate::plan_update;
 use crate::registration::{Cell, Registration};
 use crate::reply::{Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
@@ -79,6 +80,20 @@ pub struct RegistrationStage {
     last_refusal: Option<Refusal>,
     /// The gate's state, from its commands: `register` is refused while it tracks.
     gate: GateWatch,
+    /// The latency compensation, when switched on (docs/tracking.md).
+    compensation: Option<crate::compensation::Compensation>,
+    /// Why the compensation's filter last started again, for the process's log.
+    compensation_reset: Option<crate::predict::ResetCause>,
+    /// The calibration the cell computes with (`None`: the nominal `[cell]`), as reported.
+    calibration: Option<u64>,
+    /// [`crate::calibration::cell_id`] of the cell, and of the registration in use when it
+    /// was captured (`None`: a save from before the id was kept).
+    cell_id: u64,
+    registration_cell_id: Option<u64>,
+    /// `[cell] T_M6_implant`, the plan placement configured.
+    configured_placement: Pose,
+    /// A placement a `plan-update` set in its stead (`None`: the configured one).
+    placement: Option<Pose>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -88,6 +103,14 @@ pub enum Refusal {
     NoModel {
         /// The session.
         session: u64,
+    },
+    /// The registration was captured under another calibration of `T_D0_M0`,
+    /// `T_M6_implant` or `T_D6_tool` ([`crate::calibration::cell_id`]) than the cell's now.
+    CellMismatch {
+        /// The registration's.
+        registered: u64,
+        /// The cell's.
+        current: u64,
     },
     /// The registration was captured with another digitizer model than the session's.
     ModelMismatch {
@@ -112,6 +135,15 @@ impl std::fmt::Display for Refusal {
                 f,
                 "model {:08x} ≠ session's {:08x}: register again",
                 r >> 32,
+                current >> 32
+            ),
+            Refusal::CellMismatch {
+                registered,
+                current,
+            } => write!(
+                f,
+                "cell {:08x} ≠ {:08x}: calibration changed, register again",
+                registered >> 32,
                 current >> 32
             ),
             Refusal::ModelMismatch {
@@ -143,6 +175,8 @@ impl RegistrationStage {
         plan: Vec<(String, Pose)>,
         store: Option<PathBuf>,
     ) -> Result<Self, StageError> {
+        let configured_placement = cell.T_M6_implant;
+        let cell_id = crate::calibration::cell_id(&cell);
         let mut stage = Self {
             cell,
             plan,
@@ -158,6 +192,13 @@ impl RegistrationStage {
             registration_model_id: None,
             last_refusal: None,
             gate: GateWatch::default(),
+            compensation: None,
+            compensation_reset: None,
+            calibration: None,
+            cell_id,
+            registration_cell_id: None,
+            configured_placement,
+            placement: None,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -172,9 +213,36 @@ impl RegistrationStage {
                 0
             };
             stage.registration_model_id = saved.digitizer_model_id;
+            stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
+            if let Some(rows) = &saved.T_M6_implant {
+                let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
+                stage.cell.T_M6_implant = p;
+                stage.placement = plan_update::as_override(p, &configured_placement);
+            }
         }
         Ok(stage)
+    }
+
+    /// Notes the calibration the cell was built with
+    /// ([`crate::calibration::CalibrationInUse::id`]), for replies.
+    pub fn set_calibration(&mut self, id: Option<u64>) {
+        self.calibration = id;
+    }
+
+    /// Switches the latency compensation on (`Some`) or off.
+    pub fn set_compensation(&mut self, compensation: Option<crate::compensation::Compensation>) {
+        self.compensation = compensation;
+    }
+
+    /// The latency compensation in use, if any.
+    pub fn compensation(&self) -> Option<&crate::compensation::Compensation> {
+        self.compensation.as_ref()
+    }
+
+    /// Why the compensation's filter started again since the last call, if it did.
+    pub fn take_compensation_reset(&mut self) -> Option<crate::predict::ResetCause> {
+        self.compensation_reset.take()
     }
 
     /// The registration in use (0 = none).
@@ -281,6 +349,16 @@ impl RegistrationStage {
                 registered: self.registration_model_id,
                 current: self.cell_model_id,
             });
+        } else if self.registration.is_some()
+            && let Some(registered) = self.registration_cell_id
+            && registered != self.cell_id
+        {
+            // Captured under another calibration of the cell's transforms: the relation
+            // would place the drill elsewhere than where it was captured.
+            self.last_refusal = Some(Refusal::CellMismatch {
+                registered,
+                current: self.cell_id,
+            });
         } else if let Some(registration) = &self.registration {
             let relation = match self.plan_step {
                 0 => registration.T_implant_tool,
@@ -289,6 +367,14 @@ impl RegistrationStage {
             match self.cell.flange_target(&relation, &q[..n]) {
                 Ok(T_D0_D6) => {
                     target.T_D0_D6 = pose::to_rows(&T_D0_D6);
+                    target.T_D0_D6_measured = target.T_D0_D6;
+                    if let Some(c) = &mut self.compensation
+                        && let Ok(T_D0_implant) = pose::from_rows(&target.T_D0_implant)
+                        && let Some(cause) =
+                            c.apply(&mut target, &T_D0_implant, &T_D0_D6, t_recv_ns)
+                    {
+                        self.compensation_reset = Some(cause);
+                    }
                     flags.insert(TargetFlags::REGISTERED);
                     if self.reloaded {
                         flags.insert(TargetFlags::RELOADED);
@@ -303,8 +389,11 @@ impl RegistrationStage {
         target
     }
 
-    /// Keeps the robot's reported pose for the next capture.
+    /// Keeps the robot's reported pose for the next capture (and the loop's delay).
     pub fn on_feedback(&mut self, feedback: &Feedback) {
+        if let Some(c) = &mut self.compensation {
+            c.on_feedback(feedback);
+        }
         if feedback.pose_valid != 0
             && let Ok(p) = pose::from_rows(&feedback.T_D0_D6_actual)
         {
@@ -329,6 +418,7 @@ impl RegistrationStage {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns, now_unix_s),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
             None => Reply::UnknownRequest(request.op),
@@ -351,6 +441,7 @@ impl RegistrationStage {
             reloaded: self.reloaded,
             model_id: self.registration_model_id,
             origin,
+            calibration: self.calibration,
         })
     }
 
@@ -383,7 +474,7 @@ impl RegistrationStage {
             Ok(r) => r,
             Err(e) => return Reply::CaptureFailed(e.to_string()),
         };
-        let id = registration.id();
+        let id = plan_update::registration_id(registration.id(), self.placement.as_ref());
         if let Some(path) = &self.store {
             let saved = SavedRegistration {
                 version: STORE_VERSION,
@@ -392,6 +483,8 @@ impl RegistrationStage {
                 plan_step,
                 captured_unix_s: now_unix_s,
                 digitizer_model_id: Some(self.cell_model_id),
+                T_M6_implant: self.placement.as_ref().map(pose::to_rows),
+                cell_id: Some(self.cell_id),
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
@@ -401,12 +494,58 @@ impl RegistrationStage {
         self.registration = Some(registration);
         self.registration_id = id;
         self.registration_model_id = Some(self.cell_model_id);
+        self.registration_cell_id = Some(self.cell_id);
         self.plan_step = plan_step;
         self.reloaded = false;
         match self.summary() {
             Some(s) => Reply::Registered(s),
             None => Reply::NotRegistered,
         }
+    }
+
+    /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
+    /// gate tracks or when not rigid; the registration in use gets a new id, saved.
+    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
+        let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
+            Ok(p) => p,
+            Err(refusal) => return refusal,
+        };
+        let over = plan_update::as_override(placement, &self.configured_placement);
+        let previous = self.registration_id;
+        let mut now = 0;
+        if let Some(r) = &self.registration {
+            now = plan_update::registration_id(r.id(), over.as_ref());
+            if let Some(path) = &self.store {
+                let saved = SavedRegistration {
+                    version: STORE_VERSION,
+                    id: now,
+                    T_implant_tool: pose::to_rows(&r.T_implant_tool),
+                    plan_step: self.plan_step,
+                    captured_unix_s: now_unix_s,
+                    digitizer_model_id: self.registration_model_id,
+                    T_M6_implant: over.as_ref().map(pose::to_rows),
+                    cell_id: self.registration_cell_id,
+                };
+                // Not saved means a restart would return to the old plan: refuse instead.
+                if let Err(e) = store::save(path, &saved) {
+                    return Reply::StoreFailed(e.to_string());
+                }
+            }
+            self.registration_id = now;
+        }
+        self.cell.T_M6_implant = placement;
+        self.placement = over;
+        let t = placement.translation.vector;
+        Reply::PlanUpdated {
+            T_M6_implant_mm: [t.x, t.y, t.z],
+            previous,
+            now,
+        }
+    }
+
+    /// The plan placement targets are computed with (`T_M6_implant`).
+    pub fn plan_placement(&self) -> Pose {
+        self.cell.T_M6_implant
     }
 
     fn select_plan_step(&mut self, step: u32) -> Reply {

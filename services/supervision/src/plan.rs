@@ -23,19 +23,28 @@ pub enum StageKind {
     Registration,
     /// `dynreg-acquisition`: the digitizer (or its simulation, or a replay).
     Acquisition,
+    /// `dynreg-igtl`: the OpenIGTLink server for 3D Slicer (`[igtl] enabled`), off the hot
+    /// path: started after the pipeline, stopped first.
+    Igtl,
+    /// `dynreg-foxglove`: the live view for the Foxglove app (`[foxglove] enabled`), off
+    /// the hot path like the OpenIGTLink server.
+    Foxglove,
 }
 
 impl StageKind {
     /// The start order: the recorder first (it records everything that follows), the
     /// controller before the output that connects to it, then downstream first so that every
-    /// stage's consumer is listening before its first sample, the acquisition last.
-    pub const START_ORDER: [StageKind; 6] = [
+    /// stage's consumer is listening before its first sample, the acquisition last of the
+    /// pipeline; then the viewers.
+    pub const START_ORDER: [StageKind; 8] = [
         StageKind::Recorder,
         StageKind::SimRc8,
         StageKind::Output,
         StageKind::Safety,
         StageKind::Registration,
         StageKind::Acquisition,
+        StageKind::Igtl,
+        StageKind::Foxglove,
     ];
 
     /// The stop order, the start order reversed: upstream first, so the gate sees its input
@@ -55,6 +64,8 @@ impl StageKind {
             StageKind::Safety => "safety",
             StageKind::Registration => "registration",
             StageKind::Acquisition => "acquisition",
+            StageKind::Igtl => "igtl",
+            StageKind::Foxglove => "foxglove",
         }
     }
 
@@ -72,6 +83,8 @@ impl StageKind {
             StageKind::Safety => "dynreg-safety",
             StageKind::Registration => "dynreg-registration",
             StageKind::Acquisition => "dynreg-acquisition",
+            StageKind::Igtl => "dynreg-igtl",
+            StageKind::Foxglove => "dynreg-foxglove",
         }
     }
 
@@ -85,6 +98,8 @@ impl StageKind {
             StageKind::Safety => Some(Stage::Safety),
             StageKind::Registration => Some(Stage::Registration),
             StageKind::Acquisition => Some(Stage::Acquisition),
+            StageKind::Igtl => Some(Stage::Igtl),
+            StageKind::Foxglove => Some(Stage::Foxglove),
         }
     }
 
@@ -97,7 +112,7 @@ impl StageKind {
             StageKind::Safety => Some(30),
             StageKind::Output => Some(25),
             StageKind::Registration | StageKind::Acquisition => Some(20),
-            StageKind::Recorder | StageKind::SimRc8 => None,
+            StageKind::Recorder | StageKind::SimRc8 | StageKind::Igtl | StageKind::Foxglove => None,
         }
     }
 
@@ -155,6 +170,10 @@ pub struct PlanOptions {
     pub sim_rc8: SimRc8Choice,
     /// The output mode, overriding `[output] mode`.
     pub output: Option<OutputMode>,
+    /// Run the OpenIGTLink server (`[igtl] enabled`).
+    pub igtl: bool,
+    /// Run the Foxglove live view (`[foxglove] enabled`).
+    pub foxglove: bool,
 }
 
 /// One process of the plan.
@@ -249,6 +268,11 @@ impl Plan {
                             .display()
                             .to_string(),
                     ]);
+                    // The arm's truth on `<instance>/truth`, recorded for the tracking report.
+                    args.extend([
+                        "--instance".to_owned(),
+                        options.instance.as_str().to_owned(),
+                    ]);
                     listens_on = Some(listen);
                 }
                 StageKind::Output => {
@@ -257,6 +281,16 @@ impl Plan {
                     }
                 }
                 StageKind::Safety | StageKind::Acquisition => {}
+                StageKind::Igtl => {
+                    if !options.igtl {
+                        continue;
+                    }
+                }
+                StageKind::Foxglove => {
+                    if !options.foxglove {
+                        continue;
+                    }
+                }
                 StageKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
@@ -317,6 +351,8 @@ mod tests {
             no_record: false,
             sim_rc8: SimRc8Choice::Auto,
             output: None,
+            igtl: true,
+            foxglove: true,
         }
     }
 
@@ -347,7 +383,9 @@ mod tests {
                 "--listen",
                 "127.0.0.1:5007",
                 "--motion-log",
-                "/runs/r1/sim-rc8-motion.jsonl"
+                "/runs/r1/sim-rc8-motion.jsonl",
+                "--instance",
+                "bench"
             ]
         );
     }
@@ -414,6 +452,19 @@ mod tests {
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_record);
         assert!(plan.get(StageKind::Recorder).is_none());
+        let no_igtl = PlanOptions {
+            igtl: false,
+            ..options()
+        };
+        let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_igtl);
+        assert!(plan.get(StageKind::Igtl).is_none());
+        let no_foxglove = PlanOptions {
+            foxglove: false,
+            ..options()
+        };
+        let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_foxglove);
+        assert!(plan.get(StageKind::Foxglove).is_none());
+        assert!(plan.get(StageKind::Igtl).is_some());
     }
 
     #[test]
@@ -422,6 +473,8 @@ mod tests {
         assert_eq!(
             stop,
             [
+                "foxglove",
+                "igtl",
                 "acquisition",
                 "registration",
                 "safety",
@@ -448,7 +501,9 @@ mod tests {
                 "denso-output",
                 "safety",
                 "registration",
-                "acquisition"
+                "acquisition",
+                "igtl",
+                "foxglove"
             ]
         );
         for kind in StageKind::START_ORDER {
