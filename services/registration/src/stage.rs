@@ -90,10 +90,14 @@ pub struct RegistrationStage {
     /// was captured (`None`: a save from before the id was kept).
     cell_id: u64,
     registration_cell_id: Option<u64>,
+    /// `dynreg calibrate base`'s slow target, when this process offers it.
+    calibration_motion: Option<crate::calibration_pose::CalibrationMotion>,
     /// `[cell] T_M6_implant`, the plan placement configured.
     configured_placement: Pose,
     /// A placement a `plan-update` set in its stead (`None`: the configured one).
     placement: Option<Pose>,
+    /// When the registration in use was captured (Unix s; saved again by a plan-update).
+    captured_unix_s: u64,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -197,8 +201,10 @@ impl RegistrationStage {
             calibration: None,
             cell_id,
             registration_cell_id: None,
+            calibration_motion: None,
             configured_placement,
             placement: None,
+            captured_unix_s: 0,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -215,6 +221,7 @@ impl RegistrationStage {
             stage.registration_model_id = saved.digitizer_model_id;
             stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
+            stage.captured_unix_s = saved.captured_unix_s;
             if let Some(rows) = &saved.T_M6_implant {
                 let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
                 stage.cell.T_M6_implant = p;
@@ -222,6 +229,16 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// Offers calibration moves (`calibration-pose`) with `motion`.
+    pub fn set_calibration_motion(&mut self, motion: crate::calibration_pose::CalibrationMotion) {
+        self.calibration_motion = Some(motion);
+    }
+
+    /// The running calibration's registration id, if one runs.
+    pub fn calibration_id(&self) -> Option<u64> {
+        self.calibration_motion.as_ref().and_then(|m| m.id())
     }
 
     /// Notes the calibration the cell was built with
@@ -344,6 +361,20 @@ impl RegistrationStage {
                 return target;
             }
         }
+        // A running base calibration replaces the target: its own slow trajectory under its
+        // own registration id (the jaw pose stays the digitizer's, for the gate's rules).
+        if let Some(m) = &self.calibration_motion
+            && let Some(id) = m.id()
+            && let Some(p) = m.target(sample.header.timeline.t_sample_ns)
+        {
+            target.T_D0_D6 = pose::to_rows(&p);
+            target.T_D0_D6_measured = target.T_D0_D6;
+            target.registration_id = id;
+            target.plan_step = 0;
+            flags.insert(TargetFlags::REGISTERED);
+            target.flags = flags.bits();
+            return target;
+        }
         if self.registration.is_some() && self.registration_model_id != Some(self.cell_model_id) {
             self.last_refusal = Some(Refusal::ModelMismatch {
                 registered: self.registration_model_id,
@@ -418,7 +449,8 @@ impl RegistrationStage {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
-            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns, now_unix_s),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
+            Some(ControlOp::CalibrationPose) => self.calibration_pose(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
             None => Reply::UnknownRequest(request.op),
@@ -496,6 +528,7 @@ impl RegistrationStage {
         self.registration_model_id = Some(self.cell_model_id);
         self.registration_cell_id = Some(self.cell_id);
         self.plan_step = plan_step;
+        self.captured_unix_s = now_unix_s;
         self.reloaded = false;
         match self.summary() {
             Some(s) => Reply::Registered(s),
@@ -505,7 +538,7 @@ impl RegistrationStage {
 
     /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
     /// gate tracks or when not rigid; the registration in use gets a new id, saved.
-    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
+    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
         let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
             Ok(p) => p,
             Err(refusal) => return refusal,
@@ -521,7 +554,7 @@ impl RegistrationStage {
                     id: now,
                     T_implant_tool: pose::to_rows(&r.T_implant_tool),
                     plan_step: self.plan_step,
-                    captured_unix_s: now_unix_s,
+                    captured_unix_s: self.captured_unix_s,
                     digitizer_model_id: self.registration_model_id,
                     T_M6_implant: over.as_ref().map(pose::to_rows),
                     cell_id: self.registration_cell_id,
@@ -546,6 +579,21 @@ impl RegistrationStage {
     /// The plan placement targets are computed with (`T_M6_implant`).
     pub fn plan_placement(&self) -> Pose {
         self.cell.T_M6_implant
+    }
+
+    /// `calibration-pose` (see [`crate::calibration_pose`]).
+    fn calibration_pose(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
+        let gate = self.gate.view(now_ns);
+        let Some(m) = &mut self.calibration_motion else {
+            return Reply::PoseRefused(crate::calibration_pose::PoseRefusal::Unavailable);
+        };
+        if request.arg == 0 {
+            return Reply::CalibrationEnded(m.end());
+        }
+        match m.request(request, self.T_D0_D6_actual.as_ref(), gate, now_ns) {
+            Ok(a) => Reply::CalibrationMoving(a),
+            Err(r) => Reply::PoseRefused(r),
+        }
     }
 
     fn select_plan_step(&mut self, step: u32) -> Reply {
