@@ -30,6 +30,8 @@ import iceoryx2 as iox2
 
 from dynreg_payloads import GATE_STATES, HEADER_SYNTHETIC, Command, JointSample, layout
 
+# Where dynreg keeps iceoryx2's node and service files (dynreg_runtime::ports::IPC_ROOT).
+IPC_ROOT = "/dev/shm/iceoryx2/"
 # 256 samples: half a second at 500 Hz, as deep as a dynreg stage's own buffer.
 BUFFER = 256
 POLL_S = 0.001
@@ -108,8 +110,13 @@ def run(args):
         print(json.dumps({"JointSample": layout(JointSample), "Command": layout(Command)}))
         return 0
     iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
+    # dynreg's iceoryx2 files are on tmpfs, not in iceoryx2's default /tmp/iceoryx2/
+    # (docs/payloads.md, "The root folder").
+    config = iox2.config.default()
+    config.global_cfg.root_path = iox2.Path.new(IPC_ROOT)
     node = (
         iox2.NodeBuilder.new()
+        .config(config)
         .name(iox2.NodeName.new("python.follow"))
         .create(iox2.ServiceType.Ipc)
     )

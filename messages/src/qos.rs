@@ -49,7 +49,12 @@ pub const fn history_size(topic: crate::service::Topic) -> usize {
     use crate::service::Topic;
     match topic {
         Topic::Digitizer => 1,
-        Topic::Joints | Topic::Target | Topic::Command | Topic::Feedback | Topic::Status => 0,
+        Topic::Joints
+        | Topic::Target
+        | Topic::Command
+        | Topic::Feedback
+        | Topic::Status
+        | Topic::Truth => 0,
     }
 }
 
