@@ -5,6 +5,7 @@
 //! ([`Stamper`]) and publishes. Sources never see iceoryx2.
 #![deny(missing_docs)]
 
+pub mod follow;
 pub mod microscribe;
 pub mod replay;
 pub mod sim;

@@ -40,6 +40,14 @@ struct Args {
     /// For `microscribe`: the baud rate (default: detect).
     #[arg(long)]
     baud: Option<u32>,
+    /// For `sim`: follow mode (base calibration): the stylus tip follows the robot's actual
+    /// tool tip from `<i>/feedback`, through this TRUE digitizer base in the robot base,
+    /// "x,y,z,rx,ry,rz" (mm, degrees XYZ fixed); it must differ from the configured one.
+    #[arg(long = "true-T-D0-M0", allow_hyphen_values = true)]
+    true_t_d0_m0: Option<String>,
+    /// For follow mode: the point noise per axis, mm (one offset per touch).
+    #[arg(long, default_value_t = 0.05)]
+    point_noise_mm: f64,
     /// For `replay`: speed factor (1 = recorded timing).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -53,7 +61,11 @@ fn main() -> ExitCode {
     run_stage("acquisition", || run(args))
 }
 
-fn open_source(args: &Args, config: &CellConfig) -> Result<Box<dyn SampleSource>, Failure> {
+fn open_source(
+    args: &Args,
+    config: &CellConfig,
+    ports: &Ports,
+) -> Result<Box<dyn SampleSource>, Failure> {
     let source_name = args
         .source
         .clone()
@@ -66,6 +78,7 @@ fn open_source(args: &Args, config: &CellConfig) -> Result<Box<dyn SampleSource>
     })?;
     let setup = |e: SourceError| Failure::new(ExitReason::Input, e);
     match source {
+        Source::Sim if args.true_t_d0_m0.is_some() => open_follow(args, config, ports),
         Source::Sim => {
             let profile_arg = args
                 .profile
@@ -165,8 +178,8 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let instance = args.stage.instance()?;
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("acquisition", 20);
-    let mut source = open_source(&args, &config)?;
     let ports = Ports::new(instance, Stage::Acquisition.name())?;
+    let mut source = open_source(&args, &config, &ports)?;
     let publisher = ports.publisher::<JointSample>(Topic::Joints)?;
     let model_publisher = ports.publisher::<DigitizerModel>(Topic::Digitizer)?;
     let truth_publisher = ports.publisher::<Truth>(Topic::Truth)?;
@@ -252,6 +265,82 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     heartbeat.set_health(Health::Stopping, "stopped");
     let _ = heartbeat.send_now(now_ns());
     Ok(ExitReason::Stopped)
+}
+
+/// The simulated digitizer in follow mode (`--true-T-D0-M0`), reading `<i>/feedback`.
+#[allow(non_snake_case)]
+fn open_follow(
+    args: &Args,
+    config: &CellConfig,
+    ports: &Ports,
+) -> Result<Box<dyn SampleSource>, Failure> {
+    use dynreg_acquisition::follow::{FollowOptions, FollowSource, Follower};
+    let text = args.true_t_d0_m0.as_deref().unwrap_or_default();
+    let bad = |why: String| {
+        Failure::new(
+            ExitReason::Config,
+            format!("--true-T-D0-M0 {text:?}: {why}"),
+        )
+    };
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(format!("{e}; expected x,y,z,rx,ry,rz (mm, degrees)")))?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad(
+            "expected six finite numbers x,y,z,rx,ry,rz (mm, degrees)".into(),
+        ));
+    }
+    let T_D0_M0_true = dynreg_kinematics::pose::from_translation_xyz_fixed_deg(
+        [v[0], v[1], v[2]],
+        [v[3], v[4], v[5]],
+    );
+    let nominal = config.T_D0_M0();
+    let dt = dynreg_kinematics::pose::translation_distance_mm(&T_D0_M0_true, &nominal);
+    let dr = dynreg_kinematics::pose::rotation_distance_rad(&T_D0_M0_true, &nominal).to_degrees();
+    if dt < 1e-6 && dr < 1e-6 {
+        return Err(bad(
+            "the same as the configured cell.T_D0_M0: a calibration would have nothing to recover"
+                .into(),
+        ));
+    }
+    let mut opts = FollowOptions::new(T_D0_M0_true, config.T_D6_tool());
+    opts.noise_mm = args.point_noise_mm;
+    let follower = Follower::new(
+        config.digitizer_chain(),
+        config.counts_per_rev(),
+        &config.digitizer_home_rad(),
+        opts,
+    )
+    .map_err(|e| Failure::new(ExitReason::Config, e))?;
+    let period_us = args.period_us.unwrap_or(config.acquisition.period_us);
+    if period_us == 0 {
+        return Err(Failure::new(
+            ExitReason::Config,
+            "--period-us 0: expected a positive period",
+        ));
+    }
+    let feedback = ports.polled_subscriber::<dynreg_messages::Feedback>(Topic::Feedback, 16)?;
+    let poll = Box::new(move || {
+        let mut last = None;
+        feedback
+            .drain(|fb| last = Some(*fb))
+            .map_err(|e| e.to_string())?;
+        Ok(last)
+    });
+    tracing::info!(
+        period_us,
+        noise_mm = args.point_noise_mm,
+        from_nominal_mm = dt,
+        from_nominal_deg = dr,
+        "simulated digitizer following the robot's tool tip"
+    );
+    Ok(Box::new(FollowSource::new(
+        follower,
+        period_us as u64 * 1000,
+        poll,
+    )))
 }
 
 /// Publishes `model` for this session (`seq` = the last sample sent before it).
