@@ -324,8 +324,8 @@ fn nodes_and_services_live_under_the_tmpfs_root() {
 
 #[test]
 fn the_python_example_opens_the_same_root() {
-    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples/python/follow.py");
+    let example =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/python/follow.py");
     let text = std::fs::read_to_string(&example).unwrap();
     let line = format!("IPC_ROOT = \"{}\"", dynreg_runtime::ports::IPC_ROOT);
     assert!(
