@@ -596,24 +596,31 @@ impl<T: Payload> TopicPublisher<T> {
     /// Writes `value` into a loaned shared-memory sample, sends it and wakes the listeners.
     /// Returns how many subscribers received it.
     pub fn send(&self, value: T) -> Result<usize, PortsError> {
-        let sample = self.publisher.loan_uninit().map_err(|e| PortsError::Send {
-            service: self.name.clone(),
-            detail: format!("{e:?}"),
-        })?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| self.send_error(format!("{e:?}")))?;
         let delivered = sample
             .write_payload(value)
             .send()
-            .map_err(|e| PortsError::Send {
-                service: self.name.clone(),
-                detail: format!("{e:?}"),
-            })?;
+            .map_err(|e| self.send_error(format!("{e:?}")))?;
+        self.notify()?;
+        Ok(delivered)
+    }
+
+    fn send_error(&self, detail: String) -> PortsError {
+        PortsError::Send {
+            service: self.name.clone(),
+            detail,
+        }
+    }
+
+    /// Wakes the topic's listeners (the futex: no system call when nobody sleeps).
+    fn notify(&self) -> Result<(), PortsError> {
         self.notifier
             .notify_with_custom_event_id(EventId::new(qos::EVENT_SAMPLE))
-            .map_err(|e| PortsError::Send {
-                service: self.name.clone(),
-                detail: format!("notify: {e:?}"),
-            })?;
-        Ok(delivered)
+            .map(|_| ())
+            .map_err(|e| self.send_error(format!("notify: {e:?}")))
     }
 
     /// Connects subscribers that joined since the last send and hands them the topic's
@@ -622,10 +629,7 @@ impl<T: Payload> TopicPublisher<T> {
     pub fn update_connections(&self) -> Result<(), PortsError> {
         self.publisher
             .update_connections()
-            .map_err(|e| PortsError::Send {
-                service: self.name.clone(),
-                detail: format!("connecting new subscribers: {e:?}"),
-            })
+            .map_err(|e| self.send_error(format!("connecting new subscribers: {e:?}")))
     }
 
     /// Builds the sample in the loaned shared memory: `fill` writes it there, starting from
@@ -635,21 +639,15 @@ impl<T: Payload> TopicPublisher<T> {
     where
         T: Default,
     {
-        let mut sample = self.publisher.loan().map_err(|e| PortsError::Send {
-            service: self.name.clone(),
-            detail: format!("{e:?}"),
-        })?;
+        let mut sample = self
+            .publisher
+            .loan()
+            .map_err(|e| self.send_error(format!("{e:?}")))?;
         fill(sample.payload_mut());
-        let delivered = sample.send().map_err(|e| PortsError::Send {
-            service: self.name.clone(),
-            detail: format!("{e:?}"),
-        })?;
-        self.notifier
-            .notify_with_custom_event_id(EventId::new(qos::EVENT_SAMPLE))
-            .map_err(|e| PortsError::Send {
-                service: self.name.clone(),
-                detail: format!("notify: {e:?}"),
-            })?;
+        let delivered = sample
+            .send()
+            .map_err(|e| self.send_error(format!("{e:?}")))?;
+        self.notify()?;
         Ok(delivered)
     }
 }
