@@ -21,6 +21,9 @@ use crate::instance_args::InstanceArgs;
 
 #[derive(Debug, clap::Subcommand)]
 pub enum CalibrateCommand {
+    /// Base to base: the robot's tool tip at each position of `[calibration.base]
+    /// pattern_mm` (vetted calibration-pose moves), the stylus on it; writes T_D0_M0.
+    Base(crate::calibrate_base::BaseArgs),
     /// A tip offset from pivoting about a fixed point: the stylus in a divot (its tip in the
     /// last encoder's frame) or the drill in a cone (its tip in the wrist frame, T_D6_tool).
     Pivot(crate::calibrate_pivot::PivotArgs),
@@ -31,6 +34,7 @@ pub enum CalibrateCommand {
 
 pub fn run(command: CalibrateCommand) -> anyhow::Result<ExitCode> {
     match command {
+        CalibrateCommand::Base(a) => crate::calibrate_base::run(a),
         CalibrateCommand::Pivot(a) => crate::calibrate_pivot::run(a),
         CalibrateCommand::Plan(a) => crate::calibrate_plan::run(a),
     }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod calibrate;
+mod calibrate_base;
 mod calibrate_pivot;
 mod calibrate_plan;
 mod config_cmd;
@@ -29,7 +30,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Calibrate the cell: pivot (a tool tip), plan (the implant plan on the jaw).
+    /// Calibrate the cell: base (T_D0_M0), pivot (a tool tip), plan (the implant plan on the jaw).
     #[command(subcommand)]
     Calibrate(calibrate::CalibrateCommand),
     /// Check a configuration file.
