@@ -24,7 +24,7 @@ use dynreg_messages::{
     ControlOp, ControlReply, ControlRequest, DigitizerModel, Feedback, JointSample, ReplyCode,
     SampleQuality,
 };
-use dynreg_runtime::{ControlClient, PolledSubscriber, Ports, now_ns};
+use dynreg_runtime::{ControlClient, PolledSubscriber, Ports, Shutdown, now_ns};
 use nalgebra::{Point3, Vector3};
 
 use crate::calibrate::{self, Digitizer};
@@ -105,6 +105,8 @@ pub enum BaseError {
     },
     #[error("{0} digitizer models while measuring: measure with one arm and one table")]
     ModelChanged(usize),
+    #[error("interrupted (SIGINT/SIGTERM)")]
+    Interrupted,
     #[error("only {have} pattern positions for at least {need} points")]
     TooFewPositions { have: usize, need: usize },
 }
@@ -141,10 +143,15 @@ struct Live {
     robot: Option<(Pose, Point3<f64>, Instant)>,
     /// Joint samples since the last drain: buttons, quality, the stylus tip in M0.
     samples: Vec<(u32, u32, Point3<f64>)>,
+    /// Ctrl-C or SIGTERM: stop measuring, and still end the calibration.
+    shutdown: Shutdown,
 }
 
 impl Live {
     fn pump(&mut self) -> anyhow::Result<()> {
+        if self.shutdown.requested() {
+            return Err(BaseError::Interrupted.into());
+        }
         let mut error = None;
         let digitizer = &mut self.digitizer;
         self.models.drain(|m| {
@@ -255,6 +262,7 @@ pub fn run(args: BaseArgs) -> anyhow::Result<ExitCode> {
         T_D6_tool: config.T_D6_tool(),
         robot: None,
         samples: Vec::new(),
+        shutdown: Shutdown::install()?,
         instance,
         _ports: ports,
     };
