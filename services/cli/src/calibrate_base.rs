@@ -27,7 +27,7 @@ use dynreg_messages::{
 use dynreg_runtime::{ControlClient, PolledSubscriber, Ports, Shutdown, now_ns};
 use nalgebra::{Point3, Vector3};
 
-use crate::calibrate::{self, Digitizer};
+use crate::calibrate_io::{self, Digitizer};
 use crate::instance_args::InstanceArgs;
 
 /// Feedback older than this is not the robot's pose now.
@@ -232,7 +232,7 @@ struct Pair {
 }
 
 pub fn run(args: BaseArgs) -> anyhow::Result<ExitCode> {
-    let config = calibrate::load_config(&args.config)?;
+    let config = calibrate_io::load_config(&args.config)?;
     let base = &config.calibration.base;
     let n = args.points.unwrap_or(base.pattern_mm.len());
     if n < base.min_points || n > base.pattern_mm.len() {
@@ -305,7 +305,7 @@ pub fn run(args: BaseArgs) -> anyhow::Result<ExitCode> {
         pose::rotation_distance_rad(&T, &nominal).to_degrees(),
     );
     let provenance = Provenance {
-        unix_s: calibrate::unix_now_s(),
+        unix_s: calibrate_io::unix_now_s(),
         digitizer_model_id: Some(model),
         tool: if live.digitizer.pointers[0].1.calibrated() {
             "stylus (pivot-calibrated tip) on the drill tip (T_D6_tool)".into()
@@ -327,8 +327,8 @@ pub fn run(args: BaseArgs) -> anyhow::Result<ExitCode> {
         &to,
         &provenance,
     );
-    let path = calibrate::output_path(&config, args.out.as_deref(), "base");
-    calibrate::write(&config, &path, &file, "T_D0_M0")?;
+    let path = calibrate_io::output_path(&config, args.out.as_deref(), "base");
+    calibrate_io::write(&config, &path, &file, "T_D0_M0")?;
     Ok(ExitCode::SUCCESS)
 }
 

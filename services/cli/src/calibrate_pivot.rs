@@ -11,7 +11,7 @@ use dynreg_calibration::record::{self, Provenance};
 use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::{Feedback, JointSample};
 
-use crate::calibrate::{self, Digitizer, Sink, SourceArgs};
+use crate::calibrate_io::{self, Digitizer, Sink, SourceArgs};
 
 /// Most poses fitted: a long recording is thinned evenly (the file keeps every pose used).
 const MAX_POSES: usize = 2000;
@@ -80,7 +80,7 @@ impl Sink for Poses {
 }
 
 pub fn run(args: PivotArgs) -> anyhow::Result<ExitCode> {
-    let config = calibrate::load_config(&args.config)?;
+    let config = calibrate_io::load_config(&args.config)?;
     let mut sink = Poses {
         tool: Some(args.tool),
         ..Poses::default()
@@ -95,7 +95,7 @@ pub fn run(args: PivotArgs) -> anyhow::Result<ExitCode> {
             args.seconds
         );
     }
-    let digitizer = calibrate::read(
+    let digitizer = calibrate_io::read(
         &args.source,
         &config,
         Duration::from_secs_f64(args.seconds.max(0.0)),
@@ -136,7 +136,7 @@ pub fn run(args: PivotArgs) -> anyhow::Result<ExitCode> {
         fit.rotation_spread_deg
     );
     let provenance = Provenance {
-        unix_s: calibrate::unix_now_s(),
+        unix_s: calibrate_io::unix_now_s(),
         digitizer_model_id: sink.model,
         tool: tool.into(),
         source: args.source.describe()?,
@@ -147,7 +147,7 @@ pub fn run(args: PivotArgs) -> anyhow::Result<ExitCode> {
         ),
     };
     let file = record::pivot(&fit, (&frames.0, frames.1), &poses, &provenance);
-    let path = calibrate::output_path(&config, args.out.as_deref(), name);
-    calibrate::write(&config, &path, &file, key)?;
+    let path = calibrate_io::output_path(&config, args.out.as_deref(), name);
+    calibrate_io::write(&config, &path, &file, key)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -15,7 +15,7 @@ use dynreg_calibration::touch::TouchCollector;
 use dynreg_messages::JointSample;
 use nalgebra::Point3;
 
-use crate::calibrate::{self, Digitizer, ModelledSample, Sink, SourceArgs};
+use crate::calibrate_io::{self, Digitizer, ModelledSample, Sink, SourceArgs};
 
 /// Touches whose samples scatter more than this moved while the button was held, mm.
 const MAX_TOUCH_SCATTER_MM: f64 = 0.5;
@@ -90,7 +90,7 @@ impl Sink for Presses {
 
 #[allow(non_snake_case)]
 pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
-    let config = calibrate::load_config(&args.config)?;
+    let config = calibrate_io::load_config(&args.config)?;
     let plan = PlanFile::load(&args.plan)?;
     let names: Vec<String> = plan.fiducials.iter().map(|f| f.name.clone()).collect();
     let live = args.source.recording.is_none();
@@ -109,7 +109,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         live,
         failed: None,
     };
-    let digitizer = calibrate::read(
+    let digitizer = calibrate_io::read(
         &args.source,
         &config,
         Duration::from_secs_f64(args.timeout_s.max(0.0)),
@@ -175,7 +175,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         r.fle_mm.map_or("n/a".into(), |v| format!("{v:.3} mm")),
     );
     let provenance = Provenance {
-        unix_s: calibrate::unix_now_s(),
+        unix_s: calibrate_io::unix_now_s(),
         digitizer_model_id: Some(model),
         tool: if digitizer.pointers[0].1.calibrated() {
             "stylus (pivot-calibrated tip)".into()
@@ -202,7 +202,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
     file.quality.tre_mm = r.tre_mm;
     file.quality.fle_mm = r.fle_mm;
     file.quality.tre_target_mm = Some([implant.x, implant.y, implant.z]);
-    let path = calibrate::output_path(&config, args.out.as_deref(), "plan");
-    calibrate::write(&config, &path, &file, "T_M6_implant")?;
+    let path = calibrate_io::output_path(&config, args.out.as_deref(), "plan");
+    calibrate_io::write(&config, &path, &file, "T_M6_implant")?;
     Ok(ExitCode::SUCCESS)
 }

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod calibrate;
 mod calibrate_base;
+mod calibrate_io;
 mod calibrate_pivot;
 mod calibrate_plan;
 mod config_cmd;
