@@ -38,7 +38,7 @@ echo "== building" >&2
 cargo build --release --quiet -p dynreg-bench --bins
 if [ -z "$bin_dir" ]; then
   cargo build --release --quiet --bins -p dynreg -p dynreg-acquisition -p dynreg-registration \
-    -p dynreg-safety -p dynreg-denso-output -p dynreg-recorder
+    -p dynreg-safety -p dynreg-denso-output -p dynreg-recorder -p dynreg-igtl
   bin_dir=target/release
   if [ -z "$label" ]; then
     label=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
@@ -56,6 +56,9 @@ for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-dens
   [ -x "$bin_dir/$b" ] || { echo "bench.sh: $bin_dir/$b not found (build it first)" >&2; exit 1; }
   cp "$bin_dir/$b" "$out/bin/"
 done
+# The shipped configuration runs the OpenIGTLink server beside the pipeline (off the hot
+# path); binaries from before it have none, and their set then runs without it.
+if [ -x "$bin_dir/dynreg-igtl" ]; then cp "$bin_dir/dynreg-igtl" "$out/bin/"; fi
 cp target/release/dynreg-bench target/release/dynreg-bench-udp "$out/bin/"
 trap 'rm -rf "$out/bin"' EXIT
 

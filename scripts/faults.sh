@@ -30,7 +30,7 @@ done
 build=${DYNREG_PROFILE:-release}
 packages=(-p dynreg -p dynreg-acquisition -p dynreg-registration -p dynreg-safety
   -p dynreg-denso-output -p dynreg-recorder -p dynreg-sim-rc8 -p dynreg-microscribe-emu
-  -p dynreg-faults)
+  -p dynreg-faults -p dynreg-igtl)
 if [ -n "${DYNREG_NO_BUILD:-}" ]; then :
 elif [ "$build" = release ]; then cargo build --release --quiet "${packages[@]}" --bins
 else cargo build --quiet "${packages[@]}" --bins; fi
