@@ -77,8 +77,9 @@ pub struct Follower {
     counts_per_rev: Vec<u32>,
     home: Vec<f64>,
     opts: FollowOptions,
-    /// The joints of the last good solve (the home pose before the first).
-    q: Vec<f64>,
+    /// The joints of the last good solve (the home pose before the first); `touch.rs` sets
+    /// them as the start of its own solves.
+    pub(crate) q: Vec<f64>,
     /// The newest valid feedback: its time and the tool tip in D0.
     tip_D0: Option<(u64, Point3<f64>)>,
     /// Where the tip came to rest and since when (feedback time).
@@ -225,7 +226,7 @@ impl Follower {
     /// squares on the position rows of the Jacobian, encoded joints only, within the joint
     /// limits, to 1e-6 mm.
     #[allow(non_snake_case)]
-    fn solve(&self, tip_M0: &Point3<f64>) -> Option<Vec<f64>> {
+    pub(crate) fn solve(&self, tip_M0: &Point3<f64>) -> Option<Vec<f64>> {
         let mut q = self.q.clone();
         let active: Vec<bool> = self.counts_per_rev.iter().map(|&c| c > 0).collect();
         let lambda2 = 1.0; // (1 mm)² against J's mm/rad rows: damped near singularities

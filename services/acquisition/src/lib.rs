@@ -9,6 +9,7 @@ pub mod follow;
 pub mod microscribe;
 pub mod replay;
 pub mod sim;
+pub mod touch;
 
 use dynreg_messages::{DigitizerModel, JointSample, Source, Truth};
 

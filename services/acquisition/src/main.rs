@@ -48,6 +48,22 @@ struct Args {
     /// For follow mode: the point noise per axis, mm (one offset per touch).
     #[arg(long, default_value_t = 0.05)]
     point_noise_mm: f64,
+    /// For `sim`: pivot mode (stylus pivot calibration): the stylus tip stays on this divot,
+    /// "x,y,z" in M0 (mm), while the wrist sweeps; noise per sample (--point-noise-mm).
+    #[arg(long, allow_hyphen_values = true)]
+    pivot_about: Option<String>,
+    /// For pivot mode: the TRUE stylus tip in the last encoder's frame, "x,y,z" mm (default:
+    /// the table's own tip).
+    #[arg(long, allow_hyphen_values = true)]
+    true_stylus_tip: Option<String>,
+    /// For `sim`: touch mode (plan registration): the stylus touches this plan file's
+    /// fiducials in order, pressing the button at each, then is clamped at the home pose and
+    /// pressed once more; needs --true-T-M0-CT.
+    #[arg(long)]
+    touch_plan: Option<PathBuf>,
+    /// For touch mode: the TRUE CT frame in M0, "x,y,z,rx,ry,rz" (mm, degrees XYZ fixed).
+    #[arg(long = "true-T-M0-CT", allow_hyphen_values = true)]
+    true_t_m0_ct: Option<String>,
     /// For `replay`: speed factor (1 = recorded timing).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -79,6 +95,9 @@ fn open_source(
     let setup = |e: SourceError| Failure::new(ExitReason::Input, e);
     match source {
         Source::Sim if args.true_t_d0_m0.is_some() => open_follow(args, config, ports),
+        Source::Sim if args.pivot_about.is_some() || args.touch_plan.is_some() => {
+            open_touch(args, config)
+        }
         Source::Sim => {
             let profile_arg = args
                 .profile
@@ -341,6 +360,101 @@ fn open_follow(
         period_us as u64 * 1000,
         poll,
     )))
+}
+
+/// `n` comma-separated finite numbers given to `flag`.
+fn numbers(flag: &str, text: &str, n: usize) -> Result<Vec<f64>, Failure> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .unwrap_or_default();
+    if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+        return Err(Failure::new(
+            ExitReason::Config,
+            format!("{flag} {text:?}: expected {n} finite comma-separated numbers"),
+        ));
+    }
+    Ok(v)
+}
+
+/// The simulated digitizer in pivot mode (`--pivot-about`) or touch mode (`--touch-plan`).
+#[allow(non_snake_case)]
+fn open_touch(args: &Args, config: &CellConfig) -> Result<Box<dyn SampleSource>, Failure> {
+    use dynreg_acquisition::touch::{
+        Arm, PivotOptions, Pivoter, Script, TouchOptions, TouchSource, Toucher,
+    };
+    use nalgebra::{Point3, Vector3};
+    let bad = |e: SourceError| Failure::new(ExitReason::Config, e);
+    let arm = Arm {
+        chain: config.digitizer_chain(),
+        counts_per_rev: config.counts_per_rev().to_vec(),
+        home: config.digitizer_home_rad(),
+    };
+    let period_us = args.period_us.unwrap_or(config.acquisition.period_us);
+    if period_us == 0 {
+        return Err(Failure::new(
+            ExitReason::Config,
+            "--period-us 0: expected a positive period",
+        ));
+    }
+    let script = match (&args.pivot_about, &args.touch_plan) {
+        (Some(divot), None) => {
+            let d = numbers("--pivot-about", divot, 3)?;
+            let tip = match &args.true_stylus_tip {
+                Some(t) => Vector3::from_column_slice(&numbers("--true-stylus-tip", t, 3)?),
+                None => arm.table_tip().map_err(bad)?,
+            };
+            let mut opts = PivotOptions::new(Point3::new(d[0], d[1], d[2]), tip);
+            opts.noise_mm = args.point_noise_mm;
+            tracing::info!(
+                divot_mm = ?d,
+                true_tip_mm = ?[tip.x, tip.y, tip.z],
+                noise_mm = args.point_noise_mm,
+                period_us,
+                "simulated digitizer pivoting in a divot"
+            );
+            Script::Pivot(Box::new(Pivoter::new(arm, opts).map_err(bad)?))
+        }
+        (None, Some(plan_path)) => {
+            let plan = dynreg_calibration::plan::PlanFile::load(plan_path)
+                .map_err(|e| Failure::new(ExitReason::Input, e))?;
+            let text = args.true_t_m0_ct.as_deref().ok_or_else(|| {
+                Failure::new(
+                    ExitReason::Config,
+                    "--touch-plan needs --true-T-M0-CT x,y,z,rx,ry,rz",
+                )
+            })?;
+            let v = numbers("--true-T-M0-CT", text, 6)?;
+            let T_M0_CT = dynreg_kinematics::pose::from_translation_xyz_fixed_deg(
+                [v[0], v[1], v[2]],
+                [v[3], v[4], v[5]],
+            );
+            let fiducials: Vec<Point3<f64>> = plan
+                .fiducials
+                .iter()
+                .map(|f| T_M0_CT * Point3::from(f.position_mm))
+                .collect();
+            let clamp = arm.home.clone();
+            let mut opts = TouchOptions::new(fiducials, clamp);
+            opts.noise_mm = args.point_noise_mm;
+            tracing::info!(
+                plan = %plan_path.display(),
+                fiducials = plan.fiducials.len(),
+                noise_mm = args.point_noise_mm,
+                period_us,
+                "simulated digitizer touching the plan's fiducials, then clamped at home"
+            );
+            Script::Plan(Box::new(Toucher::new(arm, opts).map_err(bad)?))
+        }
+        _ => {
+            return Err(Failure::new(
+                ExitReason::Config,
+                "--pivot-about and --touch-plan: give one",
+            ));
+        }
+    };
+    Ok(Box::new(TouchSource::new(script, period_us as u64 * 1000)))
 }
 
 /// Publishes `model` for this session (`seq` = the last sample sent before it).
