@@ -317,10 +317,20 @@ impl TouchOptions {
 enum Step {
     /// The tip moves in a straight line, mm in M0.
     Move(Point3<f64>, Point3<f64>),
-    /// The tip (or the clamped stylus) is still; the button is held or not.
-    Still { pressed: bool },
+    /// Still, the button held or not: at the home pose, at a point (the end of the move
+    /// before, solved again, so a late period that skipped the move's end is caught up
+    /// before any press) or at the clamp's joints.
+    Still { pressed: bool, at: Hold },
     /// The joints move linearly to the clamp pose (from where they are when it begins).
     ToClamp,
+}
+
+/// Where a still step holds the stylus.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Hold {
+    Home,
+    Point(Point3<f64>),
+    Clamp,
 }
 
 /// The plan script: time in, one joint sample out.
@@ -367,19 +377,20 @@ impl Toucher {
         let mut noise = Noise::new(opts.noise_mm, opts.seed)?;
         let ms = 1_000_000u64;
         let mut at = Point3::from(arm.chain.fk(&arm.home).map_err(setup)?.translation.vector);
-        let mut steps = vec![(Step::Still { pressed: false }, opts.start_ms * ms)];
+        let still = |pressed, at| Step::Still { pressed, at };
+        let mut steps = vec![(still(false, Hold::Home), opts.start_ms * ms)];
         for f in &opts.fiducials_M0 {
             let to = f + noise.offset();
             let move_ns = ((to - at).norm() / opts.speed_mm_s * 1e9).ceil() as u64;
             steps.push((Step::Move(at, to), move_ns.max(1)));
-            steps.push((Step::Still { pressed: false }, opts.dwell_ms * ms));
-            steps.push((Step::Still { pressed: true }, opts.press_ms * ms));
-            steps.push((Step::Still { pressed: false }, opts.release_ms * ms));
+            steps.push((still(false, Hold::Point(to)), opts.dwell_ms * ms));
+            steps.push((still(true, Hold::Point(to)), opts.press_ms * ms));
+            steps.push((still(false, Hold::Point(to)), opts.release_ms * ms));
             at = to;
         }
         steps.push((Step::ToClamp, opts.clamp_move_ms.max(1) * ms));
-        steps.push((Step::Still { pressed: false }, opts.dwell_ms * ms));
-        steps.push((Step::Still { pressed: true }, opts.press_ms * ms));
+        steps.push((still(false, Hold::Clamp), opts.dwell_ms * ms));
+        steps.push((still(true, Hold::Clamp), opts.press_ms * ms));
         Ok(Self {
             q: arm.home.clone(),
             clamp: opts.clamp,
@@ -404,17 +415,15 @@ impl Toucher {
             t -= d;
         }
         // After the last step: clamped, released, still.
-        let (step, s) = current.unwrap_or((Step::Still { pressed: false }, 1.0));
+        let (step, s) = current.unwrap_or((
+            Step::Still {
+                pressed: false,
+                at: Hold::Clamp,
+            },
+            1.0,
+        ));
         match step {
-            Step::Move(a, b) => {
-                let target = a + (b - a) * s;
-                self.solver.q = self.q.clone();
-                match self.solver.solve(&target) {
-                    Some(q) => self.q = q,
-                    None => return self.arm.reading(&self.q, SampleQuality::OUT_OF_RANGE.0, 0),
-                }
-                self.arm.reading(&self.q, 0, 0)
-            }
+            Step::Move(a, b) => self.reach(&(a + (b - a) * s), 0),
             Step::ToClamp => {
                 let from = self.clamp_from.get_or_insert_with(|| self.q.clone());
                 self.q = from
@@ -424,14 +433,30 @@ impl Toucher {
                     .collect();
                 self.arm.reading(&self.q, 0, 0)
             }
-            Step::Still { pressed } => {
-                if self.clamp_from.is_some() {
-                    // At the clamp: exactly its joints from here on.
-                    self.q = self.clamp.clone();
+            Step::Still { pressed, at } => {
+                let buttons = if pressed { BUTTON } else { 0 };
+                match at {
+                    Hold::Home => self.arm.reading(&self.q, 0, buttons),
+                    Hold::Point(p) => self.reach(&p, buttons),
+                    Hold::Clamp => {
+                        self.q = self.clamp.clone();
+                        self.arm.reading(&self.q, 0, buttons)
+                    }
                 }
-                self.arm
-                    .reading(&self.q, 0, if pressed { BUTTON } else { 0 })
             }
+        }
+    }
+
+    /// Solves for the tip at `target` from the last joints (no iteration once there); out
+    /// of reach: the last joints, flagged, the button up.
+    fn reach(&mut self, target: &Point3<f64>, buttons: u32) -> JointSample {
+        self.solver.q = self.q.clone();
+        match self.solver.solve(target) {
+            Some(q) => {
+                self.q = q;
+                self.arm.reading(&self.q, 0, buttons)
+            }
+            None => self.arm.reading(&self.q, SampleQuality::OUT_OF_RANGE.0, 0),
         }
     }
 
@@ -616,6 +641,24 @@ mod tests {
             );
         }
         assert_eq!(t.exact_joints(), clamp.as_slice());
+    }
+
+    #[test]
+    fn a_late_period_that_skips_a_moves_end_still_presses_at_the_fiducial() {
+        let arm = arm();
+        let home_tip = Point3::from(arm.chain.fk(&arm.home).unwrap().translation.vector);
+        let fid = home_tip + Vector3::new(10.0, 0.0, 0.0);
+        let mut opts = TouchOptions::new(vec![fid], arm.home.clone());
+        opts.noise_mm = 0.0;
+        let mut t = Toucher::new(arm.clone(), opts).unwrap();
+        t.sample(0);
+        // Halfway through the 333 ms move, then the process comes back inside the press.
+        let mid = t.sample(2166 * MS);
+        assert_eq!(mid.buttons, 0);
+        let s = t.sample((2000 + 334 + 400 + 10) * MS);
+        assert_eq!((s.buttons, s.quality), (BUTTON, 0));
+        let tip = arm.chain.fk(t.exact_joints()).unwrap().translation.vector;
+        assert!((tip - fid.coords).norm() < 1e-5);
     }
 
     #[test]
