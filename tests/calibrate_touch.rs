@@ -276,6 +276,15 @@ fn calibrate_plan_recovers_the_true_placement_live() {
         .sum::<f64>()
         / n as f64)
         .sqrt();
+    let worst_mm = file
+        .points
+        .iter()
+        .zip(&FIDUCIALS_CT)
+        .map(|(pt, f)| (Point3::from(pt.to_mm) - T_M0_CT * Point3::from(*f)).norm())
+        .fold(0.0, f64::max);
+    // A touch is off by its noise and the counts only (a late period that skipped the
+    // move's end once left one 2 mm short).
+    assert!(worst_mm < 0.5, "a touch {worst_mm:.3} mm from its fiducial");
     let fre = file.quality.rms_mm;
     let fre_expected = dynreg_calibration::tre::expected_fre(fle_true, n);
     let tre = file.quality.tre_mm.expect("a TRE estimate");
