@@ -291,11 +291,13 @@ fn with_retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> 
 /// wants to open dynreg's services must use this root too (docs/payloads.md).
 pub const IPC_ROOT: &str = "/dev/shm/iceoryx2/";
 
-/// iceoryx2's configuration with dynreg's [`IPC_ROOT`]; the same for every process.
+/// iceoryx2's default configuration with dynreg's [`IPC_ROOT`]; the same for every process.
 pub fn ipc_config() -> &'static Config {
     static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
     CONFIG.get_or_init(|| {
-        let mut config = Config::global_config().clone();
+        // iceoryx2's defaults, not a config file looked up per user: every dynreg process
+        // (and the Python example, `iox2.config.default()`) must agree on every setting.
+        let mut config = Config::default();
         if let Ok(root) = iceoryx2_bb_system_types::path::Path::new(IPC_ROOT.as_bytes()) {
             config.global.set_root_path(&root);
         }
