@@ -50,21 +50,7 @@ fn calibrate_base_recovers_the_true_digitizer_base_through_the_gate() {
         r[2].to_degrees()
     );
 
-    let address = set.start_sim_rc8(&[]);
-    let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
-        &["--mode", "variable", "--address", &address],
-    );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--true-T-D0-M0", &true_arg],
-    );
+    set.start_closed_loop(&["--source", "sim", "--true-T-D0-M0", &true_arg]);
     set.wait_until_up(
         &[
             Stage::Acquisition,

@@ -37,21 +37,7 @@ fn with_compensation(text: String) -> String {
 #[test]
 fn predicted_targets_stay_bounded_and_a_jerk_still_holds_the_gate() {
     let mut set = Set::new("comp", with_compensation);
-    let address = set.start_sim_rc8(&[]);
-    let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
-        &["--mode", "variable", "--address", &address],
-    );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "jerk"],
-    );
+    set.start_closed_loop(&["--source", "sim", "--profile", "jerk"]);
     set.register();
     set.arm();
     // Past the jerk at 3 s and the hold's 300 ms settling: 5 s of commands after arming.

@@ -167,6 +167,25 @@ impl Set {
         address
     }
 
+    /// Starts the closed-loop set in start order: the simulated controller, the recorder
+    /// (into `recording.mcap`, returned), the output in variable mode against it, the gate,
+    /// registration and the acquisition with `acquisition` arguments.
+    pub fn start_closed_loop(&mut self, acquisition: &[&str]) -> PathBuf {
+        let address = self.start_sim_rc8(&[]);
+        let recording = self.path("recording.mcap");
+        let out = recording.display().to_string();
+        self.start("recorder", "dynreg-recorder", &["--out", &out]);
+        self.start(
+            "denso-output",
+            "dynreg-denso-output",
+            &["--mode", "variable", "--address", &address],
+        );
+        self.start("safety", "dynreg-safety", &[]);
+        self.start("registration", "dynreg-registration", &[]);
+        self.start("acquisition", "dynreg-acquisition", acquisition);
+        recording
+    }
+
     /// Starts `dynreg up` for this set's configuration and instance in the run folder
     /// `run`, with `args` after them (e.g. `--output null -- --source sim`), its output in
     /// `up.log`. The caller owns the supervisor: it stops or kills it.
