@@ -91,7 +91,7 @@ struct RawCellConfig {
     #[serde(default)]
     supervisor: supervisor::SupervisorConfig,
     #[serde(default)]
-    wake: wake::WakeConfig,
+    wake: wake::RawWakeConfig,
     #[serde(default)]
     calibration: calibration::CalibrationConfig,
     #[serde(default)]
@@ -167,6 +167,7 @@ impl CellConfig {
         check.finish()?;
         let robot_chain = chain(file, "robot.dh", &raw.robot.dh)?;
         let digitizer_chain = chain(file, "digitizer.dh", &raw.digitizer.dh)?;
+        let wake = raw.wake.resolve(raw.acquisition.period_us);
         Ok(CellConfig {
             robot: raw.robot,
             digitizer: raw.digitizer,
@@ -177,7 +178,7 @@ impl CellConfig {
             output: raw.output,
             recorder: raw.recorder,
             supervisor: raw.supervisor,
-            wake: raw.wake,
+            wake,
             calibration: raw.calibration,
             nominal_cell,
             igtl: raw.igtl,
@@ -277,7 +278,9 @@ impl RawCellConfig {
         self.output.validate(check);
         self.recorder.validate(check);
         self.supervisor.validate(check);
-        self.wake.validate(self.acquisition.period_us, check);
+        self.wake
+            .resolve(self.acquisition.period_us)
+            .validate(self.acquisition.period_us, check);
         self.calibration.validate(check);
         // A calibration move must never look like jaw motion to the gate (docs/calibration.md).
         check.require(
