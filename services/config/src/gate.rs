@@ -40,6 +40,10 @@ pub struct GateConfig {
     /// Mode at start: `track` (follow the jaw) or `stop-and-replan` (hold on motion, resume
     /// from the new pose once still). Default `track`.
     pub mode: GateModeName,
+    /// The acquisition period the per-sample rules are judged at, µs: not a `[gate]` key,
+    /// it is `acquisition.period_us` (set when the cell is parsed). Default 2000.
+    #[serde(skip)]
+    pub sample_period_us: u32,
 
     // --- stale input ---
     /// No valid target for this long → Holding (`stale-input`), ms. Default 6 (3 periods).
@@ -154,6 +158,7 @@ impl Default for GateConfig {
     fn default() -> Self {
         Self {
             mode: GateModeName::default(),
+            sample_period_us: 2000,
             hold_after_ms: 6.0,
             fault_after_ms: 100.0,
             hold_repeat_ms: 2.0,

@@ -156,6 +156,9 @@ impl CellConfig {
     /// such as `acquisition.profile`, are resolved against `file`'s folder).
     pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigError> {
         let mut raw: RawCellConfig = parse_strict(text, file)?;
+        // The gate judges per-sample rules (the encoder-jump allowance) at the acquisition's
+        // period, whatever the period is.
+        raw.gate.sample_period_us = raw.acquisition.period_us;
         let mut check = Check::new(file);
         raw.validate(&mut check);
         check.finish()?;

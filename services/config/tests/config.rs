@@ -585,7 +585,10 @@ fn shipped_cell_is_reachable() {
 fn the_shipped_config_at_250_us_with_only_the_period_changed_is_valid() {
     let text = std::fs::read_to_string(config_path()).expect("config/dynreg.toml");
     let at_250 = text.replacen("period_us = 2000", "period_us = 250", 1);
-    assert_ne!(at_250, text, "the shipped config sets [acquisition] period_us = 2000");
+    assert_ne!(
+        at_250, text,
+        "the shipped config sets [acquisition] period_us = 2000"
+    );
     let config = CellConfig::parse(&at_250, &config_path())
         .unwrap_or_else(|e| panic!("a 250 µs period alone must be a valid cell: {e}"));
     assert_eq!(config.acquisition.period_us, 250);

@@ -609,3 +609,69 @@ fn a_bad_config_or_home_is_refused_with_its_key() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A host stall of the acquisition (SIGSTOP, a descheduled VM) delays samples without a seq
+/// gap while the jaw keeps moving. Shorter than `fault_after_ms`, it is a stale-input hold and
+/// then a bounded re-approach without an operator: never an encoder jump for motion the jaw
+/// could make meanwhile. A glitch within one period still faults.
+#[test]
+fn a_host_stall_shorter_than_the_fault_bound_holds_then_resumes_without_an_encoder_jump() {
+    let cfg = GateConfig {
+        fault_after_ms: 1000.0,
+        ..config()
+    };
+    let mut rig = Rig::tracking(&cfg);
+    // 20 mm/s: followable, and 600 ms of it moves the digitizer's joints 3.4°, more than
+    // max_joint_step_deg (2) in one sample.
+    let v = [20.0, 0.0, 0.0];
+    rig.move_jaw(v, 50);
+    assert_eq!(
+        rig.state(),
+        GateState::Tracking,
+        "reasons {}",
+        rig.reasons()
+    );
+    rig.stream.translate([12.0, 0.0, 0.0]);
+    let during = rig.silence(600);
+    assert!(
+        during
+            .iter()
+            .all(|d| d.state() == GateState::Holding && d.reasons().contains(Reasons::STALE_INPUT)),
+        "a stall holds on stale input"
+    );
+    let mut resumed = None;
+    let mut previous = rig.commanded();
+    for k in 0..1500 {
+        let d = rig.move_jaw(v, 1);
+        assert!(
+            !d.reasons()
+                .intersects(Reasons::ENCODER_JUMP | Reasons::STALE_FAULT),
+            "sample {k} after the stall: {}",
+            d.reasons()
+        );
+        assert_ne!(d.state(), GateState::Faulted);
+        let now = rig.commanded();
+        let (mm, rad) = dist(&previous, &now);
+        assert!(mm <= cfg.max_step_mm + 1e-9 && rad <= cfg.max_step_deg.to_radians() + 1e-9);
+        previous = now;
+        if d.state() == GateState::Tracking && !d.reasons().contains(Reasons::APPROACHING) {
+            resumed = Some(k);
+            break;
+        }
+    }
+    assert!(
+        resumed.is_some(),
+        "tracking resumes after the stall without an operator"
+    );
+
+    // The same 12 mm jump of the joints within one period is an encoder jump.
+    rig.move_jaw(v, 50);
+    rig.stream.translate([12.0, 0.0, 0.0]);
+    let d = rig.sample();
+    assert!(
+        d.reasons().contains(Reasons::ENCODER_JUMP),
+        "{}",
+        d.reasons()
+    );
+    assert_eq!(d.state(), GateState::Faulted);
+}

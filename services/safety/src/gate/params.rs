@@ -13,6 +13,7 @@ pub(crate) struct Params {
     pub hold_repeat_ns: u64,
     pub max_sample_age_ns: u64,
     pub max_joint_step_rad: f64,
+    pub sample_period_ns: u64,
     pub max_abs_position_mm: f64,
     pub jaw: JawLimits,
     pub still_time_ns: u64,
@@ -36,6 +37,7 @@ impl Params {
             hold_repeat_ns: ms_to_ns(c.hold_repeat_ms),
             max_sample_age_ns: ms_to_ns(c.max_sample_age_ms),
             max_joint_step_rad: c.max_joint_step_deg.to_radians(),
+            sample_period_ns: u64::from(c.sample_period_us.max(1)) * 1000,
             max_abs_position_mm: c.max_abs_position_mm,
             jaw: JawLimits {
                 window_ns: ms_to_ns(c.speed_window_ms),

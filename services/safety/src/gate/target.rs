@@ -82,7 +82,15 @@ impl Gate {
                 };
                 return self.refuse_input(e, transient, now_ns);
             }
-            let allowed = self.p.max_joint_step_rad * (seq - prev.seq) as f64;
+            // A joint may move `max_joint_step_deg` per period the step spans: the seq gap
+            // where samples were lost, or the time between the stamps where the host stalled
+            // the acquisition without a gap. A stall shorter than `fault_after_ms` is then a
+            // stale-input hold and a bounded re-approach, not an encoder jump for motion the
+            // jaw could make meanwhile; a glitch within one period still faults.
+            let periods_by_time =
+                (t_sample.saturating_sub(prev.t_ns)) as f64 / self.p.sample_period_ns as f64;
+            let periods = ((seq - prev.seq) as f64).max(periods_by_time);
+            let allowed = self.p.max_joint_step_rad * periods;
             for joint in 0..MAX_JOINTS {
                 let step = (target.q_digitizer_rad[joint] - prev.q[joint]).abs();
                 if step > allowed {
