@@ -209,6 +209,25 @@ wire_enum! {
         UnknownPlanStep = 113 => "unknown-plan-step",
         /// Refused: the registration could not be saved.
         StoreFailed = 114 => "store-failed",
+        /// Refused (`register`): the robot's pose is not fresh from a connected output (no
+        /// feedback, the output not `ok`, no pose, or read longer ago than
+        /// `[registration] capture_robot_max_age_ms`); the message says which.
+        RobotPoseStale = 115 => "robot-pose-stale",
+        /// Refused (`register`): no digitizer sample read within
+        /// `[registration] capture_sample_max_age_ms`.
+        DigitizerStale = 116 => "digitizer-stale",
+        /// Refused (`register`): the newest digitizer sample carries a quality flag
+        /// (`device-stale`, `resynced`, `out-of-range`, `reconnected`) or its pose could not
+        /// be computed.
+        DigitizerDegraded = 117 => "digitizer-degraded",
+        /// Refused (`register`): the jaw moved within `[registration] capture_still_ms`
+        /// (more than `capture_still_mm` / `capture_still_deg`), or not that long of samples
+        /// was seen yet.
+        JawMoving = 118 => "jaw-moving",
+        /// Refused (`arm`): the newest target comes from a synthetic source (`sim`, `replay`)
+        /// and the output is neither the null sink nor a controller the configuration names
+        /// as simulated (`[output] controller = "simulated"`).
+        NotLiveSource = 119 => "not-live-source",
         /// Refused: a `plan-update` whose pose is not a rigid transform (non-finite values,
         /// or a rotation that is not orthonormal), or that carries no pose.
         NotRigid = 130 => "not-rigid",
@@ -471,5 +490,11 @@ wire_bits! {
         /// resynced, out-of-range). A repeated stamp is not fresh either: it ends in
         /// `stale-input` `hold_after_ms` after the last new reading.
         DEGRADED_SAMPLE = 0x400000 => "degraded-sample",
+        /// The output reported a controller error (slave mode dropped, an error code, motors
+        /// off): latched, needs `reset` by an operator once the output is `ok` again.
+        CONTROLLER_ERROR = 0x0080_0000 => "controller-error",
+        /// The sample comes from a synthetic source (`sim`, `replay`, an unknown source code)
+        /// while the output drives a controller not named as simulated: never tracked.
+        NOT_LIVE_SOURCE = 0x0100_0000 => "not-live-source",
     }
 }

@@ -45,6 +45,19 @@ pub enum OutputTransport {
     Udp,
 }
 
+/// What the output's controller is (`[output] controller`): whether synthetic data (the
+/// `sim` and `replay` sources) may move it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// A real controller (the default): only live digitizer data is tracked.
+    #[default]
+    Real,
+    /// `dynreg-sim-rc8`: the gate may track the `sim` and `replay` sources. Only with a
+    /// loopback `address` (the simulated controller runs on this host).
+    Simulated,
+}
+
 /// The `[output]` section.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -92,6 +105,9 @@ pub struct OutputConfig {
     pub actual_refresh_ms: u32,
     /// The simulated controller (`dynreg-sim-rc8`).
     pub sim_rc8: SimRc8Config,
+    /// `real` (default) or `simulated`: the gate tracks synthetic sources (`sim`, `replay`)
+    /// only with the null output or a controller named `simulated` here (on loopback).
+    pub controller: ControllerKind,
 }
 
 impl Default for OutputConfig {
@@ -116,6 +132,7 @@ impl Default for OutputConfig {
             max_command_age_ms: 20,
             actual_refresh_ms: 50,
             sim_rc8: SimRc8Config::default(),
+            controller: ControllerKind::Real,
         }
     }
 }
@@ -155,8 +172,28 @@ fn host_port_ok(address: &str) -> bool {
     }
 }
 
+/// True for an address on this host (`127.x.y.z:port`, `localhost:port`, `[::1]:port`).
+fn is_loopback(address: &str) -> bool {
+    address.starts_with("127.") || address.starts_with("localhost:") || address.starts_with("[::1]:")
+}
+
 impl OutputConfig {
+    /// Whether the configuration names the controller as simulated (synthetic sources may
+    /// be tracked).
+    pub fn simulated_controller(&self) -> bool {
+        self.controller == ControllerKind::Simulated
+    }
+
     pub(crate) fn validate(&self, check: &mut Check) {
+        check.require(
+            "output.controller",
+            self.controller == ControllerKind::Real || is_loopback(&self.address),
+            format!(
+                "\"simulated\" needs the simulated controller's loopback address (127.0.0.1:PORT), \
+                 found `{}`: a remote controller is a real one",
+                self.address
+            ),
+        );
         check.require(
             "output.address",
             host_port_ok(&self.address),
@@ -283,6 +320,20 @@ mod tests {
         assert_eq!(c.sim_rc8.tick_ms, 0.5);
         assert_eq!(c.max_command_age_ms, 30);
         assert_eq!(c.actual_refresh_ms, 25);
+    }
+
+    #[test]
+    fn the_controller_is_real_unless_named_simulated_on_loopback() {
+        assert!(!parse("").unwrap().simulated_controller());
+        assert!(
+            parse("controller = \"simulated\"\naddress = \"127.0.0.1:5007\"")
+                .unwrap()
+                .simulated_controller()
+        );
+        let err = parse("controller = \"simulated\"\naddress = \"192.168.0.1:5007\"")
+            .unwrap_err();
+        assert!(err.contains("output.controller"), "{err}");
+        assert!(parse("controller = \"fake\"").is_err());
     }
 
     #[test]

@@ -271,6 +271,15 @@ pub trait RobotLink: Send {
     /// Forgets a deferred command (slave mode): the output refused a newer one, so nothing
     /// older may go out after the refusal. Other links defer nothing.
     fn discard_pending(&mut self) {}
+    /// After a controller error the output holds the link off (`true`): no connection
+    /// attempt starts (nothing reconnects, turns the motors on or enters slave mode) until
+    /// it is released (`false`) once the gate has seen the error. The null link has no
+    /// controller.
+    fn hold_off(&mut self, _on: bool) {}
+    /// Whether the link is held off (see [`RobotLink::hold_off`]).
+    fn held_off(&self) -> bool {
+        false
+    }
     /// Commands a hold on the wire before the output exits: the robot is to stay at `p`
     /// (the output's reference pose, or `None` when it has none). Call before
     /// [`RobotLink::shutdown`].

@@ -181,6 +181,19 @@ fn publish(
                 tracing::warn!(refusal = %why.code, "refusing commands: {why}");
                 heartbeat.set_health(Health::Degraded, &format!("refusing: {}", why.code));
             }
+            Event::ControllerErrorLatched => {
+                tracing::error!(
+                    "controller error latched: not reconnecting, nothing sent until the gate \
+                     has seen it (then reset and arm)"
+                );
+                heartbeat.set_health(Health::Failed, "controller error latched");
+            }
+            Event::ControllerErrorAcknowledged => {
+                tracing::warn!(
+                    "the gate saw the controller error: reconnecting; motion after reset and arm"
+                );
+                heartbeat.set_health(Health::Degraded, "controller error acknowledged");
+            }
             Event::Resumed { refused } => {
                 tracing::info!(refused, "commands pass vetting again");
                 heartbeat.set_health(Health::Ok, "commands pass vetting");

@@ -27,7 +27,9 @@ use dynreg_config::CellConfig;
 use dynreg_config::output::OutputConfig;
 use dynreg_kinematics::denso::denso_p_to_pose;
 use dynreg_kinematics::{Chain, pose};
-use dynreg_messages::{Command, Feedback, HeaderFlags, OutputMode, OutputRefusal, OutputStatus};
+use dynreg_messages::{
+    Command, Feedback, GateState, HeaderFlags, OutputMode, OutputRefusal, OutputStatus,
+};
 
 use crate::batch::{Disposition, disposition};
 use crate::link::{
@@ -82,6 +84,13 @@ pub enum Event {
     },
     /// The final hold was commanded (or could not be).
     FinalHold(Hold),
+    /// A controller error (slave mode dropped, an error code, motors off): the link is held
+    /// off (no reconnect, no motors on, no slave mode) and nothing is sent until a gate
+    /// command that lets nothing move, issued after the error, acknowledges it.
+    ControllerErrorLatched,
+    /// The gate acknowledged the controller error (a `faulted` or `disarmed` command issued
+    /// after it): the link may reconnect; motion needs the gate's reset and arm.
+    ControllerErrorAcknowledged,
 }
 
 /// What one call produced: feedback to publish and events to log, in order.
@@ -134,6 +143,8 @@ pub struct OutputStage {
     last_feedback_ns: u64,
     last_read_attempt_ns: u64,
     refusals: u64,
+    /// Since when a controller error is latched (output clock), until the gate acknowledges.
+    controller_error_since: Option<u64>,
 }
 
 impl OutputStage {
@@ -151,6 +162,7 @@ impl OutputStage {
             last_feedback_ns: 0,
             last_read_attempt_ns: 0,
             refusals: 0,
+            controller_error_since: None,
         }
     }
 
@@ -179,6 +191,12 @@ impl OutputStage {
         self.refusing.map(|(c, _)| c)
     }
 
+    /// Whether a controller error is latched (nothing connects or is sent until the gate
+    /// acknowledges it).
+    pub fn controller_error_latched(&self) -> bool {
+        self.controller_error_since.is_some()
+    }
+
     /// Starts connecting the link.
     pub fn start(
         &mut self,
@@ -188,7 +206,7 @@ impl OutputStage {
     ) {
         let now = clock();
         if let Err(e) = link.connect(now) {
-            self.failed(e, out);
+            self.failed(link, e, now, out);
         }
         self.observe(link, now, out);
     }
@@ -227,7 +245,7 @@ impl OutputStage {
                 self.connected(link);
             }
             Ok(PollEvent::Sent(reply)) => self.deferred_sent(&reply, link, now, out),
-            Err(e) => self.failed(e, out),
+            Err(e) => self.failed(link, e, now, out),
         }
         self.observe(link, now, out);
         self.refresh(link, clock, false, out);
@@ -247,7 +265,24 @@ impl OutputStage {
             let t_recv = clock();
             let mut stamped = *command;
             stamped.header.timeline.t_out_recv_ns = t_recv;
+            self.acknowledge(link, command, out);
+            let latched = self.controller_error_since.is_some();
             match disposition(batch, i) {
+                Disposition::Send if latched => {
+                    // A controller error is latched: nothing reaches the controller until
+                    // the gate has seen it (answered unsent; the status says why).
+                    self.supersede_pending(link, t_recv, out);
+                    link.discard_pending();
+                    self.publish(
+                        link,
+                        Some(&stamped),
+                        None,
+                        HeaderFlags::empty(),
+                        None,
+                        t_recv,
+                        out,
+                    );
+                }
                 Disposition::NoMotion => {
                     // Nothing may move: nothing is sent, nor anything deferred before.
                     self.supersede_pending(link, t_recv, out);
@@ -338,7 +373,7 @@ impl OutputStage {
                 }
             }
             Err(e) => {
-                self.failed(e, out);
+                self.failed(link, e, now, out);
                 (false, None)
             }
         };
@@ -419,7 +454,7 @@ impl OutputStage {
             }
             Err(e) => {
                 self.supersede_pending(link, t_recv, out);
-                self.failed(e, out);
+                self.failed(link, e, now, out);
                 self.observe(link, now, out);
                 self.publish(
                     link,
@@ -532,9 +567,40 @@ impl OutputStage {
         }
     }
 
-    fn failed(&mut self, e: LinkError, out: &mut StageOutput) {
+    fn failed(&mut self, link: &mut dyn RobotLink, e: LinkError, now: u64, out: &mut StageOutput) {
         self.status = e.status();
+        let controller_error = self.status == OutputStatus::ControllerError;
         out.events.push(Event::LinkFailed(e));
+        if controller_error {
+            // A person acknowledges a controller error: hold the link off (it does not
+            // reconnect, turn the motors on or re-enter slave mode by itself) until the gate
+            // says it has seen the error.
+            link.hold_off(true);
+            if self.controller_error_since.is_none() {
+                out.events.push(Event::ControllerErrorLatched);
+            }
+            self.controller_error_since = Some(now);
+        }
+    }
+
+    /// A gate command that lets nothing move (state `faulted` or `disarmed`) issued after
+    /// the latched controller error says the gate has seen it: the link may reconnect.
+    /// Motion needs the gate's consent from then on (its reset and arm).
+    fn acknowledge(&mut self, link: &mut dyn RobotLink, command: &Command, out: &mut StageOutput) {
+        let Some(since) = self.controller_error_since else {
+            return;
+        };
+        let stops = command.motion_allowed == 0
+            && matches!(
+                GateState::from_code(command.state),
+                Some(GateState::Faulted | GateState::Disarmed)
+            );
+        if stops && command.header.timeline.t_gate_send_ns > since {
+            self.controller_error_since = None;
+            link.hold_off(false);
+            self.status = link.state().status();
+            out.events.push(Event::ControllerErrorAcknowledged);
+        }
     }
 
     /// Notices the link going up or down between events.
@@ -620,7 +686,7 @@ impl OutputStage {
             }
             Ok(None) => {}
             Err(e) => {
-                self.failed(e, out);
+                self.failed(link, e, now, out);
                 self.observe(link, now, out);
             }
         }
@@ -628,6 +694,10 @@ impl OutputStage {
 
     fn update_status(&mut self, link: &dyn RobotLink) {
         let link_status = link.state().status();
+        if self.controller_error_since.is_some() {
+            self.status = OutputStatus::ControllerError;
+            return;
+        }
         self.status = match self.status {
             // A failure stays the status until the link is up again.
             OutputStatus::ControllerError | OutputStatus::LinkLost

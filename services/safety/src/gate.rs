@@ -69,6 +69,7 @@ mod feedback;
 mod input;
 mod jaw;
 mod limiter;
+mod live;
 mod output;
 mod params;
 mod reply;
@@ -116,7 +117,8 @@ pub const HOLD_REASONS: Reasons = Reasons(
         | Reasons::NEW_SESSION.0
         | Reasons::OUTPUT_LOST.0
         | Reasons::OUTPUT_REFUSED.0
-        | Reasons::DEGRADED_SAMPLE.0,
+        | Reasons::DEGRADED_SAMPLE.0
+        | Reasons::NOT_LIVE_SOURCE.0,
 );
 
 /// Reasons the robot checks give.
@@ -132,7 +134,8 @@ pub const FAULT_REASONS: Reasons = Reasons(
     Reasons::STALE_FAULT.0
         | Reasons::ENCODER_JUMP.0
         | Reasons::TWO_SESSIONS.0
-        | Reasons::FEEDBACK_MISMATCH.0,
+        | Reasons::FEEDBACK_MISMATCH.0
+        | Reasons::CONTROLLER_ERROR.0,
 );
 
 /// Sample quality bits that mean "not a fresh good reading": the sample holds
@@ -281,6 +284,18 @@ pub struct Gate {
     last_degraded: SampleQuality,
     last_jump: Option<(usize, f64, f64)>,
     last_mismatch: Option<(f64, f64)>,
+    /// The HRESULT the output reported with the latest controller error.
+    last_controller_error: Option<i32>,
+    /// Synthetic sources (`sim`, `replay`) may be tracked: the configuration names the
+    /// controller as simulated (`[output] controller = "simulated"`). The null output is
+    /// recognised from the feedback's `output_mode` whatever this says.
+    synthetic_allowed: bool,
+    /// The newest feedback's `output_mode` (0 = none yet).
+    output_mode: u32,
+    /// Why the gate disarmed itself (not an operator), until the next arm.
+    disarmed_by: Option<live::DisarmCause>,
+    /// The source code of the newest target (0 = none yet).
+    last_source: u32,
 }
 
 impl Gate {
@@ -339,6 +354,11 @@ impl Gate {
             last_degraded: SampleQuality::empty(),
             last_jump: None,
             last_mismatch: None,
+            last_controller_error: None,
+            synthetic_allowed: false,
+            output_mode: 0,
+            disarmed_by: None,
+            last_source: 0,
         })
     }
 
@@ -516,6 +536,12 @@ impl Gate {
             if let Some(why) = self.output.reseat_blocked {
                 let _ = write!(s, "; the output's reference pose is no safe start ({why})");
             }
+            if self.reasons.contains(Reasons::NOT_LIVE_SOURCE) {
+                let _ = write!(s, "; {}", self.not_live_detail());
+            }
+            if let Some(cause) = self.disarmed_by {
+                let _ = write!(s, "; {cause}");
+            }
         }
         s
     }
@@ -538,6 +564,18 @@ impl Gate {
         }
         if self.fault.contains(Reasons::TWO_SESSIONS) {
             parts.push("two acquisition sessions published at once".to_string());
+        }
+        if self.fault.contains(Reasons::CONTROLLER_ERROR) {
+            parts.push(match self.last_controller_error {
+                Some(h) if h != 0 => format!(
+                    "the controller reported an error (HRESULT 0x{:08X}: slave mode dropped, \
+                     an error code or motors off); reset once the output is ok",
+                    h as u32
+                ),
+                _ => "the controller reported an error (slave mode dropped, an error code or \
+                      motors off); reset once the output is ok"
+                    .to_string(),
+            });
         }
         if self.fault.contains(Reasons::FEEDBACK_MISMATCH) {
             parts.push(match self.last_mismatch {

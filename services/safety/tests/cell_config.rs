@@ -36,7 +36,7 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
         header: Header {
             seq,
             session: 1,
-            source: 1,
+            source: dynreg_messages::Source::Microscribe.code(),
             flags: 0,
             timeline: Timeline {
                 t_sample_ns: now - 100_000,

@@ -147,11 +147,11 @@ fn a_restarted_output_reads_the_robot_elsewhere_the_gate_approaches_from_there()
 
 #[test]
 fn every_status_but_ok_holds_with_output_lost() {
+    // (controller-error faults instead: tests/controller.rs.)
     for status in [
         OutputStatus::Idle,
         OutputStatus::Connecting,
         OutputStatus::LinkLost,
-        OutputStatus::ControllerError,
     ] {
         let mut rig = Rig::tracking(&config());
         rig.mirror = false;

@@ -266,10 +266,15 @@ const RULES: &[Rule] = &[
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
-            r.stream.session = 0x01D;
-            r.stream.seq = 0;
-            r.stream.age_ns = 50 * MS;
-            let d = r.sample();
+            // The samples age by 1.5 ms each (stamps still move forward, in one session)
+            // until the first arrives older than max_sample_age_ms (20 ms).
+            let d = loop {
+                r.stream.age_ns += 1_500_000;
+                let d = r.sample();
+                if r.stream.age_ns > 20 * MS {
+                    break d;
+                }
+            };
             assert!(
                 d.reasons().contains(Reasons::STALE_INPUT),
                 "{}",
@@ -551,7 +556,7 @@ const RULES: &[Rule] = &[
         cleared: GateState::Disarmed,
     },
     Rule {
-        name: "a swap to a new session (target one step away)",
+        name: "a swap to a new session disarms (an operator arms the new source)",
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
@@ -560,15 +565,19 @@ const RULES: &[Rule] = &[
             r.stream.seq = 0;
             r.sample();
         },
-        state: GateState::Holding,
+        state: GateState::Disarmed,
         reason: Reasons::NEW_SESSION,
         clear: |r| {
+            let d = r.samples(30);
+            assert_eq!(d.state(), GateState::Disarmed, "no tracking without arm");
+            let out = r.control(ControlOp::Arm, 0);
+            assert!(matches!(out, GateReply::Armed { .. }), "{out}");
             r.samples(3);
         },
         cleared: GateState::Tracking,
     },
     Rule {
-        name: "a swap to a new session whose target is far",
+        name: "a swap to a new session whose target is far disarms",
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
@@ -578,12 +587,14 @@ const RULES: &[Rule] = &[
             shift_flange(&mut r.stream, [0.0, 10.0, 0.0]);
             r.sample();
         },
-        state: GateState::Holding,
+        state: GateState::Disarmed,
         reason: Reasons::NEW_SESSION,
         clear: |r| {
-            let d = r.samples(3);
-            assert_eq!(d.state(), GateState::Holding, "far: waits for stillness");
             let d = r.samples(160);
+            assert_eq!(d.state(), GateState::Disarmed, "a still jaw does not re-arm");
+            let out = r.control(ControlOp::Arm, 0);
+            assert!(matches!(out, GateReply::Armed { .. }), "{out}");
+            let d = r.samples(3);
             assert!(
                 d.reasons().contains(Reasons::APPROACHING),
                 "{}",
@@ -591,6 +602,30 @@ const RULES: &[Rule] = &[
             );
         },
         cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a controller error (slave mode dropped, motors off) latches until reset",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            r.mirror = false;
+            let robot = r.robot;
+            r.feedback_pose(&robot, OutputStatus::ControllerError);
+            r.sample();
+        },
+        state: GateState::Faulted,
+        reason: Reasons::CONTROLLER_ERROR,
+        clear: |r| {
+            // Back and ok: still faulted until an operator resets.
+            let robot = r.robot;
+            r.feedback_pose(&robot, OutputStatus::Ok);
+            r.mirror = true;
+            let d = r.samples(50);
+            assert_eq!(d.state(), GateState::Faulted, "{}", d.reasons());
+            let out = r.control(ControlOp::Reset, 0);
+            assert!(matches!(out, GateReply::Reset { .. }), "{out}");
+        },
+        cleared: GateState::Disarmed,
     },
     Rule {
         name: "robot feedback disagrees with the commands",

@@ -976,6 +976,19 @@ impl Controller {
         }
     }
 
+    /// Fault drill: a servo error. The controller leaves slave mode, turns the motors off,
+    /// halts the arm and records an error (whoever holds the arm keeps it; the next slvMove
+    /// is E_ACCESSDENIED). Returns whether the controller was in slave mode.
+    pub(crate) fn servo_error(&self) -> bool {
+        let mut st = self.lock();
+        let was = st.slave_mode != 0;
+        Self::leave_slave_mode(&mut st);
+        st.motor_on = false;
+        st.arm.halt();
+        Self::record_error(&mut st, Hresult::E_FAIL, "servo error (injected)".into());
+        was
+    }
+
     /// Test hook: the controller drops out of slave mode (as after a servo error).
     pub(crate) fn force_leave_slave_mode(&self) {
         let mut st = self.lock();

@@ -306,6 +306,13 @@ impl SimController {
         self.inner.force_leave_slave_mode();
     }
 
+    /// A servo error, as a fault drill (SIGUSR2 to `dynreg-sim-rc8`): slave mode ends, the
+    /// motors go off, the arm halts and an error is recorded (`GetCurErrorInfo`). The client
+    /// keeps the arm; its next slvMove is E_ACCESSDENIED. Returns whether slave mode was on.
+    pub fn servo_error(&self) -> bool {
+        self.inner.servo_error()
+    }
+
     /// The inverse kinematics in use.
     pub fn ik(&self) -> &RobotIk {
         &self.inner.ik

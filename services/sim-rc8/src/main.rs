@@ -6,7 +6,9 @@
 //! well, `--udp-only` UDP instead of TCP. Prints `listening on ADDR (tcp|udp)` per socket and
 //! stops cleanly on SIGINT/SIGTERM. SIGUSR1 drops every connection (a controller-side
 //! disconnect, for the fault suite): the sockets are closed and served again on the same
-//! address, the arm keeps its state, the client must reconnect.
+//! address, the arm keeps its state, the client must reconnect. SIGUSR2 injects a servo error
+//! (a controller error, for tests and fault drills): slave mode ends, the motors go off, the
+//! arm halts and an error is recorded; the client's next slvMove is refused.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -58,6 +60,14 @@ extern "C" fn on_sigusr1(_: libc::c_int) {
     DISCONNECT.store(true, Ordering::SeqCst);
 }
 
+/// Set by SIGUSR2: a servo error.
+static SERVO_ERROR: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_sigusr2(_: libc::c_int) {
+    // Only an atomic store: async-signal-safe.
+    SERVO_ERROR.store(true, Ordering::SeqCst);
+}
+
 /// How long the controller keeps serving after its supervisor died (see `run`).
 const STOP_GRACE: std::time::Duration = std::time::Duration::from_millis(300);
 
@@ -104,6 +114,11 @@ fn run() -> anyhow::Result<()> {
     if unsafe { libc::signal(libc::SIGUSR1, handler) } == libc::SIG_ERR {
         anyhow::bail!("cannot install the SIGUSR1 handler");
     }
+    let handler2 = on_sigusr2 as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic.
+    if unsafe { libc::signal(libc::SIGUSR2, handler2) } == libc::SIG_ERR {
+        anyhow::bail!("cannot install the SIGUSR2 handler");
+    }
     let truth = match &args.instance {
         Some(name) => {
             let instance = dynreg_messages::service::Instance::new(name)
@@ -119,7 +134,15 @@ fn run() -> anyhow::Result<()> {
     // The port actually bound (after a port-0 bind): a disconnect serves that one again.
     let listen = servers.first().map_or(args.listen, |s| s.local_addr());
     // Until SIGINT/SIGTERM, checking for a disconnect every 20 ms.
+    // Until SIGINT/SIGTERM, checking for a servo error every 20 ms too.
     while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(Duration::from_millis(20)) {
+        if SERVO_ERROR.swap(false, Ordering::SeqCst) {
+            let was = sim.servo_error();
+            eprintln!(
+                "dynreg-sim-rc8: SIGUSR2: servo error (slave mode {}, motors off)",
+                if was { "ended" } else { "was off" }
+            );
+        }
         if DISCONNECT.swap(false, Ordering::SeqCst) {
             for s in servers.drain(..) {
                 s.stop();

@@ -93,6 +93,8 @@ pub(crate) struct Core<S: Session> {
     /// When the current connection was seen up (commands not newer are stale).
     up_since_ns: u64,
     last_now_ns: u64,
+    /// No attempt starts while set (after a controller error, until the gate has seen it).
+    held_off: bool,
 }
 
 impl<S: Session> Core<S> {
@@ -103,6 +105,7 @@ impl<S: Session> Core<S> {
             reconnect: Reconnect::new(settings.reconnect_min, settings.reconnect_max),
             up_since_ns: 0,
             last_now_ns: 0,
+            held_off: false,
         }
     }
 
@@ -132,8 +135,17 @@ impl<S: Session> Core<S> {
         self.start_if_due(now_ns);
     }
 
+    /// Holds every connection attempt off (`true`) or lets them start again (`false`).
+    pub(crate) fn hold_off(&mut self, on: bool) {
+        self.held_off = on;
+    }
+
+    pub(crate) fn held_off(&self) -> bool {
+        self.held_off
+    }
+
     fn start_if_due(&mut self, now_ns: u64) {
-        if !matches!(self.conn, Conn::Backoff) || !self.reconnect.due(now_ns) {
+        if self.held_off || !matches!(self.conn, Conn::Backoff) || !self.reconnect.due(now_ns) {
             return;
         }
         let (tx, rx) = mpsc::channel();
@@ -204,6 +216,7 @@ impl<S: Session> Core<S> {
     pub(crate) fn next_wake_ns(&self) -> Option<u64> {
         match self.conn {
             Conn::Idle | Conn::Up(_) => None,
+            Conn::Backoff if self.held_off => None,
             Conn::Backoff => Some(self.reconnect.next_attempt_ns()),
             Conn::Connecting { .. } => Some(self.last_now_ns.saturating_add(1_000_000)),
         }

@@ -370,6 +370,14 @@ impl RobotLink for SlaveLink {
         })
     }
 
+    fn hold_off(&mut self, on: bool) {
+        self.core.hold_off(on);
+    }
+
+    fn held_off(&self) -> bool {
+        self.core.held_off()
+    }
+
     fn shutdown(&mut self) {
         self.core.shutdown();
         self.pending = None;

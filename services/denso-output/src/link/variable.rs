@@ -263,6 +263,14 @@ impl RobotLink for VariableLink {
         }))
     }
 
+    fn hold_off(&mut self, on: bool) {
+        self.core.hold_off(on);
+    }
+
+    fn held_off(&self) -> bool {
+        self.core.held_off()
+    }
+
     fn shutdown(&mut self) {
         self.core.shutdown();
     }

@@ -73,6 +73,10 @@ pub struct FakeLink {
     pub reads: u64,
     pub up_since_ns: u64,
     pub shut_down: bool,
+    /// The next `send` fails with a controller error (the controller left slave mode).
+    pub controller_error_next_send: bool,
+    /// The output holds the link off: no reconnect while set.
+    pub held_off: bool,
 }
 
 impl FakeLink {
@@ -96,6 +100,8 @@ impl FakeLink {
             reads: 0,
             up_since_ns: 0,
             shut_down: false,
+            controller_error_next_send: false,
+            held_off: false,
         }
     }
 
@@ -168,6 +174,14 @@ impl RobotLink for FakeLink {
             self.state = LinkState::Backoff;
             return Err(LinkError::ConnectorGone);
         }
+        if self.controller_error_next_send {
+            self.controller_error_next_send = false;
+            self.state = LinkState::Backoff;
+            return Err(LinkError::BadReply {
+                step: "slvMove",
+                found: "slave mode left".into(),
+            });
+        }
         if self.deferring {
             self.pending = Some(*cmd);
             return Ok(Outcome::Deferred);
@@ -175,7 +189,9 @@ impl RobotLink for FakeLink {
         Ok(Outcome::Sent(self.reply(cmd)))
     }
     fn poll(&mut self, now_ns: u64) -> Result<PollEvent, LinkError> {
-        if let Some(actual) = self.reconnect.take() {
+        if !self.held_off
+            && let Some(actual) = self.reconnect.take()
+        {
             self.state = LinkState::Up;
             self.up_since_ns = now_ns;
             self.actual = actual.map(|p| ActualPose {
@@ -210,6 +226,12 @@ impl RobotLink for FakeLink {
     }
     fn discard_pending(&mut self) {
         self.pending = None;
+    }
+    fn hold_off(&mut self, on: bool) {
+        self.held_off = on;
+    }
+    fn held_off(&self) -> bool {
+        self.held_off
     }
     fn final_hold(&mut self, p: Option<&DensoP>, _now_ns: u64) -> Result<Hold, LinkError> {
         if self.state != LinkState::Up {

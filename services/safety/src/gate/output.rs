@@ -110,6 +110,7 @@ impl Gate {
             .output
             .arrival_ns
             .is_some_and(|t| now_ns.saturating_sub(t) >= self.p.output_timeout_ns);
+        self.output_mode = fb.output_mode;
         let w = &mut self.output;
         if self.armed && gap {
             w.lost = Some(Lost::Silent);
@@ -173,7 +174,13 @@ impl Gate {
             }
         }
 
-        if w.fault {
+        if status == Some(OutputStatus::ControllerError) {
+            // Slave mode dropped, an error code, motors off: a person acknowledges it
+            // (`reset`), in every state; the output stays down until the gate has seen it.
+            self.last_controller_error = Some(fb.hresult);
+            self.latch_fault(Reasons::CONTROLLER_ERROR);
+        }
+        if self.output.fault {
             return;
         }
         let Some(pose) = actual else {

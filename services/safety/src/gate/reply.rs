@@ -72,6 +72,11 @@ pub enum PersistingCause {
         /// Age of the newest feedback, ns (`None`: none received).
         age_ns: Option<u64>,
     },
+    /// `controller-error`: the output is not back (`ok`) yet.
+    ControllerNotOk {
+        /// The newest feedback's [`OutputStatus`] code (`None`: the output is silent).
+        status: Option<u32>,
+    },
 }
 
 impl PersistingCause {
@@ -84,6 +89,7 @@ impl PersistingCause {
             PersistingCause::RobotMoving | PersistingCause::OutputSilent { .. } => {
                 Reasons::FEEDBACK_MISMATCH
             }
+            PersistingCause::ControllerNotOk { .. } => Reasons::CONTROLLER_ERROR,
         }
     }
 }
@@ -108,6 +114,15 @@ impl fmt::Display for PersistingCause {
             PersistingCause::OutputSilent { age_ns } => {
                 write!(f, "no fresh feedback ({})", ms(age_ns))
             }
+            PersistingCause::ControllerNotOk { status: None } => {
+                f.write_str("the output is silent")
+            }
+            PersistingCause::ControllerNotOk {
+                status: Some(status),
+            } => match OutputStatus::from_code(*status) {
+                Some(s) => write!(f, "the output is {s}, not ok"),
+                None => write!(f, "the output reports unknown status {status}"),
+            },
         }
     }
 }
@@ -194,6 +209,14 @@ pub enum GateReply {
     },
     /// Refused: the robot's pose is not known well enough to start from.
     RobotPoseUnknown(PoseUnknown),
+    /// Refused: the newest target comes from a synthetic source and the output is neither
+    /// the null sink nor a controller the configuration names as simulated.
+    NotLiveSource {
+        /// The target's [`Source`](dynreg_messages::Source) code.
+        source: u32,
+        /// The newest feedback's [`OutputMode`](dynreg_messages::OutputMode) code (0: none).
+        output_mode: u32,
+    },
     /// Refused: the robot's pose is not a safe start.
     UnsafeStart {
         /// What the robot checks found there.
@@ -243,6 +266,7 @@ impl GateReply {
             GateReply::RegistrationMismatch { .. } => ReplyCode::RegistrationMismatch,
             GateReply::RobotPoseUnknown(_) => ReplyCode::RobotPoseUnknown,
             GateReply::UnsafeStart { .. } => ReplyCode::UnsafeStart,
+            GateReply::NotLiveSource { .. } => ReplyCode::NotLiveSource,
             GateReply::NotArmed => ReplyCode::NotArmed,
             GateReply::CausePersists { .. } => ReplyCode::CausePersists,
             GateReply::UnknownMode { .. } => ReplyCode::UnknownMode,
@@ -333,6 +357,20 @@ impl fmt::Display for GateReply {
                 "registration {requested:016x} asked, the target carries {newest:016x}: check status"
             ),
             GateReply::RobotPoseUnknown(why) => write!(f, "robot pose unknown: {why}"),
+            GateReply::NotLiveSource {
+                source,
+                output_mode,
+            } => {
+                let source = dynreg_messages::Source::from_code(*source)
+                    .map_or_else(|| format!("source {source}"), |s| s.to_string());
+                let output = dynreg_messages::OutputMode::from_code(*output_mode)
+                    .map_or_else(|| "unknown".to_string(), |m| m.to_string());
+                write!(
+                    f,
+                    "not live: {source} samples are synthetic and the output ({output}) drives a \
+                     controller not named as simulated ([output] controller = \"simulated\")"
+                )
+            }
             GateReply::UnsafeStart { reasons } => {
                 write!(f, "the robot's pose is not a safe start ({reasons})")
             }

@@ -115,6 +115,12 @@ impl Gate {
         if !latest.registered {
             return GateReply::NotRegistered;
         }
+        if !self.source_trackable(self.last_source) {
+            return GateReply::NotLiveSource {
+                source: self.last_source,
+                output_mode: self.output_mode,
+            };
+        }
         if requested != 0 && requested != latest.registration_id {
             return GateReply::RegistrationMismatch {
                 requested,
@@ -165,6 +171,7 @@ impl Gate {
             registration_id: latest.registration_id,
         });
         self.armed = true;
+        self.disarmed_by = None;
         self.armed_registration = latest.registration_id;
         self.latched = Reasons::empty();
         self.rest();
@@ -223,6 +230,7 @@ impl Gate {
         let cleared = self.fault;
         self.fault = Reasons::empty();
         self.last_mismatch = None;
+        self.last_controller_error = None;
         self.last_jump = None;
         self.drop_arming();
         GateReply::Reset { cleared }
@@ -259,6 +267,17 @@ impl Gate {
             let live = self.sessions.live(now_ns, self.p.session_overlap_ns);
             if live > 1 {
                 causes.push(PersistingCause::TwoSessions { live });
+            }
+        }
+        if self.fault.contains(Reasons::CONTROLLER_ERROR) {
+            // The output must be back: connected and commanding (it reconnects only once
+            // it has seen the gate faulted, and enters slave mode only then).
+            if self.output_silent(now_ns) {
+                causes.push(PersistingCause::ControllerNotOk { status: None });
+            } else if !self.output.ok() {
+                causes.push(PersistingCause::ControllerNotOk {
+                    status: Some(self.output.status),
+                });
             }
         }
         if self.fault.contains(Reasons::FEEDBACK_MISMATCH) {

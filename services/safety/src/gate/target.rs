@@ -27,13 +27,31 @@ impl Gate {
         }
 
         let session = target.header.session;
+        let source = target.header.source;
+        let previous_source = self.last_source;
+        self.last_source = source;
         match self
             .sessions
             .observe(session, now_ns, self.p.session_overlap_ns)
         {
             SessionEvent::Interleave => self.latch_fault(Reasons::TWO_SESSIONS),
-            SessionEvent::Swap => self.begin_session(),
+            SessionEvent::Swap => {
+                // Another acquisition took over: disarm (re-arm needed), then a new chain.
+                self.source_changed(previous_source, source);
+                transient.insert(Reasons::NEW_SESSION);
+                self.begin_session();
+            }
+            SessionEvent::Same if previous_source != source => {
+                // The same session claims another source: as a swap.
+                self.source_changed(previous_source, source);
+                transient.insert(Reasons::NEW_SESSION);
+                self.begin_session();
+            }
             SessionEvent::First | SessionEvent::Same => {}
+        }
+        // Synthetic data moves only a simulated controller (or nothing: the null output).
+        if !self.source_trackable(source) {
+            transient.insert(Reasons::NOT_LIVE_SOURCE);
         }
 
         let parsed = match input::parse(target, self.p.max_abs_position_mm) {

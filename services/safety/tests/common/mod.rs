@@ -7,7 +7,7 @@ use dynreg_kinematics::pose::{from_rows, rotation_distance_rad, to_rows, transla
 use dynreg_kinematics::{Chain, Pose};
 use dynreg_messages::{
     Command, ControlOp, ControlRequest, Feedback, GateState, Header, OutputMode, OutputRefusal,
-    OutputStatus, Reasons, Target, TargetFlags, Timeline,
+    OutputStatus, Reasons, Source, Target, TargetFlags, Timeline,
 };
 use dynreg_safety::gate::{Decision, Gate, GateConfig, GateReply};
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
@@ -137,7 +137,8 @@ impl Stream {
             header: Header {
                 seq: self.seq,
                 session: self.session,
-                source: 1,
+                // A live digitizer (tests of synthetic sources set their own).
+                source: Source::Microscribe.code(),
                 flags: 0,
                 timeline: Timeline {
                     t_sample_ns: now.saturating_sub(self.age_ns),
