@@ -159,7 +159,7 @@ fn the_chain_delivers_every_sample_at_500_hz_without_loss() {
 }
 
 #[test]
-fn a_swapped_acquisition_is_a_new_session_held_through_the_gap_then_tracked() {
+fn a_swapped_acquisition_is_a_new_session_that_disarms_and_tracks_once_re_armed() {
     let mut set = start_tracking("swap", "still");
     let ports = Ports::new(set.instance(), "swaptest").unwrap();
     let commands = ports.subscriber::<Command>(Topic::Command, 4096).unwrap();
@@ -181,52 +181,54 @@ fn a_swapped_acquisition_is_a_new_session_held_through_the_gap_then_tracked() {
     );
 
     set.stop("acquisition");
-    // The gap is the fault: 100 ms without samples.
+    // The gap: 100 ms without samples.
     std::thread::sleep(Duration::from_millis(100));
     set.start(
         "acquisition",
         "dynreg-acquisition",
         &["--source", "sim", "--profile", "still"],
     );
-    // Until the new session tracks.
+    let new_session = |c: &Command| c.header.session != first_session && c.header.session != 0;
+    // Until the new session has delivered for half a second: the gate stays disarmed.
     let after = collect_until(&commands, Duration::from_secs(10), |all| {
-        all.iter().any(|c| {
-            c.header.session != first_session
-                && c.header.session != 0
-                && state(c) == GateState::Tracking
-                && HeaderFlags(c.header.flags).is_empty()
-        })
+        all.iter().filter(|c| new_session(c)).count() > 250
     });
-
     let gap_holds: Vec<&Command> = after
         .iter()
         .filter(|c| state(c) == GateState::Holding)
         .collect();
-    assert!(!gap_holds.is_empty(), "the gate never held through the gap");
     assert!(
-        gap_holds.iter().all(|c| c.motion_allowed == 0
-            || c.T_D0_D6 == before.last().unwrap().T_D0_D6
-            || Reasons(c.reasons).contains(Reasons::APPROACHING)),
+        gap_holds
+            .iter()
+            .all(|c| c.motion_allowed == 0 || c.T_D0_D6 == before.last().unwrap().T_D0_D6),
         "a hold moved the robot somewhere new"
     );
-    let second: Vec<&Command> = after
-        .iter()
-        .filter(|c| c.header.session != first_session && c.header.session != 0)
-        .collect();
-    assert!(!second.is_empty(), "no command from the new session");
-    let resumed = second
-        .iter()
-        .any(|c| state(c) == GateState::Tracking && HeaderFlags(c.header.flags).is_empty());
+    let second: Vec<&Command> = after.iter().filter(|c| new_session(c)).collect();
     assert!(
-        resumed,
-        "tracking did not resume in the new session; last states: {:?}",
-        after
+        second
             .iter()
-            .rev()
-            .take(5)
+            .all(|c| state(c) == GateState::Disarmed && c.motion_allowed == 0),
+        "the new session moved the robot without an arm: {:?}",
+        second
+            .iter()
             .map(|c| (state(c), Reasons(c.reasons).to_string()))
-            .collect::<Vec<_>>()
+            .find(|(s, _)| *s != GateState::Disarmed)
     );
+    assert!(
+        Reasons(second[0].reasons).contains(Reasons::NEW_SESSION),
+        "{}",
+        Reasons(second[0].reasons)
+    );
+    // The operator arms the new session: it tracks.
+    set.arm();
+    let resumed = collect_until(&commands, Duration::from_secs(10), |all| {
+        all.iter().any(|c| {
+            new_session(c)
+                && state(c) == GateState::Tracking
+                && HeaderFlags(c.header.flags).is_empty()
+        })
+    });
+    assert!(!resumed.is_empty());
     set.stop_all();
     let report = lag_json(&set);
     assert_eq!(

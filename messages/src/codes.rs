@@ -209,21 +209,6 @@ wire_enum! {
         UnknownPlanStep = 113 => "unknown-plan-step",
         /// Refused: the registration could not be saved.
         StoreFailed = 114 => "store-failed",
-        /// Refused (`register`): the robot's pose is not fresh from a connected output (no
-        /// feedback, the output not `ok`, no pose, or read longer ago than
-        /// `[registration] capture_robot_max_age_ms`); the message says which.
-        RobotPoseStale = 115 => "robot-pose-stale",
-        /// Refused (`register`): no digitizer sample read within
-        /// `[registration] capture_sample_max_age_ms`.
-        DigitizerStale = 116 => "digitizer-stale",
-        /// Refused (`register`): the newest digitizer sample carries a quality flag
-        /// (`device-stale`, `resynced`, `out-of-range`, `reconnected`) or its pose could not
-        /// be computed.
-        DigitizerDegraded = 117 => "digitizer-degraded",
-        /// Refused (`register`): the jaw moved within `[registration] capture_still_ms`
-        /// (more than `capture_still_mm` / `capture_still_deg`), or not that long of samples
-        /// was seen yet.
-        JawMoving = 118 => "jaw-moving",
         /// Refused (`arm`): the newest target comes from a synthetic source (`sim`, `replay`)
         /// and the output is neither the null sink nor a controller the configuration names
         /// as simulated (`[output] controller = "simulated"`).

@@ -174,7 +174,9 @@ fn host_port_ok(address: &str) -> bool {
 
 /// True for an address on this host (`127.x.y.z:port`, `localhost:port`, `[::1]:port`).
 fn is_loopback(address: &str) -> bool {
-    address.starts_with("127.") || address.starts_with("localhost:") || address.starts_with("[::1]:")
+    address.starts_with("127.")
+        || address.starts_with("localhost:")
+        || address.starts_with("[::1]:")
 }
 
 impl OutputConfig {
@@ -330,8 +332,7 @@ mod tests {
                 .unwrap()
                 .simulated_controller()
         );
-        let err = parse("controller = \"simulated\"\naddress = \"192.168.0.1:5007\"")
-            .unwrap_err();
+        let err = parse("controller = \"simulated\"\naddress = \"192.168.0.1:5007\"").unwrap_err();
         assert!(err.contains("output.controller"), "{err}");
         assert!(parse("controller = \"fake\"").is_err());
     }

@@ -17,7 +17,13 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
     for _ in 0..5 {
         clock.advance(2 * MS);
         x += 0.05;
-        wake(&mut stage, &mut link, &clock, &[command(&at(x, 0.0), count, clock.now())], &mut out);
+        wake(
+            &mut stage,
+            &mut link,
+            &clock,
+            &[command(&at(x, 0.0), count, clock.now())],
+            &mut out,
+        );
         count += 1;
     }
     assert_eq!(link.sent().len(), 5);
@@ -26,11 +32,21 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
     link.controller_error_next_send = true;
     clock.advance(2 * MS);
     let t_error = clock.now();
-    wake(&mut stage, &mut link, &clock, &[command(&at(x + 0.05, 0.0), count, clock.now())], &mut out);
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(x + 0.05, 0.0), count, clock.now())],
+        &mut out,
+    );
     count += 1;
     assert!(stage.controller_error_latched());
     assert!(link.held_off, "the link is held off");
-    assert!(out.events.iter().any(|e| matches!(e, Event::ControllerErrorLatched)));
+    assert!(
+        out.events
+            .iter()
+            .any(|e| matches!(e, Event::ControllerErrorLatched))
+    );
     assert_eq!(
         out.feedback.last().map(|f| f.status),
         Some(OutputStatus::ControllerError.code())
@@ -47,8 +63,12 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
         c.state = GateState::Holding.code();
         wake(&mut stage, &mut link, &clock, &[c], &mut out);
         count += 1;
-        assert!(out.feedback.iter().all(|f| f.status == OutputStatus::ControllerError.code()
-            && f.header.timeline.t_out_sent_ns == 0));
+        assert!(
+            out.feedback
+                .iter()
+                .all(|f| f.status == OutputStatus::ControllerError.code()
+                    && f.header.timeline.t_out_sent_ns == 0)
+        );
     }
     assert_eq!(link.sent().len(), sent_before, "nothing reached the wire");
     assert!(link.held_off);
@@ -72,7 +92,11 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
     count += 1;
     assert!(!stage.controller_error_latched());
     assert!(!link.held_off);
-    assert!(out.events.iter().any(|e| matches!(e, Event::ControllerErrorAcknowledged)));
+    assert!(
+        out.events
+            .iter()
+            .any(|e| matches!(e, Event::ControllerErrorAcknowledged))
+    );
     clock.advance(2 * MS);
     out.clear();
     let mut disarmed = command(&at(x, 0.0), count, clock.now());
@@ -81,11 +105,21 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
     wake(&mut stage, &mut link, &clock, &[disarmed], &mut out);
     count += 1;
     assert_eq!(stage.status(), OutputStatus::Ok, "reconnected");
-    assert_eq!(link.sent().len(), sent_before, "still nothing sent while disarmed");
+    assert_eq!(
+        link.sent().len(),
+        sent_before,
+        "still nothing sent while disarmed"
+    );
 
     // Armed again: a step from the actual pose goes out.
     clock.advance(2 * MS);
-    wake(&mut stage, &mut link, &clock, &[command(&at(x + 0.05, 0.0), count, clock.now())], &mut out);
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(x + 0.05, 0.0), count, clock.now())],
+        &mut out,
+    );
     assert_eq!(link.sent().len(), sent_before + 1);
 }
 
@@ -93,10 +127,22 @@ fn a_controller_error_holds_the_link_off_until_the_gate_has_seen_it() {
 fn a_plain_link_loss_is_not_latched() {
     let (mut stage, mut link, clock, mut out) = started(&p_at(0.0, 0.0));
     clock.advance(2 * MS);
-    wake(&mut stage, &mut link, &clock, &[command(&at(0.05, 0.0), 1, clock.now())], &mut out);
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(0.05, 0.0), 1, clock.now())],
+        &mut out,
+    );
     link.fail_next_send = true;
     clock.advance(2 * MS);
-    wake(&mut stage, &mut link, &clock, &[command(&at(0.1, 0.0), 2, clock.now())], &mut out);
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(0.1, 0.0), 2, clock.now())],
+        &mut out,
+    );
     assert!(!stage.controller_error_latched());
     assert!(!link.held_off);
     assert_eq!(stage.status(), OutputStatus::LinkLost);
@@ -104,7 +150,13 @@ fn a_plain_link_loss_is_not_latched() {
     clock.advance(2 * MS);
     wake(&mut stage, &mut link, &clock, &[], &mut out);
     clock.advance(2 * MS);
-    wake(&mut stage, &mut link, &clock, &[command(&at(0.1, 0.0), 3, clock.now())], &mut out);
+    wake(
+        &mut stage,
+        &mut link,
+        &clock,
+        &[command(&at(0.1, 0.0), 3, clock.now())],
+        &mut out,
+    );
     assert_eq!(stage.status(), OutputStatus::Ok);
     assert_eq!(link.sent().len(), 2);
 }

@@ -46,7 +46,7 @@
 //!   (`motion_allowed = 1`), never anything new. After the output was lost or refused a
 //!   command, the last safe pose is first re-seated at the output's reference pose.
 //! - `Faulted`: latched, `motion_allowed = 0`: `stale-fault`, `encoder-jump`,
-//!   `two-sessions`, `feedback-mismatch`. Only [`ControlOp::Reset`] leaves it (to
+//!   `two-sessions`, `feedback-mismatch`, `controller-error`. Only [`ControlOp::Reset`] leaves it (to
 //!   `Disarmed`), and only once the cause is gone; otherwise the reset is refused naming it.
 //!
 //! Every command carries all reasons active for its decision; docs/gate.md lists each rule

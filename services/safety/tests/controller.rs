@@ -6,10 +6,10 @@
 mod common;
 
 use common::*;
+use dynreg_kinematics::pose::to_rows;
 use dynreg_messages::{
     ControlOp, Feedback, GateState, OutputMode, OutputStatus, Reasons, ReplyCode, Source,
 };
-use dynreg_kinematics::pose::to_rows;
 use dynreg_safety::gate::{GateReply, PersistingCause};
 
 /// A status-only feedback with the robot's pose, from an output in `mode`.
@@ -42,7 +42,12 @@ fn a_controller_error_faults_in_every_state_and_only_reset_clears_it() {
     let mut rig = Rig::tracking(&cfg);
     rig.move_jaw([5.0, 0.0, 0.0], 10);
     rig.mirror = false;
-    feedback(&mut rig, OutputMode::Slave, OutputStatus::ControllerError, 0x8007_0005u32 as i32);
+    feedback(
+        &mut rig,
+        OutputMode::Slave,
+        OutputStatus::ControllerError,
+        0x8007_0005u32 as i32,
+    );
     let d = rig.sample();
     assert_eq!(d.state(), GateState::Faulted, "{}", d.reasons());
     assert!(d.reasons().contains(Reasons::CONTROLLER_ERROR));
@@ -75,7 +80,10 @@ fn a_controller_error_faults_in_every_state_and_only_reset_clears_it() {
         assert!(!d.motion_allowed());
     }
     let out = rig.control(ControlOp::Reset, 0);
-    assert!(matches!(out, GateReply::Reset { cleared } if cleared.contains(Reasons::CONTROLLER_ERROR)), "{out}");
+    assert!(
+        matches!(out, GateReply::Reset { cleared } if cleared.contains(Reasons::CONTROLLER_ERROR)),
+        "{out}"
+    );
     assert_eq!(rig.sample().state(), GateState::Disarmed, "reset disarms");
     let out = rig.control(ControlOp::Arm, 0);
     assert!(matches!(out, GateReply::Armed { .. }), "{out}");
@@ -89,7 +97,12 @@ fn a_controller_error_while_disarmed_latches_too() {
     let mut rig = Rig::new(&cfg);
     rig.samples(10);
     assert_eq!(rig.state(), GateState::Disarmed);
-    feedback(&mut rig, OutputMode::Variable, OutputStatus::ControllerError, 0);
+    feedback(
+        &mut rig,
+        OutputMode::Variable,
+        OutputStatus::ControllerError,
+        0,
+    );
     assert_eq!(rig.sample().state(), GateState::Faulted);
     assert_eq!(rig.control(ControlOp::Arm, 0).code(), ReplyCode::Faulted);
 }
@@ -171,7 +184,10 @@ fn a_replay_swapped_in_while_armed_disarms_and_is_never_tracked_by_a_real_contro
     rig.stream.seq = 0;
     let d = sample_from(&mut rig, Source::Replay);
     assert_eq!(d.state(), GateState::Disarmed, "{}", d.reasons());
-    assert!(d.reasons().contains(Reasons::NEW_SESSION | Reasons::NOT_LIVE_SOURCE));
+    assert!(
+        d.reasons()
+            .contains(Reasons::NEW_SESSION | Reasons::NOT_LIVE_SOURCE)
+    );
     assert!(!d.motion_allowed());
     assert!(
         rig.gate.summary(rig.now).contains("replay"),

@@ -591,7 +591,11 @@ const RULES: &[Rule] = &[
         reason: Reasons::NEW_SESSION,
         clear: |r| {
             let d = r.samples(160);
-            assert_eq!(d.state(), GateState::Disarmed, "a still jaw does not re-arm");
+            assert_eq!(
+                d.state(),
+                GateState::Disarmed,
+                "a still jaw does not re-arm"
+            );
             let out = r.control(ControlOp::Arm, 0);
             assert!(matches!(out, GateReply::Armed { .. }), "{out}");
             let d = r.samples(3);
