@@ -198,7 +198,7 @@ fn a_replay_swapped_in_while_armed_disarms_and_is_never_tracked_by_a_real_contro
     for _ in 0..500 {
         let d = sample_from(&mut rig, Source::Replay);
         assert!(!d.motion_allowed(), "{}", d.reasons());
-        if rig.now % (10 * MS) == 0 {
+        if rig.now.is_multiple_of(10 * MS) {
             feedback(&mut rig, OutputMode::Variable, OutputStatus::Ok, 0);
         }
     }
