@@ -216,6 +216,9 @@ wire_enum! {
         /// the gate tracking another registration, no robot pose, outside the workspace,
         /// unreachable, too far); the message says which.
         PoseRefused = 140 => "pose-refused",
+        /// Refused: arming a real controller whose configured cell has no passing
+        /// commissioning record (`dynreg commission robot`, docs/commissioning.md).
+        NotCommissioned = 150 => "not-commissioned",
     }
 }
 

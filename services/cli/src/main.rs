@@ -10,6 +10,9 @@ mod calibrate_base;
 mod calibrate_io;
 mod calibrate_pivot;
 mod calibrate_plan;
+mod commission;
+mod commission_digitizer;
+mod commission_robot;
 mod config_cmd;
 mod host_jitter;
 mod instance_args;
@@ -37,6 +40,10 @@ enum Command {
     /// Check a configuration file.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
+    /// The first bench day: check the configured kinematics against the controller and the
+    /// digitizer (read-only), and record it; arming a real controller needs a pass.
+    #[command(subcommand)]
+    Commission(commission::CommissionCommand),
     /// Kinematics: forward, inverse, DH tables, registration.
     #[command(subcommand)]
     Kin(kin::KinCommand),
@@ -56,6 +63,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Calibrate(c) => calibrate::run(c),
         Command::Config(c) => config_cmd::run(c),
+        Command::Commission(c) => commission::run(c),
         Command::Kin(c) => kin::run(c),
         Command::Lag(a) => lag::run(a),
         Command::Plot(a) => plot::run(a),

@@ -48,6 +48,9 @@ pub struct StatusArgs {
     /// this instance's).
     #[arg(long)]
     pub run: Option<PathBuf>,
+    /// The configuration whose commissioning to show (docs/commissioning.md).
+    #[arg(long, default_value = "config/dynreg.toml")]
+    pub config: PathBuf,
 }
 
 /// Everything `status` reports (the `--json` document).
@@ -62,6 +65,9 @@ struct Report {
     writers: Vec<Writer>,
     /// The run folder read, if any.
     run: Option<String>,
+    /// Whether the configured cell may be armed: `passed <date> ...`, `not commissioned: ...`
+    /// or `simulated controller ...` (docs/commissioning.md).
+    commissioned: String,
     stages: Vec<StageView>,
 }
 
@@ -110,7 +116,8 @@ pub fn run(args: StatusArgs) -> anyhow::Result<ExitCode> {
     let run_dir = run_folder(args.run.as_deref(), &instance);
     let deadline = Instant::now() + Duration::from_secs(args.timeout_s);
     loop {
-        let report = collect(&instance, run_dir.as_deref())?;
+        let mut report = collect(&instance, run_dir.as_deref())?;
+        report.commissioned = commissioned(&args.config);
         let waiting: Vec<&String> = args
             .wait_for
             .iter()
@@ -269,8 +276,19 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
         gate_armed_with,
         writers,
         run: run_dir.map(|d| d.display().to_string()),
+        commissioned: String::new(),
         stages,
     })
+}
+
+/// The commissioning of the cell `config` configures, as the gate judges it before arming.
+fn commissioned(config: &Path) -> String {
+    match dynreg_config::CellConfig::load(config) {
+        Ok(cell) => dynreg_config::commissioning::ArmPermit::from_cell(&cell)
+            .evaluate()
+            .to_string(),
+        Err(e) => format!("unknown ({e})"),
+    }
 }
 
 /// The holders of every port that admits one, against the stage that should hold it.
@@ -436,6 +454,7 @@ fn print_report(out: &mut impl Write, report: &Report) -> std::io::Result<()> {
     if let Some(id) = &report.gate_armed_with {
         writeln!(out, "gate armed with:     {id}")?;
     }
+    writeln!(out, "commissioned:        {}", report.commissioned)?;
     writeln!(out, "single writers (one publisher or server each):")?;
     for w in &report.writers {
         let who = if w.holders.is_empty() {

@@ -55,6 +55,10 @@ pub struct CellTransforms {
     /// The drill tip in the robot's wrist frame D6 (the end of the DH table): the flange
     /// offset beyond the wrist plus the drill.
     pub T_D6_tool: TransformConfig,
+    /// Where the commissioning record is written and read (docs/commissioning.md), relative
+    /// to the config file's folder; default `<config stem>.commissioning.toml` beside it.
+    #[serde(default)]
+    pub commissioning: Option<std::path::PathBuf>,
 }
 
 impl CellTransforms {
@@ -62,5 +66,12 @@ impl CellTransforms {
         self.T_D0_M0.validate("cell.T_D0_M0", check);
         self.T_M6_implant.validate("cell.T_M6_implant", check);
         self.T_D6_tool.validate("cell.T_D6_tool", check);
+        if let Some(path) = &self.commissioning {
+            check.require(
+                "cell.commissioning",
+                !path.as_os_str().is_empty() && path.file_name().is_some(),
+                "expected a file path (e.g. \"dynreg.commissioning.toml\")",
+            );
+        }
     }
 }

@@ -16,6 +16,7 @@ pub mod acquisition;
 pub mod calibration;
 pub mod cell;
 mod check;
+pub mod commissioning;
 pub mod compensation;
 pub mod dh;
 pub mod digitizer;
@@ -251,6 +252,21 @@ impl CellConfig {
     #[allow(non_snake_case)]
     pub fn T_D6_tool(&self) -> Pose {
         self.cell.T_D6_tool.pose()
+    }
+
+    /// The commissioning record's path (`[cell] commissioning`, default
+    /// `<config stem>.commissioning.toml` beside the config file), resolved.
+    pub fn commissioning_path(&self) -> PathBuf {
+        match &self.nominal_cell.commissioning {
+            Some(p) => self.resolve(p),
+            None => {
+                let stem = self
+                    .file
+                    .file_stem()
+                    .map_or_else(|| "dynreg".into(), |s| s.to_string_lossy().into_owned());
+                self.resolve(Path::new(&format!("{stem}.commissioning.toml")))
+            }
+        }
     }
 
     /// The simulated motion profile's path, resolved against the config file's folder.

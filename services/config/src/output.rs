@@ -34,6 +34,19 @@ impl Default for OutputModeName {
     }
 }
 
+/// What the configured controller is (`[output] controller`): a real DENSO controller, or the
+/// simulated one (`dynreg-sim-rc8`). Arming a real controller needs a passing commissioning
+/// record (docs/commissioning.md); the simulated one needs none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// A real controller (the default: the safe assumption).
+    #[default]
+    Real,
+    /// `dynreg-sim-rc8`.
+    Simulated,
+}
+
 /// The b-CAP transport.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -92,6 +105,9 @@ pub struct OutputConfig {
     pub actual_refresh_ms: u32,
     /// The simulated controller (`dynreg-sim-rc8`).
     pub sim_rc8: SimRc8Config,
+    /// `real` (default) or `simulated`: whether `address` is a real controller. Arming a
+    /// real one needs a passing commissioning record (docs/commissioning.md).
+    pub controller: ControllerKind,
 }
 
 impl Default for OutputConfig {
@@ -116,6 +132,7 @@ impl Default for OutputConfig {
             max_command_age_ms: 20,
             actual_refresh_ms: 50,
             sim_rc8: SimRc8Config::default(),
+            controller: ControllerKind::Real,
         }
     }
 }
@@ -144,6 +161,14 @@ impl Default for SimRc8Config {
             tick_ms: 1.0,
             cycle_ms: 8.0,
         }
+    }
+}
+
+impl OutputConfig {
+    /// Whether the configuration names no real controller: `controller = "simulated"`, or
+    /// the `null` output (no robot at all).
+    pub fn is_simulated(&self) -> bool {
+        self.controller == ControllerKind::Simulated || self.mode.0 == OutputMode::Null
     }
 }
 
@@ -266,6 +291,17 @@ mod tests {
         assert_eq!(c.sim_rc8.speed_share, 0.5);
         assert_eq!(c.max_command_age_ms, 20);
         assert_eq!(c.actual_refresh_ms, 50);
+        assert_eq!(c.controller, ControllerKind::Real);
+        assert!(!c.is_simulated());
+    }
+
+    #[test]
+    fn controller_kind_parses_and_null_counts_as_simulated() {
+        assert!(parse("controller = \"simulated\"").unwrap().is_simulated());
+        assert!(!parse("controller = \"real\"").unwrap().is_simulated());
+        assert!(parse("mode = \"null\"").unwrap().is_simulated());
+        let e = parse("controller = \"fake\"").unwrap_err();
+        assert!(e.contains("controller"), "{e}");
     }
 
     #[test]

@@ -80,6 +80,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use dynreg_config::Check;
+use dynreg_config::commissioning::ArmPermit;
 pub use dynreg_config::gate::GateConfig;
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::ik::RobotIk;
@@ -281,6 +282,9 @@ pub struct Gate {
     last_degraded: SampleQuality,
     last_jump: Option<(usize, f64, f64)>,
     last_mismatch: Option<(f64, f64)>,
+    /// What arming needs besides the gate's own rules: a passing commissioning record for
+    /// the configured cell ([`Gate::set_commissioning`]); `None` = not checked.
+    commissioning: Option<ArmPermit>,
 }
 
 impl Gate {
@@ -339,7 +343,16 @@ impl Gate {
             last_degraded: SampleQuality::empty(),
             last_jump: None,
             last_mismatch: None,
+            commissioning: None,
         })
+    }
+
+    /// Arming from `Disarmed` also needs `permit` (a passing commissioning record for the
+    /// configured cell, or a configuration that names the simulated controller): the gate
+    /// reads the record at each such arm request, never while armed. `dynreg-safety` sets
+    /// it from the configuration at start; a gate without one (library tests) does not check.
+    pub fn set_commissioning(&mut self, permit: ArmPermit) {
+        self.commissioning = Some(permit);
     }
 
     // ------------------------------------------------------------------ queries

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use dynreg_config::CellConfig;
+use dynreg_config::commissioning::ArmPermit;
 use dynreg_config::wake::WakeMode;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
@@ -41,6 +42,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .map_err(|e| Failure::new(ExitReason::Config, format!("robot kinematics: {e}")))?;
     let mut gate = Gate::new(&config.gate, robot, config.robot_home_rad())
         .map_err(|e| Failure::new(ExitReason::Config, e))?;
+    gate.set_commissioning(ArmPermit::from_cell(&config));
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("safety", 30);

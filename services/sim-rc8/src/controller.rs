@@ -8,10 +8,12 @@ use std::time::{Duration, Instant};
 
 use dynreg_bcap::server::{Handler, Reply};
 use dynreg_bcap::{FunctionId, Hresult, Transport, Variant};
-use dynreg_kinematics::denso::{DensoP, denso_p_to_pose, pose_to_denso_p};
+use dynreg_kinematics::denso::{DensoP, angles_from_rotation, rotation_from_angles};
 use dynreg_kinematics::{Pose, RobotIk};
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+use crate::ControllerConvention;
+use crate::call_log::CallLog;
 use crate::arm::{ArmModel, JOINTS};
 use crate::motion_log::{MotionKind, MotionLog};
 
@@ -103,9 +105,14 @@ pub(crate) struct Controller {
     /// The variable the PAC program `MOVE P, <var>` loops on, if that program runs.
     pub(crate) program_variable: Option<u32>,
     pub(crate) epoch: Instant,
+    /// How joints and P values are reported and read (DENSO's as dynreg reads it, or a
+    /// deliberately different one for the commissioning tests).
+    pub(crate) convention: ControllerConvention,
     pub(crate) state: Mutex<State>,
     /// Every accepted motion target, when asked for (`--motion-log`).
     pub(crate) motion_log: Option<MotionLog>,
+    /// Every served call, when asked for (`--call-log`).
+    pub(crate) call_log: Option<CallLog>,
     calls: Mutex<HashMap<i32, u64>>,
     executes: Mutex<HashMap<String, u64>>,
     next_handle: AtomicU32,
@@ -213,6 +220,8 @@ impl Controller {
         program_variable: Option<u32>,
         epoch: Instant,
         motion_log: Option<MotionLog>,
+        call_log: Option<CallLog>,
+        convention: ControllerConvention,
     ) -> Self {
         let q0 = arm.q();
         let mut c = Controller {
@@ -220,6 +229,7 @@ impl Controller {
             robot_name,
             program_variable,
             epoch,
+            convention,
             state: Mutex::new(State {
                 arm,
                 p_vars: BTreeMap::new(),
@@ -232,6 +242,7 @@ impl Controller {
                 errors: Vec::new(),
             }),
             motion_log,
+            call_log,
             calls: Mutex::new(HashMap::new()),
             executes: Mutex::new(HashMap::new()),
             next_handle: AtomicU32::new(1),
@@ -272,7 +283,7 @@ impl Controller {
 
     pub(crate) fn current_p_of(&self, q: &[f64; JOINTS]) -> DensoP {
         match self.ik.chain().fk(q) {
-            Ok(pose) => pose_to_denso_p(&pose, self.ik.fig_of(q)),
+            Ok(pose) => self.p_of_pose(&pose, self.ik.fig_of(q)),
             Err(_) => DensoP {
                 x_mm: f64::NAN,
                 y_mm: f64::NAN,
@@ -300,7 +311,7 @@ impl Controller {
 
     /// Joints for a P target (IK with its FIG, nearest to `near`), or E_INVALIDARG.
     fn solve_p(&self, p: &DensoP, near: &[f64; JOINTS]) -> Result<[f64; JOINTS], Hresult> {
-        let pose = denso_p_to_pose(p).map_err(|_| Hresult::E_INVALIDARG)?;
+        let pose = self.pose_of_p(p)?;
         self.solve_pose(&pose, p.fig, near)
     }
 
@@ -316,11 +327,67 @@ impl Controller {
         }
     }
 
-    /// Joints from J values (degrees), checked against the limits.
+    /// The P value of flange pose `pose` with `fig`, in the controller's angle convention.
+    fn p_of_pose(&self, pose: &Pose, fig: i32) -> DensoP {
+        let a = angles_from_rotation(
+            &pose.rotation.to_rotation_matrix(),
+            self.convention.p_angles,
+        );
+        let t = &pose.translation.vector;
+        DensoP {
+            x_mm: t[0],
+            y_mm: t[1],
+            z_mm: t[2],
+            rx_deg: a[0].to_degrees(),
+            ry_deg: a[1].to_degrees(),
+            rz_deg: a[2].to_degrees(),
+            fig,
+        }
+    }
+
+    /// The flange pose of a P value in the controller's angle convention, or E_INVALIDARG.
+    fn pose_of_p(&self, p: &DensoP) -> Result<Pose, Hresult> {
+        let v = [p.x_mm, p.y_mm, p.z_mm, p.rx_deg, p.ry_deg, p.rz_deg];
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(Hresult::E_INVALIDARG);
+        }
+        let r = rotation_from_angles(
+            [
+                p.rx_deg.to_radians(),
+                p.ry_deg.to_radians(),
+                p.rz_deg.to_radians(),
+            ],
+            self.convention.p_angles,
+        );
+        Ok(Pose::from_parts(
+            Translation3::new(p.x_mm, p.y_mm, p.z_mm),
+            UnitQuaternion::from_rotation_matrix(&r),
+        ))
+    }
+
+    /// The joints `q` (the arm's, in the configured chain's convention) as this controller
+    /// reports them, degrees: one joint's sign flipped in the `flip_joint` mode.
+    fn reported_deg(&self, q: &[f64; JOINTS]) -> [f64; JOINTS] {
+        let mut d = to_deg(q);
+        if let Some(i) = self.convention.flip_joint
+            && let Some(v) = d.get_mut(i)
+        {
+            *v = -*v;
+        }
+        d
+    }
+
+    /// Joints from J values (degrees, the controller's convention), checked against the
+    /// limits.
     fn solve_j(&self, vals: &[f64]) -> Result<[f64; JOINTS], Hresult> {
         let mut q = [0.0; JOINTS];
         for (out, v) in q.iter_mut().zip(vals) {
             *out = v.to_radians();
+        }
+        if let Some(i) = self.convention.flip_joint
+            && let Some(v) = q.get_mut(i)
+        {
+            *v = -*v;
         }
         self.ik
             .chain()
@@ -521,7 +588,7 @@ impl Controller {
         Ok(match v {
             VarRef::CurrentPosition => Variant::R8Array(self.current_p_of(&q).to_array().to_vec()),
             VarRef::CurrentAngle => {
-                let mut j = to_deg(&q).to_vec();
+                let mut j = self.reported_deg(&q).to_vec();
                 j.resize(8, 0.0);
                 Variant::R8Array(j)
             }
@@ -710,7 +777,7 @@ impl Controller {
             }
             "curjnt" => {
                 let q = self.lock().arm.q();
-                let mut j = to_deg(&q).to_vec();
+                let mut j = self.reported_deg(&q).to_vec();
                 j.resize(8, 0.0);
                 Ok(Some(Variant::R8Array(j)))
             }
@@ -775,7 +842,7 @@ impl Controller {
     fn slave_reply(&self, st: &State) -> Variant {
         let q = st.arm.q();
         let p = self.current_p_of(&q);
-        let mut j = to_deg(&q).to_vec();
+        let mut j = self.reported_deg(&q).to_vec();
         j.resize(8, 0.0);
         let t = || -> Vec<f64> {
             match self.ik.chain().fk(&q) {
@@ -823,7 +890,7 @@ impl Controller {
                 st.arm.command(q, now);
             }
             (_, Target::P(p)) => {
-                let goal = denso_p_to_pose(&p).map_err(|_| Hresult::E_INVALIDARG)?;
+                let goal = self.pose_of_p(&p)?;
                 let path = self.line(&near, &goal, p.fig)?;
                 st.arm.command_path(path, now);
             }
@@ -1007,7 +1074,22 @@ impl Handler for Controller {
             let mut calls = self.calls.lock().unwrap_or_else(|p| p.into_inner());
             *calls.entry(function.0).or_default() += 1;
         }
-        self.dispatch(session, function, args).into()
+        let result = self.dispatch(session, function, args);
+        if let Some(log) = &self.call_log {
+            let command = if function == FunctionId::ROBOT_EXECUTE
+                || function == FunctionId::CONTROLLER_EXECUTE
+            {
+                args.get(1).and_then(Variant::as_str)
+            } else {
+                None
+            };
+            let hresult = match &result {
+                Ok(_) => 0,
+                Err(h) => h.0,
+            };
+            log.record(function, command, hresult);
+        }
+        result.into()
     }
 
     fn close_session(&self, mut session: Session) {

@@ -46,12 +46,19 @@
 //! - GiveArm, Motor off, or the client's connection closing ends slave mode and halts; after a
 //!   release the program resumes toward P0.
 //!
+//! # Another convention (for `dynreg commission robot`'s tests)
+//! [`ControllerConvention`] (`--flip-joint N`, `--p-angles zyx-fixed`): one joint reported and
+//! read with the other sign than the configured table's, or P angles composed in the other
+//! order. The arm itself moves as before; only what the controller says differs, as a real
+//! controller would if the configuration had its joint mapping or angle convention wrong.
+//!
 //! Not simulated: acceleration limits, the controller's own speed-limit errors on large slave
 //! targets, I/O in slave mode (slvSendFormat other than 0 is E_NOTIMPL), C/S interpolation,
 //! S_EXECUTING keep-alives.
 #![deny(missing_docs)]
 
 pub mod arm;
+pub mod call_log;
 mod controller;
 pub mod motion_log;
 pub mod truth;
@@ -64,7 +71,7 @@ use std::time::Instant;
 use dynreg_bcap::FunctionId;
 use dynreg_bcap::server::{self, ServerHandle};
 use dynreg_config::CellConfig;
-use dynreg_kinematics::denso::DensoP;
+use dynreg_kinematics::denso::{AngleConvention, DENSO_P_ANGLE_CONVENTION, DensoP};
 use dynreg_kinematics::{Chain, IkError, Pose, RobotIk};
 
 use arm::{ArmModel, ArmParams, JOINTS};
@@ -95,6 +102,59 @@ pub struct SimConfig {
     pub program_variable: Option<u32>,
     /// Where to log every accepted motion target (see [`motion_log`]), if anywhere.
     pub motion_log: Option<PathBuf>,
+    /// How joints and P values are reported (default: as dynreg reads DENSO's).
+    pub convention: ControllerConvention,
+    /// Where to log every served b-CAP call (see [`call_log`]), if anywhere.
+    pub call_log: Option<PathBuf>,
+}
+
+/// How the simulated controller reports and reads joints and P values. The default is
+/// DENSO's convention as dynreg reads it (docs/bcap.md); the others are the mistakes
+/// `dynreg commission robot` must catch (docs/commissioning.md): a controller whose joint
+/// turns the other way than the configured table says, or whose P angles are composed in
+/// the other order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControllerConvention {
+    /// This joint (0-based) is reported (`@CURRENT_ANGLE`, `CurJnt`, slave replies) and read
+    /// (J targets) with the opposite sign of the configured chain's.
+    pub flip_joint: Option<usize>,
+    /// The angle convention of P values reported and read.
+    pub p_angles: AngleConvention,
+}
+
+impl ControllerConvention {
+    /// `xyz-fixed` (`R = Rz·Ry·Rx`) or `zyx-fixed` (`R = Rx·Ry·Rz`).
+    pub fn angles_from_name(name: &str) -> Result<AngleConvention, String> {
+        match name {
+            "xyz-fixed" => Ok(AngleConvention::XyzFixed),
+            "zyx-fixed" => Ok(AngleConvention::ZyxFixed),
+            other => Err(format!(
+                "unknown angle convention `{other}`: expected xyz-fixed or zyx-fixed"
+            )),
+        }
+    }
+
+    /// A joint named 1..=6 (J1..J6) as its 0-based index.
+    pub fn joint_from_name(name: &str) -> Result<usize, String> {
+        let n: usize = name
+            .trim_start_matches(['J', 'j'])
+            .parse()
+            .map_err(|_| format!("expected a joint 1 to {JOINTS} (or J1..J{JOINTS}), found `{name}`"))?;
+        if (1..=JOINTS).contains(&n) {
+            Ok(n - 1)
+        } else {
+            Err(format!("expected a joint 1 to {JOINTS}, found {n}"))
+        }
+    }
+}
+
+impl Default for ControllerConvention {
+    fn default() -> Self {
+        ControllerConvention {
+            flip_joint: None,
+            p_angles: DENSO_P_ANGLE_CONVENTION,
+        }
+    }
 }
 
 impl SimConfig {
@@ -112,6 +172,8 @@ impl SimConfig {
             robot_name: cell.output.robot.clone(),
             program_variable: Some(0),
             motion_log: None,
+            convention: ControllerConvention::default(),
+            call_log: None,
         }
     }
 }
@@ -125,6 +187,14 @@ pub enum SimError {
     /// The motion log cannot be created.
     #[error("motion log {path}: {source}")]
     MotionLog {
+        /// The path asked for.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The call log cannot be created.
+    #[error("call log {path}: {source}")]
+    CallLog {
         /// The path asked for.
         path: PathBuf,
         /// Why.
@@ -191,6 +261,14 @@ impl SimController {
         if config.home_rad.iter().any(|v| !v.is_finite()) {
             return param("home_rad", "expected finite joint values".into());
         }
+        if let Some(i) = config.convention.flip_joint
+            && i >= JOINTS
+        {
+            return param(
+                "convention.flip_joint",
+                format!("expected a joint index below {JOINTS}, found {i}"),
+            );
+        }
         if let Some(i) = config.program_variable
             && i > controller::MAX_VARIABLE_INDEX
         {
@@ -220,6 +298,15 @@ impl SimController {
             ),
             None => None,
         };
+        let call_log = match &config.call_log {
+            Some(path) => Some(
+                call_log::CallLog::create(path).map_err(|source| SimError::CallLog {
+                    path: path.clone(),
+                    source,
+                })?,
+            ),
+            None => None,
+        };
         let inner = Controller::new(
             ik,
             arm,
@@ -227,6 +314,8 @@ impl SimController {
             config.program_variable,
             Instant::now(),
             motion_log,
+            call_log,
+            config.convention,
         );
         Ok(SimController {
             inner: Arc::new(inner),

@@ -1,7 +1,7 @@
 //! `dynreg-sim-rc8`: a simulated DENSO RC8 speaking b-CAP.
 //!
 //! `dynreg-sim-rc8 [--listen ADDR:PORT] [--udp | --udp-only] [--config FILE] [--no-program]
-//! [--motion-log FILE]`
+//! [--motion-log FILE] [--call-log FILE] [--flip-joint J] [--p-angles xyz-fixed|zyx-fixed]`
 //! serves TCP on ADDR:PORT (default 127.0.0.1:5007); `--udp` serves UDP on the same port as
 //! well, `--udp-only` UDP instead of TCP. Prints `listening on ADDR (tcp|udp)` per socket and
 //! stops cleanly on SIGINT/SIGTERM. SIGUSR1 drops every connection (a controller-side
@@ -17,7 +17,8 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use dynreg_config::CellConfig;
-use dynreg_sim_rc8::{SimConfig, SimController};
+use dynreg_kinematics::denso::AngleConvention;
+use dynreg_sim_rc8::{ControllerConvention, SimConfig, SimController};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -44,6 +45,18 @@ struct Args {
     /// side of the wire; see the library's `motion_log`).
     #[arg(long)]
     motion_log: Option<PathBuf>,
+    /// Log every b-CAP call served to this file, one JSON line each (what a client asked
+    /// of the controller; see the library's `call_log`).
+    #[arg(long)]
+    call_log: Option<PathBuf>,
+    /// Report and read this joint (1..6 or J1..J6) with the other sign than the configured
+    /// table's: a controller the configured joint mapping is wrong for (commissioning tests).
+    #[arg(long, value_name = "J", value_parser = ControllerConvention::joint_from_name)]
+    flip_joint: Option<usize>,
+    /// The P angle convention reported and read: `xyz-fixed` (dynreg's reading of DENSO's,
+    /// the default) or `zyx-fixed` (commissioning tests).
+    #[arg(long, value_name = "NAME", value_parser = ControllerConvention::angles_from_name)]
+    p_angles: Option<AngleConvention>,
     /// Publish the arm's true pose every 2 ms on `<INSTANCE>/truth` (recorded for the
     /// tracking report; `dynreg up` passes its instance).
     #[arg(long)]
@@ -93,6 +106,11 @@ fn run() -> anyhow::Result<()> {
         config.program_variable = None;
     }
     config.motion_log = args.motion_log.clone();
+    config.call_log = args.call_log.clone();
+    config.convention.flip_joint = args.flip_joint;
+    if let Some(angles) = args.p_angles {
+        config.convention.p_angles = angles;
+    }
     let sim = SimController::new(config).context("cannot build the simulated controller")?;
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {

@@ -4,6 +4,7 @@
 
 use core::fmt;
 
+use dynreg_config::commissioning::NotCommissioned;
 use dynreg_messages::{ControlOp, GateMode, GateState, OutputStatus, Reasons, ReplyCode};
 
 /// Why the robot's pose is not known well enough to arm from.
@@ -221,6 +222,9 @@ pub enum GateReply {
         /// The code received.
         code: u32,
     },
+    /// Refused: the configuration names a real controller and the configured cell has no
+    /// passing commissioning record (docs/commissioning.md); the variant says what is missing.
+    NotCommissioned(NotCommissioned),
 }
 
 impl GateReply {
@@ -248,6 +252,7 @@ impl GateReply {
             GateReply::UnknownMode { .. } => ReplyCode::UnknownMode,
             GateReply::WrongService { .. } => ReplyCode::WrongService,
             GateReply::UnknownRequest { .. } => ReplyCode::UnknownRequest,
+            GateReply::NotCommissioned(_) => ReplyCode::NotCommissioned,
         }
     }
 
@@ -352,6 +357,7 @@ impl fmt::Display for GateReply {
                 write!(f, "`{op}` is a registration request, not the gate's")
             }
             GateReply::UnknownRequest { code } => write!(f, "unknown request code {code}"),
+            GateReply::NotCommissioned(why) => write!(f, "not commissioned: {why}"),
         }
     }
 }

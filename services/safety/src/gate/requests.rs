@@ -1,6 +1,7 @@
 //! Operator requests: arm (optionally exactly one registration), hold, disarm, reset (only
 //! once the fault's cause is gone), mode, query; each answered with a [`GateReply`].
 
+use dynreg_config::commissioning::Permit;
 use dynreg_kinematics::pose::translation_distance_mm;
 use dynreg_messages::{ControlOp, ControlReply, ControlRequest, GateMode, Reasons, Text};
 
@@ -103,6 +104,15 @@ impl Gate {
     fn arm(&mut self, requested: u64, now_ns: u64) -> GateReply {
         if !self.fault.is_empty() {
             return GateReply::Faulted { fault: self.fault };
+        }
+        // A real controller is armed only for a commissioned cell (docs/commissioning.md).
+        // Checked on arming from Disarmed only: the record is a file, read here and never
+        // while the gate tracks.
+        if !self.armed
+            && let Some(permit) = &self.commissioning
+            && let Permit::Refused(why) = permit.evaluate()
+        {
+            return GateReply::NotCommissioned(why);
         }
         let age = self.input_age_ns(now_ns);
         let Some(latest) = self.latest.filter(|_| age < self.p.hold_after_ns) else {
