@@ -41,7 +41,11 @@ fn point_at(config: &Path, address: &str) {
     let text = std::fs::read_to_string(config).unwrap();
     let from = "address = \"127.0.0.1:5007\"";
     assert!(text.contains(from));
-    std::fs::write(config, text.replace(from, &format!("address = \"{address}\""))).unwrap();
+    std::fs::write(
+        config,
+        text.replace(from, &format!("address = \"{address}\"")),
+    )
+    .unwrap();
 }
 
 /// Runs `dynreg args...`; its exit code and everything it printed.
@@ -68,7 +72,12 @@ fn section(config: &Path, robot: bool) -> Section {
     let record = commissioning::load(&cell.commissioning_path())
         .unwrap()
         .expect("a record");
-    if robot { record.robot } else { record.digitizer }.expect("the section")
+    if robot {
+        record.robot
+    } else {
+        record.digitizer
+    }
+    .expect("the section")
 }
 
 fn failed(s: &Section) -> Vec<String> {
@@ -91,13 +100,14 @@ fn controller(set: &mut Set, extra: &[&str]) -> (String, PathBuf) {
 fn assert_read_only(calls: &Path) {
     let calls = call_log::read(calls).unwrap();
     assert!(
-        calls
-            .iter()
-            .any(|c| c.function == VARIABLE_GET_VALUE),
+        calls.iter().any(|c| c.function == VARIABLE_GET_VALUE),
         "{calls:?}"
     );
     let writes: Vec<_> = calls.iter().filter(|c| !c.is_read_only()).collect();
-    assert!(writes.is_empty(), "the check wrote to the controller: {writes:?}");
+    assert!(
+        writes.is_empty(),
+        "the check wrote to the controller: {writes:?}"
+    );
 }
 
 /// b-CAP's Variable_GetValue (docs/bcap.md).
@@ -203,7 +213,12 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     set.start("registration", "dynreg-registration", &[]);
     set.start("acquisition", "dynreg-acquisition", &[]);
     set.wait_until_up(
-        &[Stage::Output, Stage::Safety, Stage::Registration, Stage::Acquisition],
+        &[
+            Stage::Output,
+            Stage::Safety,
+            Stage::Registration,
+            Stage::Acquisition,
+        ],
         Duration::from_secs(30),
     );
     let id = set.register().registration_id;
@@ -211,7 +226,12 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     // No record: refused by the gate itself, typed.
     let reply = set.arm_naming(id);
     assert_eq!(reply.accepted, 0, "{}", reply.message);
-    assert_eq!(reply.code, ReplyCode::NotCommissioned.code(), "{}", reply.message);
+    assert_eq!(
+        reply.code,
+        ReplyCode::NotCommissioned.code(),
+        "{}",
+        reply.message
+    );
     assert!(
         reply.message.as_str().contains("no commissioning record"),
         "{}",
@@ -223,7 +243,10 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     let (code, out) = commission_robot(&set.config);
     assert_eq!(code, 0, "{out}");
     let line = status_says(&set, "passed");
-    assert!(line.contains(&section(&set.config, true).checked_utc), "{line}");
+    assert!(
+        line.contains(&section(&set.config, true).checked_utc),
+        "{line}"
+    );
 
     // Now the gate arms.
     let reply = set.control_naming(
@@ -277,7 +300,14 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     });
     let port = arm(&mut set);
     let config = set.config.display().to_string();
-    let (code, out) = dynreg(&["commission", "digitizer", "--config", &config, "--port", &port]);
+    let (code, out) = dynreg(&[
+        "commission",
+        "digitizer",
+        "--config",
+        &config,
+        "--port",
+        &port,
+    ]);
     assert_eq!(code, 0, "{out}\n{}", set.log("microscribe-emu"));
     assert!(out.contains("digitizer: pass"), "{out}");
     let s = section(&set.config, false);
@@ -301,7 +331,14 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     )
     .unwrap();
     let other_s = other.display().to_string();
-    let (code, out) = dynreg(&["commission", "digitizer", "--config", &other_s, "--port", &port]);
+    let (code, out) = dynreg(&[
+        "commission",
+        "digitizer",
+        "--config",
+        &other_s,
+        "--port",
+        &port,
+    ]);
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("fail  dh[2]"), "{out}");
     assert!(out.contains("[[digitizer.dh]]"), "{out}");

@@ -144,7 +144,9 @@ pub fn run(args: DigitizerArgs) -> anyhow::Result<ExitCode> {
         args.tolerance_mm,
         args.tolerance_deg,
     );
-    let failed = items.iter().any(|i| i.verdict != dynreg_config::commissioning::Verdict::Pass);
+    let failed = items
+        .iter()
+        .any(|i| i.verdict != dynreg_config::commissioning::Verdict::Pass);
     let mut readings: Vec<Reading> = rows
         .iter()
         .enumerate()
@@ -217,7 +219,10 @@ mod tests {
         ];
         let arm: Vec<ArmDhRow> = cfg.iter().map(arm_row).collect();
         let items = check(&cfg, &[16384; 3], &arm, &[16384; 3], 0.05, 0.01);
-        assert!(items.iter().all(|i| i.verdict == Verdict::Pass), "{items:#?}");
+        assert!(
+            items.iter().all(|i| i.verdict == Verdict::Pass),
+            "{items:#?}"
+        );
         let mut off = arm.clone();
         off[2].a_mm += 1.0;
         let items = check(&cfg, &[16384; 3], &off, &[16384; 3], 0.05, 0.01);

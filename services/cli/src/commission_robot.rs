@@ -97,9 +97,21 @@ fn fig_text(fig: i32) -> String {
     }
     format!(
         "{fig} ({}, {}, {})",
-        if fig & FIG_RIGHTY != 0 { "RIGHTY" } else { "LEFTY" },
-        if fig & FIG_BELOW != 0 { "BELOW" } else { "ABOVE" },
-        if fig & FIG_FLIP != 0 { "FLIP" } else { "NONFLIP" },
+        if fig & FIG_RIGHTY != 0 {
+            "RIGHTY"
+        } else {
+            "LEFTY"
+        },
+        if fig & FIG_BELOW != 0 {
+            "BELOW"
+        } else {
+            "ABOVE"
+        },
+        if fig & FIG_FLIP != 0 {
+            "FLIP"
+        } else {
+            "NONFLIP"
+        },
     )
 }
 
@@ -115,7 +127,8 @@ fn flipped_matches(ik: &RobotIk, q: &[f64; 6], p: &Pose, tol_mm: f64, tol_rad: f
             let mut f = *q;
             f[i] = -f[i];
             ik.chain().fk(&f).is_ok_and(|fk| {
-                translation_distance_mm(&fk, p) <= tol_mm && rotation_distance_rad(&fk, p) <= tol_rad
+                translation_distance_mm(&fk, p) <= tol_mm
+                    && rotation_distance_rad(&fk, p) <= tol_rad
             })
         })
         .collect()
@@ -174,7 +187,10 @@ pub fn check(ik: &RobotIk, r: &RobotReading, tol_mm: f64, tol_deg: f64) -> Vec<I
         String::new()
     } else {
         let names: Vec<String> = flips.iter().map(|i| format!("J{}", i + 1)).collect();
-        let rows: Vec<String> = flips.iter().map(|i| format!("robot.dh[{i}].sign")).collect();
+        let rows: Vec<String> = flips
+            .iter()
+            .map(|i| format!("robot.dh[{i}].sign"))
+            .collect();
         format!(
             "; with {} of the other sign FK matches P: check {}",
             names.join(", "),
@@ -191,7 +207,11 @@ pub fn check(ik: &RobotIk, r: &RobotReading, tol_mm: f64, tol_deg: f64) -> Vec<I
             "FK(joints) {} is {d_mm:.3} mm from P {} (limit {tol_mm} mm){}",
             xyz(&fk),
             xyz(&p),
-            if d_mm > tol_mm { flip_hint.as_str() } else { "" }
+            if d_mm > tol_mm {
+                flip_hint.as_str()
+            } else {
+                ""
+            }
         ),
     ));
 
@@ -462,14 +482,24 @@ mod tests {
 
     #[test]
     fn a_controller_that_agrees_passes_at_an_informative_pose() {
-        let items = check(&ik(), &reading(POSE, None, DENSO_P_ANGLE_CONVENTION), 1.0, 0.5);
+        let items = check(
+            &ik(),
+            &reading(POSE, None, DENSO_P_ANGLE_CONVENTION),
+            1.0,
+            0.5,
+        );
         assert!(failed(&items).is_empty(), "{items:#?}");
     }
 
     #[test]
     fn a_flipped_joint_fails_and_is_named() {
         for j in 0..6 {
-            let items = check(&ik(), &reading(POSE, Some(j), DENSO_P_ANGLE_CONVENTION), 1.0, 0.5);
+            let items = check(
+                &ik(),
+                &reading(POSE, Some(j), DENSO_P_ANGLE_CONVENTION),
+                1.0,
+                0.5,
+            );
             let f = failed(&items);
             assert!(
                 f.contains(&"orientation") || f.contains(&"position"),
@@ -478,20 +508,36 @@ mod tests {
             );
             let name = format!("J{}", j + 1);
             assert!(
-                items.iter().any(|i| i.detail.contains(&format!("with {name} of the other sign"))),
+                items
+                    .iter()
+                    .any(|i| i.detail.contains(&format!("with {name} of the other sign"))),
                 "{name}: {items:#?}"
             );
         }
         // J5's sign is the FLIP bit.
-        let items = check(&ik(), &reading(POSE, Some(4), DENSO_P_ANGLE_CONVENTION), 1.0, 0.5);
+        let items = check(
+            &ik(),
+            &reading(POSE, Some(4), DENSO_P_ANGLE_CONVENTION),
+            1.0,
+            0.5,
+        );
         assert!(failed(&items).contains(&"fig"), "{items:#?}");
     }
 
     #[test]
     fn the_other_angle_convention_fails_and_is_named() {
-        let items = check(&ik(), &reading(POSE, None, other(DENSO_P_ANGLE_CONVENTION)), 1.0, 0.5);
+        let items = check(
+            &ik(),
+            &reading(POSE, None, other(DENSO_P_ANGLE_CONVENTION)),
+            1.0,
+            0.5,
+        );
         assert_eq!(failed(&items), vec!["orientation"], "{items:#?}");
-        assert!(items[3].detail.contains("composes P's angles the other way"));
+        assert!(
+            items[3]
+                .detail
+                .contains("composes P's angles the other way")
+        );
     }
 
     #[test]
@@ -499,13 +545,20 @@ mod tests {
         // The shipped home: J1 = J4 = J6 = 0 and the drill straight down.
         let items = check(
             &ik(),
-            &reading([0.0, 30.0, 125.0, 0.0, 25.0, 0.0], None, DENSO_P_ANGLE_CONVENTION),
+            &reading(
+                [0.0, 30.0, 125.0, 0.0, 25.0, 0.0],
+                None,
+                DENSO_P_ANGLE_CONVENTION,
+            ),
             1.0,
             0.5,
         );
         let f = failed(&items);
         assert!(f.contains(&"informative-joints"), "{items:#?}");
-        let joints = items.iter().find(|i| i.name == "informative-joints").unwrap();
+        let joints = items
+            .iter()
+            .find(|i| i.name == "informative-joints")
+            .unwrap();
         assert!(joints.detail.contains("J1") && joints.detail.contains("J4"));
     }
 

@@ -281,7 +281,12 @@ pub fn robot_hash(cell: &CellConfig) -> u64 {
     let o = &cell.output;
     let mut text = format!(
         "robot;{};{};{};{};{};{:?};{}|",
-        o.address, o.provider, o.machine, o.connect_option, o.robot, DENSO_P_ANGLE_CONVENTION,
+        o.address,
+        o.provider,
+        o.machine,
+        o.connect_option,
+        o.robot,
+        DENSO_P_ANGLE_CONVENTION,
         FIG_LAYOUT
     );
     rows_text(&mut text, &cell.robot.dh);
@@ -533,10 +538,13 @@ mod tests {
             Permit::Refused(NotCommissioned::NoRecord { .. })
         ));
         // A record without a robot section.
-        save(&permit.path, &Record {
-            format: FORMAT,
-            ..Record::default()
-        })
+        save(
+            &permit.path,
+            &Record {
+                format: FORMAT,
+                ..Record::default()
+            },
+        )
         .unwrap();
         assert!(matches!(
             permit.evaluate(),

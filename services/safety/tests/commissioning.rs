@@ -57,7 +57,10 @@ fn a_real_controller_without_a_passing_record_is_not_armed() {
     // No record.
     let out = rig.control(ControlOp::Arm, 0);
     assert!(
-        matches!(out, GateReply::NotCommissioned(NotCommissioned::NoRecord { .. })),
+        matches!(
+            out,
+            GateReply::NotCommissioned(NotCommissioned::NoRecord { .. })
+        ),
         "{out}"
     );
     assert!(refused(&out));
@@ -71,7 +74,10 @@ fn a_real_controller_without_a_passing_record_is_not_armed() {
     save(&permit.path, &record(permit.robot_hash, Verdict::Fail)).unwrap();
     let out = rig.control(ControlOp::Arm, 0);
     assert!(
-        matches!(out, GateReply::NotCommissioned(NotCommissioned::Failed { .. })),
+        matches!(
+            out,
+            GateReply::NotCommissioned(NotCommissioned::Failed { .. })
+        ),
         "{out}"
     );
     save(&permit.path, &record(permit.robot_hash ^ 1, Verdict::Pass)).unwrap();

@@ -13,8 +13,8 @@ use dynreg_kinematics::{Pose, RobotIk};
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use crate::ControllerConvention;
-use crate::call_log::CallLog;
 use crate::arm::{ArmModel, JOINTS};
+use crate::call_log::CallLog;
 use crate::motion_log::{MotionKind, MotionLog};
 
 /// Handles one session may hold at once (more is E_MAX_OBJECT).

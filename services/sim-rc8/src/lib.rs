@@ -136,10 +136,9 @@ impl ControllerConvention {
 
     /// A joint named 1..=6 (J1..J6) as its 0-based index.
     pub fn joint_from_name(name: &str) -> Result<usize, String> {
-        let n: usize = name
-            .trim_start_matches(['J', 'j'])
-            .parse()
-            .map_err(|_| format!("expected a joint 1 to {JOINTS} (or J1..J{JOINTS}), found `{name}`"))?;
+        let n: usize = name.trim_start_matches(['J', 'j']).parse().map_err(|_| {
+            format!("expected a joint 1 to {JOINTS} (or J1..J{JOINTS}), found `{name}`")
+        })?;
         if (1..=JOINTS).contains(&n) {
             Ok(n - 1)
         } else {
@@ -299,12 +298,14 @@ impl SimController {
             None => None,
         };
         let call_log = match &config.call_log {
-            Some(path) => Some(
-                call_log::CallLog::create(path).map_err(|source| SimError::CallLog {
-                    path: path.clone(),
-                    source,
-                })?,
-            ),
+            Some(path) => {
+                Some(
+                    call_log::CallLog::create(path).map_err(|source| SimError::CallLog {
+                        path: path.clone(),
+                        source,
+                    })?,
+                )
+            }
             None => None,
         };
         let inner = Controller::new(
