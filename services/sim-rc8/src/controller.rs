@@ -219,8 +219,7 @@ impl Controller {
         robot_name: String,
         program_variable: Option<u32>,
         epoch: Instant,
-        motion_log: Option<MotionLog>,
-        call_log: Option<CallLog>,
+        (motion_log, call_log): (Option<MotionLog>, Option<CallLog>),
         convention: ControllerConvention,
     ) -> Self {
         let q0 = arm.q();

@@ -314,8 +314,7 @@ impl SimController {
             config.robot_name,
             config.program_variable,
             Instant::now(),
-            motion_log,
-            call_log,
+            (motion_log, call_log),
             config.convention,
         );
         Ok(SimController {
