@@ -340,3 +340,32 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
     );
     set.stop_all();
 }
+
+/// `[acquisition] period_us = 250` and nothing else: the set starts (no default of another
+/// key refuses the new period), arms, and samples at 4 kHz end to end.
+#[test]
+fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
+    let mut set = Set::new("p250", |t| {
+        let changed = t.replacen("period_us = 2000", "period_us = 250", 1);
+        assert_ne!(changed, t, "the configuration sets [acquisition] period_us = 2000");
+        changed
+    });
+    let recording = set.path("recording.mcap").display().to_string();
+    let store = set.path("registration.json").display().to_string();
+    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
+    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
+    set.start("safety", "dynreg-safety", &[]);
+    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start("acquisition", "dynreg-acquisition", &["--source", "sim", "--profile", "slow-drift"]);
+    set.register();
+    set.arm();
+    set.wait_for_samples(Stage::Output, 4000, Duration::from_secs(30));
+    set.stop_all();
+    let report = lag_json(&set);
+    let sessions = report["sessions"].as_array().expect("sessions");
+    assert_eq!(sessions.len(), 1, "{report:#}");
+    let period = sessions[0]["period_us"].as_f64().expect("the session's period");
+    assert!((period - 250.0).abs() < 1.0, "sampled every {period} µs:\n{report:#}");
+    let feedback = report["samples"]["feedback"].as_u64().unwrap_or(0);
+    assert!(feedback >= 4000, "{feedback} feedback recorded:\n{report:#}");
+}

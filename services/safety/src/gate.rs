@@ -81,6 +81,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use dynreg_config::Check;
+use dynreg_config::commissioning::ArmPermit;
 pub use dynreg_config::gate::GateConfig;
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::ik::RobotIk;
@@ -296,6 +297,9 @@ pub struct Gate {
     disarmed_by: Option<live::DisarmCause>,
     /// The source code of the newest target (0 = none yet).
     last_source: u32,
+    /// What arming needs besides the gate's own rules: a passing commissioning record for
+    /// the configured cell ([`Gate::set_commissioning`]); `None` = not checked.
+    commissioning: Option<ArmPermit>,
 }
 
 impl Gate {
@@ -359,7 +363,16 @@ impl Gate {
             output_mode: 0,
             disarmed_by: None,
             last_source: 0,
+            commissioning: None,
         })
+    }
+
+    /// Arming from `Disarmed` also needs `permit` (a passing commissioning record for the
+    /// configured cell, or a configuration that names the simulated controller): the gate
+    /// reads the record at each such arm request, never while armed. `dynreg-safety` sets
+    /// it from the configuration at start; a gate without one (library tests) does not check.
+    pub fn set_commissioning(&mut self, permit: ArmPermit) {
+        self.commissioning = Some(permit);
     }
 
     // ------------------------------------------------------------------ queries
