@@ -13,12 +13,14 @@
 //! - [`tre`]: Fitzpatrick's estimate of the target registration error from the FRE;
 //! - [`record`]: calibration files from fits, with provenance;
 //! - [`file`]: the calibration file (TOML) with its provenance, written atomically;
+//! - [`durable`]: atomic, durable writes (temporary file, sync, rename, folder sync);
 //! - [`error`]: why a calibration was refused, one typed variant each.
 //!
 //! Everything here is pure: points and poses in, a result or a typed refusal out.
 #![deny(missing_docs)]
 
 pub mod conditioning;
+pub mod durable;
 pub mod error;
 pub mod file;
 pub mod pivot;

@@ -1,8 +1,8 @@
 //! The captured registration on disk: saved atomically (a temporary file in the same folder,
-//! synced, then renamed over the old one), so a restarted registration process resumes it
-//! and a crash mid-write never leaves half a file.
+//! synced, renamed over the old one, the folder synced: `dynreg_calibration::durable`), so
+//! a restarted registration process resumes it and neither a crash mid-write nor a power
+//! loss leaves half a file.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -107,16 +107,10 @@ pub fn save(path: &Path, saved: &SavedRegistration) -> Result<(), StoreError> {
         path: path.to_owned(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
-        _ => PathBuf::from("."),
-    };
     let text = serde_json::to_string_pretty(saved)
         .map_err(|e| err(std::io::Error::other(e.to_string())))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(&dir).map_err(err)?;
-    tmp.write_all(text.as_bytes()).map_err(err)?;
-    tmp.as_file().sync_all().map_err(err)?;
-    tmp.persist(path).map_err(|e| err(e.error))?;
+    // Renamed over the old file, then the folder synced: the rename survives a power loss.
+    dynreg_calibration::durable::write_atomic(path, text.as_bytes()).map_err(err)?;
     Ok(())
 }
 
