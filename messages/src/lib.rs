@@ -365,6 +365,12 @@ pub struct ControlRequest {
     /// Reserved, zero.
     #[serde(default)]
     pub reserved: u32,
+    /// The network peer the request came from, for a requester that relays one (dynreg-igtl
+    /// fills in the OpenIGTLink client's address and port); none for a local operator.
+    /// Recorded with the request ([`RequestRecord`]). Requests from before this field read
+    /// none.
+    #[serde(default)]
+    pub peer: Peer,
 }
 
 /// The answer to a [`ControlRequest`].
@@ -508,7 +514,7 @@ const _: () = {
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
-    assert!(size_of::<ControlRequest>() == 32 + 96 + 8);
+    assert!(size_of::<ControlRequest>() == 32 + 96 + 8 + 24);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
     assert!(size_of::<DigitizerModel>() == 96 + 16 + 8 * 72 + 32 + 64);
@@ -628,3 +634,83 @@ impl Default for StageStatus {
         }
     }
 }
+
+// ---- The audit trail (issue 18): control requests and their replies, recorded. ----
+
+/// A network peer (address and port) a request was relayed from; `family` 0 = none.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("dynreg.Peer")]
+pub struct Peer {
+    /// The address: IPv4 in the first 4 bytes, or IPv6 in all 16.
+    pub addr: [u8; 16],
+    /// The port.
+    pub port: u16,
+    /// 0 = no peer, 4 = IPv4, 6 = IPv6.
+    pub family: u16,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Peer {
+    /// The peer at `addr`.
+    pub fn of(addr: std::net::SocketAddr) -> Self {
+        let mut peer = Peer {
+            port: addr.port(),
+            ..Peer::default()
+        };
+        match addr.ip() {
+            std::net::IpAddr::V4(ip) => {
+                peer.addr[..4].copy_from_slice(&ip.octets());
+                peer.family = 4;
+            }
+            std::net::IpAddr::V6(ip) => {
+                peer.addr = ip.octets();
+                peer.family = 6;
+            }
+        }
+        peer
+    }
+
+    /// The address and port, `None` when there is no peer (or the family is unknown).
+    pub fn socket_addr(&self) -> Option<std::net::SocketAddr> {
+        let ip = match self.family {
+            4 => std::net::IpAddr::from([self.addr[0], self.addr[1], self.addr[2], self.addr[3]]),
+            6 => std::net::IpAddr::from(self.addr),
+            _ => return None,
+        };
+        Some(std::net::SocketAddr::new(ip, self.port))
+    }
+}
+
+/// One control request as its server answered it (`<instance>/requests`): what was asked,
+/// by whom (the pid iceoryx2 records for the client's node, the uid it reports, the network
+/// peer a relay names) and what it was told. Every control server publishes one per request
+/// from the one helper that answers requests (`dynreg_runtime::ControlServer::serve`), so
+/// no operation can go unrecorded; the recorder writes them to the recording's `requests`
+/// channel.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("dynreg.RequestRecord")]
+pub struct RequestRecord {
+    /// When the reply was sent, monotonic ns.
+    pub t_ns: u64,
+    /// Counts the requests this server process answered (1 = its first): a lost record is
+    /// a gap.
+    pub seq: u64,
+    /// Which control service answered: 1 gate, 2 registration
+    /// ([`service::ControlService::code`]).
+    pub service: u32,
+    /// The pid of the server that answered.
+    pub server_pid: u32,
+    /// The request as served (its `pid` is the one iceoryx2 records for the client's node).
+    pub request: ControlRequest,
+    /// The reply sent.
+    pub reply: ControlReply,
+}
+
+const _: () = {
+    use core::mem::{align_of, size_of};
+    assert!(size_of::<Peer>() == 24);
+    assert!(size_of::<RequestRecord>() == 24 + 160 + 160 && align_of::<RequestRecord>() == 8);
+};

@@ -16,8 +16,13 @@ pub const fn max_publishers(topic: crate::service::Topic) -> usize {
     match topic {
         Topic::Target | Topic::Command | Topic::Feedback => 1,
         Topic::Joints | Topic::Status | Topic::Digitizer | Topic::Truth => MAX_PUBLISHERS,
+        Topic::Requests => MAX_REQUEST_PUBLISHERS,
     }
 }
+
+/// Publishers of `requests`: one per control server (the gate's and registration's; each
+/// control service admits [`MAX_SERVERS`] server), so no third process can write records.
+pub const MAX_REQUEST_PUBLISHERS: usize = 2;
 
 /// Subscribers per topic: the next stage, the gate (feedback), the recorder, `dynreg status`,
 /// tests.
@@ -54,7 +59,8 @@ pub const fn history_size(topic: crate::service::Topic) -> usize {
         | Topic::Command
         | Topic::Feedback
         | Topic::Status
-        | Topic::Truth => 0,
+        | Topic::Truth
+        | Topic::Requests => 0,
     }
 }
 

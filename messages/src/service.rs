@@ -27,11 +27,15 @@ pub enum Topic {
     Digitizer,
     /// What a simulation knows to be true (the jaw, the arm): recorded, read by no stage.
     Truth,
+    /// Every control request served and its reply ([`crate::RequestRecord`]), written by the
+    /// control servers (the gate, registration): the audit trail the recorder keeps.
+    Requests,
 }
 
 impl Topic {
-    /// Every topic: the pipeline in order, then heartbeats, the digitizer model, the truth.
-    pub const ALL: [Topic; 7] = [
+    /// Every topic: the pipeline in order, then heartbeats, the digitizer model, the truth,
+    /// the control requests.
+    pub const ALL: [Topic; 8] = [
         Topic::Joints,
         Topic::Target,
         Topic::Command,
@@ -39,6 +43,7 @@ impl Topic {
         Topic::Status,
         Topic::Digitizer,
         Topic::Truth,
+        Topic::Requests,
     ];
 
     /// The last part of the service name, also the recording's channel name suffix.
@@ -51,6 +56,7 @@ impl Topic {
             Topic::Status => "status",
             Topic::Digitizer => "digitizer",
             Topic::Truth => "truth",
+            Topic::Requests => "requests",
         }
     }
 }
@@ -70,6 +76,14 @@ impl ControlService {
         match self {
             ControlService::Gate => "control/gate",
             ControlService::Registration => "control/registration",
+        }
+    }
+
+    /// The code a [`crate::RequestRecord`] names the service by: 1 gate, 2 registration.
+    pub fn code(self) -> u32 {
+        match self {
+            ControlService::Gate => 1,
+            ControlService::Registration => 2,
         }
     }
 }

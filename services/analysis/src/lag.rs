@@ -675,6 +675,8 @@ impl LagAnalyzer {
             }
             // The simulation's truth is for the tracking report, not the lag.
             Entry::Truth(_) => {}
+            // The audit trail: operator requests are not samples.
+            Entry::Request(_) => {}
             Entry::Metadata { name, map } => {
                 if name == GAPS_METADATA {
                     // The last record of a segment wins: snapshots are superseded by the

@@ -14,7 +14,9 @@ use crate::writer::{
     topic_of_suffix,
 };
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth};
+use dynreg_messages::{
+    Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth,
+};
 use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
@@ -88,6 +90,8 @@ pub enum Entry {
     Digitizer(Stamped<DigitizerModel>),
     /// A `dynreg/truth` message.
     Truth(Stamped<Truth>),
+    /// A `dynreg/requests` message: a control request and its reply.
+    Request(Stamped<RequestRecord>),
     /// A metadata record.
     Metadata {
         /// The record's name (`dynreg.gaps`, ...).
@@ -420,6 +424,7 @@ fn decode_entry(
         Topic::Status => Entry::Status(stamped(log, publish, data)?),
         Topic::Digitizer => Entry::Digitizer(stamped(log, publish, data)?),
         Topic::Truth => Entry::Truth(stamped(log, publish, data)?),
+        Topic::Requests => Entry::Request(stamped(log, publish, data)?),
     })
 }
 
@@ -448,6 +453,8 @@ pub struct Recording {
     pub digitizer: Vec<Stamped<DigitizerModel>>,
     /// `dynreg/truth` (simulation only).
     pub truth: Vec<Stamped<Truth>>,
+    /// `dynreg/requests`: every control request served, with its reply.
+    pub requests: Vec<Stamped<RequestRecord>>,
     /// Metadata records in file order (a name may repeat: `dynreg.gaps` snapshots).
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     /// How the file ended.
@@ -494,6 +501,7 @@ impl Recording {
             r.status.extend(part.status);
             r.digitizer.extend(part.digitizer);
             r.truth.extend(part.truth);
+            r.requests.extend(part.requests);
             r.metadata.extend(part.metadata);
             if !r.is_truncated() {
                 r.tail = part.tail;
@@ -515,6 +523,7 @@ impl Recording {
             Entry::Status(s) => self.status.push(s),
             Entry::Digitizer(s) => self.digitizer.push(s),
             Entry::Truth(s) => self.truth.push(s),
+            Entry::Request(s) => self.requests.push(s),
             Entry::Metadata { name, map } => self.metadata.push((name, map)),
         }
     }

@@ -3,7 +3,8 @@
 //!
 //! # The file
 //! - One channel per topic, named by the instance (`dynreg/joints`, `dynreg/target`,
-//!   `dynreg/command`, `dynreg/feedback`, `dynreg/status`), message encoding `json`, schema
+//!   `dynreg/command`, `dynreg/feedback`, `dynreg/status`, `dynreg/digitizer`,
+//!   `dynreg/truth`, `dynreg/requests`), message encoding `json`, schema
 //!   encoding `jsonschema`, schema name = the payload's type name (`dynreg.JointSample`, ...).
 //! - `sequence` = the low 32 bits of `header.seq` (heartbeats: `beat`); the full value is in
 //!   the JSON. `publish_time` = the publishing stage's send time from the timeline
@@ -12,7 +13,8 @@
 //!   recorder's receive time, CLOCK_MONOTONIC ns, handed in by the process.
 //! - Metadata: `dynreg.recording` (format, instance, recorder version), `dynreg.clock`
 //!   (monotonic ↔ wall clock at start), `dynreg.config` (the run's config text, when given),
-//!   `dynreg.arm` (arm parameters, when given), and `dynreg.gaps` (gap counts: a snapshot at
+//!   `dynreg.arm` (arm parameters, when given), `dynreg.calibration` (the calibration
+//!   files in use with their quality, when the configuration was read), and `dynreg.gaps` (gap counts: a snapshot at
 //!   each flush after they changed, and the final one at [`Recorder::finish`]).
 //!
 //! # Crash safety
@@ -23,7 +25,8 @@
 //! leaves a file readable up to its last flush; it lacks only the summary and footer, which a
 //! streaming reader (e.g. [`crate::read`]) does not need. An existing file is never
 //! overwritten unless [`RecorderOptions::overwrite`] says so. Every flush is followed by
-//! `fdatasync`, so a power loss, too, takes at most what came since the last flush.
+//! `fdatasync`, so a power loss, too, takes at most what came since the last flush; the
+//! folder is synced once the file is created, so a new segment's name survives one too.
 //!
 //! # Segments
 //! A recorder restarted with the same path (killed, then restarted by its supervisor) must
@@ -38,7 +41,9 @@ use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::service::{Instance, Topic};
-use dynreg_messages::{Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth};
+use dynreg_messages::{
+    Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth,
+};
 
 mod clock;
 mod gaps;
@@ -56,6 +61,9 @@ pub const RECORDING_METADATA: &str = "dynreg.recording";
 pub const CONFIG_METADATA: &str = "dynreg.config";
 /// Metadata record holding arm parameters (free-form keys; see docs/recording.md).
 pub const ARM_METADATA: &str = "dynreg.arm";
+/// Metadata record naming the calibration files in use with their quality: one key per
+/// `[cell]` value a file replaced, a JSON object each (docs/recording.md).
+pub const CALIBRATION_METADATA: &str = "dynreg.calibration";
 /// The recording format version written to `dynreg.recording`.
 pub const FORMAT_VERSION: &str = "1";
 /// The MCAP profile string (no well-known profile applies to JSON payloads).
@@ -92,6 +100,9 @@ pub struct RecorderOptions {
     pub config: Option<(String, String)>,
     /// Arm parameters written as `dynreg.arm` (e.g. `T_D6_tool` as a JSON array of 12).
     pub arm: BTreeMap<String, String>,
+    /// The calibration files in use, written as `dynreg.calibration` (written, empty, even
+    /// when there are none: the recording then says the nominal `[cell]` was used).
+    pub calibration: Option<BTreeMap<String, String>>,
     /// The monotonic/wall-clock anchor to write; `None` reads both clocks at creation.
     pub clock: Option<ClockAnchor>,
     /// The segment number written to `dynreg.recording` (0: the first or only one).
@@ -109,6 +120,7 @@ impl Default for RecorderOptions {
             overwrite: false,
             config: None,
             arm: BTreeMap::new(),
+            calibration: None,
             clock: None,
             segment: 0,
         }
@@ -454,6 +466,7 @@ impl Recorder {
         channel!(StageStatus);
         channel!(DigitizerModel);
         channel!(Truth);
+        channel!(RequestRecord);
         // The cell's frames for Foxglove: Foxglove's schema, not a dynreg payload, so the
         // dynreg reader skips the channel (a foreign one) and counts no gaps on it.
         let frames_schema = writer
@@ -524,9 +537,21 @@ impl Recorder {
         if !options.arm.is_empty() {
             recorder.add_metadata(ARM_METADATA, options.arm.clone())?;
         }
+        if let Some(calibration) = &options.calibration {
+            recorder.add_metadata(CALIBRATION_METADATA, calibration.clone())?;
+        }
         // Channels and start metadata on disk now: even an immediately killed recorder
         // leaves a valid (empty) recording.
         recorder.flush()?;
+        // The file's entry in its folder on disk too: without it a power loss could leave
+        // the synced data under no name (a new segment would vanish from the run folder).
+        let dir = match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(d) => d.to_owned(),
+            None => PathBuf::from("."),
+        };
+        File::open(&dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|source| RecordError::Sync { path: dir, source })?;
         // The flush interval counts from the process's first maybe_flush.
         recorder.last_flush_ns = None;
         Ok(recorder)
@@ -671,6 +696,15 @@ impl Recorder {
     /// Records a true pose of the simulation (`dynreg/truth`).
     pub fn record_truth(&mut self, t: &Truth, log_time_ns: u64) -> Result<(), RecordError> {
         self.record(t, log_time_ns)
+    }
+
+    /// Records a control request and its reply (`dynreg/requests`).
+    pub fn record_request(
+        &mut self,
+        r: &RequestRecord,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        self.record(r, log_time_ns)
     }
 
     /// Adds `count` samples the process's subscriber on `topic` dropped on overflow; they are

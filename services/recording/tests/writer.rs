@@ -191,6 +191,7 @@ fn the_mcap_crate_reads_the_file_strictly() {
             "bench2/digitizer",
             "bench2/feedback",
             "bench2/joints",
+            "bench2/requests",
             "bench2/status",
             "bench2/target",
             "bench2/tf",

@@ -13,7 +13,7 @@ use core::fmt::Debug;
 use core::time::Duration;
 
 use dynreg_messages::service::{ControlService, Instance, Topic};
-use dynreg_messages::{ControlReply, ControlRequest, qos};
+use dynreg_messages::{ControlReply, ControlRequest, RequestRecord, qos};
 use iceoryx2::node::NodeView;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
@@ -534,10 +534,16 @@ impl Ports {
                 detail: format!("{e:?}"),
             },
         })?;
+        // The audit trail: every request this server answers is published on `requests`
+        // (one publisher per control server; a server that cannot record does not start).
+        let records = self.publisher::<RequestRecord>(Topic::Requests)?;
         Ok(ControlServer {
             name,
             server,
             factory,
+            which,
+            records,
+            served: core::cell::Cell::new(0),
         })
     }
 
@@ -763,6 +769,11 @@ pub struct ControlServer {
     name: String,
     server: Server<Svc, ControlRequest, (), ControlReply, ()>,
     factory: ControlFactory,
+    which: ControlService,
+    /// Where each request and its reply are published ([`RequestRecord`]).
+    records: TopicPublisher<RequestRecord>,
+    /// Requests answered so far (the records' `seq`).
+    served: core::cell::Cell<u64>,
 }
 
 impl Debug for ControlServer {
@@ -776,6 +787,11 @@ impl Debug for ControlServer {
 impl ControlServer {
     /// Answers every pending request with `handle`. Non-blocking; returns how many requests
     /// were answered.
+    ///
+    /// Every request answered, whatever its op, and the reply sent are published as one
+    /// [`RequestRecord`] on `<instance>/requests` (the recording's audit trail): a server
+    /// cannot answer without recording. A record that cannot be published is logged with its
+    /// op and code, and the reply still goes out.
     pub fn serve(
         &self,
         mut handle: impl FnMut(&ControlRequest) -> ControlReply,
@@ -806,16 +822,42 @@ impl ControlServer {
             }
             let mut reply = handle(&payload);
             reply.token = request.payload().token;
-            request.send_copy(reply).map_err(|e| PortsError::Send {
+            let sent = request.send_copy(reply).map_err(|e| PortsError::Send {
                 service: self.name.clone(),
                 detail: format!("{e:?}"),
-            })?;
+            });
+            self.record(&payload, &reply);
+            sent?;
             n += 1;
         }
     }
 }
 
 impl ControlServer {
+    /// Publishes `request` and its `reply` as the next [`RequestRecord`].
+    fn record(&self, request: &ControlRequest, reply: &ControlReply) {
+        let seq = self.served.get() + 1;
+        self.served.set(seq);
+        let record = RequestRecord {
+            t_ns: crate::clock::now_ns(),
+            seq,
+            service: self.which.code(),
+            server_pid: std::process::id(),
+            request: *request,
+            reply: *reply,
+        };
+        if let Err(e) = self.records.send(record) {
+            tracing::error!(
+                service = %self.name,
+                op = request.op,
+                code = reply.code,
+                pid = request.pid,
+                uid = request.uid,
+                "a control request could not be recorded: {e}"
+            );
+        }
+    }
+
     /// The pid of the process whose client sent a request, as iceoryx2 records the client's
     /// node; `None` when the client or its node is gone.
     fn client_pid(&self, origin: iceoryx2::identifiers::UniqueClientId) -> Option<u32> {

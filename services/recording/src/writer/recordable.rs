@@ -3,7 +3,8 @@
 
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    Command, DigitizerModel, Feedback, HeaderFlags, JointSample, StageStatus, Target, Truth,
+    Command, DigitizerModel, Feedback, HeaderFlags, JointSample, RequestRecord, StageStatus,
+    Target, Truth,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -155,6 +156,24 @@ impl Recordable for Truth {
     }
 }
 
+impl Recordable for RequestRecord {
+    const TOPIC: Topic = Topic::Requests;
+    const SCHEMA_NAME: &'static str = "dynreg.RequestRecord";
+    const DESCRIPTION: &'static str =
+        "One control request as its server answered it, with the reply (dynreg/requests).";
+
+    fn sequence(&self) -> u64 {
+        self.seq
+    }
+    fn publish_time_ns(&self) -> u64 {
+        self.t_ns
+    }
+    fn gap_stream(&self) -> Option<u64> {
+        // Records count per server process: service code in the high half, pid in the low.
+        Some((u64::from(self.service) << 32) | u64::from(self.server_pid))
+    }
+}
+
 /// The position of a topic in [`Topic::ALL`], used to index per-channel tables.
 pub fn topic_index(topic: Topic) -> usize {
     match topic {
@@ -165,6 +184,7 @@ pub fn topic_index(topic: Topic) -> usize {
         Topic::Status => 4,
         Topic::Digitizer => 5,
         Topic::Truth => 6,
+        Topic::Requests => 7,
     }
 }
 
@@ -178,6 +198,7 @@ pub fn topic_of_schema(name: &str) -> Option<Topic> {
         (StageStatus::SCHEMA_NAME, Topic::Status),
         (DigitizerModel::SCHEMA_NAME, Topic::Digitizer),
         (Truth::SCHEMA_NAME, Topic::Truth),
+        (RequestRecord::SCHEMA_NAME, Topic::Requests),
     ]
     .into_iter()
     .find(|(n, _)| *n == name)

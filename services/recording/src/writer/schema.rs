@@ -7,8 +7,8 @@
 //! Foxglove's schema parser understands.
 
 use dynreg_messages::{
-    GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputRefusal, OutputStatus,
-    Reasons, SampleQuality, Source, Stage, TargetFlags,
+    ControlOp, GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputRefusal,
+    OutputStatus, Reasons, ReplyCode, SampleQuality, Source, Stage, TargetFlags,
 };
 use serde_json::{Map, Value, json};
 
@@ -307,6 +307,64 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
             "Encoder counts per revolution per joint (0 = no encoder).".into()
         }
         ("dynreg.DigitizerModel", "device") => "Product, model and serial of the arm.".into(),
+        ("dynreg.RequestRecord", "t_ns") => "When the reply was sent (monotonic ns).".into(),
+        ("dynreg.RequestRecord", "seq") => {
+            "Counts the requests this server process answered (1 = its first).".into()
+        }
+        ("dynreg.RequestRecord", "service") => {
+            "The control service that answered: 1 gate, 2 registration.".into()
+        }
+        ("dynreg.RequestRecord", "server_pid") => "The pid of the server that answered.".into(),
+        ("dynreg.RequestRecord", "request") => "The request as served.".into(),
+        ("dynreg.RequestRecord", "request.op") => {
+            format!("ControlOp code: {}.", code_list!(ControlOp))
+        }
+        ("dynreg.RequestRecord", "request.arg") => {
+            "The op's argument (a GateMode code for set-mode, a plan step, ...).".into()
+        }
+        ("dynreg.RequestRecord", "request.token") => "The requester's token.".into(),
+        ("dynreg.RequestRecord", "request.pid") => {
+            "The requesting process (as iceoryx2 records the client's node).".into()
+        }
+        ("dynreg.RequestRecord", "request.uid") => {
+            "The requesting process's uid, as it reports it.".into()
+        }
+        ("dynreg.RequestRecord", "request.pose") => {
+            format!("A pose the request carries (when has_pose is non-zero). {pose}{float_note}")
+        }
+        ("dynreg.RequestRecord", "request.has_pose") => {
+            "Non-zero when pose was set by the requester.".into()
+        }
+        ("dynreg.RequestRecord", "request.peer") => {
+            "The network peer a relay (dynreg-igtl) received the request from.".into()
+        }
+        ("dynreg.RequestRecord", "request.peer.addr") => {
+            "The address: IPv4 in the first 4 bytes, IPv6 in all 16.".into()
+        }
+        ("dynreg.RequestRecord", "request.peer.port") => "The peer's port.".into(),
+        ("dynreg.RequestRecord", "request.peer.family") => {
+            "0 = no peer (a local requester), 4 = IPv4, 6 = IPv6.".into()
+        }
+        ("dynreg.RequestRecord", "reply") => "The reply sent.".into(),
+        ("dynreg.RequestRecord", "reply.accepted") => {
+            "Non-zero when the request was carried out.".into()
+        }
+        ("dynreg.RequestRecord", "reply.code") => {
+            format!("ReplyCode: {}.", code_list!(ReplyCode))
+        }
+        ("dynreg.RequestRecord", "reply.state") => {
+            format!("GateState code after the request: {}.", code_list!(GateState))
+        }
+        ("dynreg.RequestRecord", "reply.reasons") => {
+            format!("Reasons bits after the request: {}.", bit_list!(Reasons))
+        }
+        ("dynreg.RequestRecord", "reply.mode") => {
+            format!("GateMode code after the request: {}.", code_list!(GateMode))
+        }
+        ("dynreg.RequestRecord", "reply.token") => "The echoed token.".into(),
+        ("dynreg.RequestRecord", "reply.message") => {
+            "What happened, or why it was refused, in words.".into()
+        }
         _ => return None,
     };
     Some(s)
@@ -316,7 +374,7 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
 mod tests {
     use super::*;
     use dynreg_messages::{
-        Command, DigitizerModel, Feedback, JointSample, StageStatus, Target, Truth,
+        Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth,
     };
 
     /// Every field of the serialized value appears in the schema with a matching type, and
@@ -370,6 +428,23 @@ mod tests {
         check::<StageStatus>();
         check::<DigitizerModel>();
         check::<Truth>();
+        check::<RequestRecord>();
+    }
+
+    #[test]
+    fn the_request_schema_names_every_op_and_reply_code() {
+        let schema: Value = serde_json::from_slice(&schema_bytes::<RequestRecord>()).unwrap();
+        let request = &schema["properties"]["request"]["properties"];
+        let op = request["op"]["description"].as_str().unwrap();
+        for o in ControlOp::ALL {
+            assert!(op.contains(&format!("{} {}", o.code(), o.name())), "{op}");
+        }
+        let reply = &schema["properties"]["reply"]["properties"];
+        let code = reply["code"]["description"].as_str().unwrap();
+        for c in ReplyCode::ALL {
+            assert!(code.contains(&format!("{} {}", c.code(), c.name())), "{code}");
+        }
+        assert!(request["peer"]["properties"]["port"]["description"].is_string());
     }
 
     #[test]
