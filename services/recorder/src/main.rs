@@ -6,20 +6,17 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use dynreg_messages::service::Topic;
-use dynreg_messages::{
-    Command, DigitizerModel, Feedback, Health, JointSample, Stage, StageStatus, Target, Truth, qos,
+use dynreg_messages::{Health, Stage};
+use dynreg_recorder::frames::FrameRecorder;
+use dynreg_recorder::inputs::{Inputs, StepError};
+use dynreg_recorder::stop::{
+    FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, process_alive, set_is_stopping,
 };
 use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
-use dynreg_runtime::{
-    ExitReason, Failure, PolledSubscriber, Ports, PortsError, Shutdown, now_ns, run_stage, trace,
-};
-
-mod frames;
-use frames::FrameRecorder;
+use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
 
 /// Recorder of dynreg.
 #[derive(Debug, Parser)]
@@ -42,103 +39,9 @@ fn main() -> ExitCode {
     run_stage("recorder", || run(args))
 }
 
-/// After a stop request the recorder keeps draining this long. When the whole set stops at
-/// once (its supervisor died: every stage got SIGTERM together), the gate and the output
-/// send their last messages, the hold they command on the way out, after the recorder was
-/// told to stop; they are recorded all the same. In an ordered stop the recorder is
-/// stopped last and this only delays its exit.
-const STOP_GRACE_NS: u64 = 300_000_000;
-
 /// How often the recorder drains its subscribers: well inside the shortest flush interval
 /// (10 ms is the configuration's floor), and a small fraction of what its buffers hold.
 const DRAIN_PERIOD: Duration = Duration::from_millis(5);
-
-#[derive(Debug)]
-enum StepError {
-    Ports(PortsError),
-    Record(RecordError),
-}
-
-impl std::fmt::Display for StepError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            StepError::Ports(e) => e.fmt(f),
-            StepError::Record(e) => e.fmt(f),
-        }
-    }
-}
-
-struct Inputs {
-    joints: PolledSubscriber<JointSample>,
-    target: PolledSubscriber<Target>,
-    command: PolledSubscriber<Command>,
-    feedback: PolledSubscriber<Feedback>,
-    status: PolledSubscriber<StageStatus>,
-    digitizer: PolledSubscriber<DigitizerModel>,
-    truth: PolledSubscriber<Truth>,
-}
-
-/// Moves everything buffered into the file; the first error is returned after the rest was
-/// written, so one bad write loses as little as possible.
-fn drain_all(
-    inputs: &Inputs,
-    recorder: &mut Recorder,
-    frames: &mut FrameRecorder,
-) -> Result<u64, StepError> {
-    let mut first_error: Option<RecordError> = None;
-    let mut n = 0u64;
-    let mut keep = |r: Result<(), RecordError>| {
-        n += 1;
-        if let Err(e) = r {
-            first_error.get_or_insert(e);
-        }
-    };
-    // The model first: a session's model then precedes its first sample in the file.
-    inputs
-        .digitizer
-        .drain(|m| keep(recorder.record_digitizer(m, now_ns())))
-        .map_err(StepError::Ports)?;
-    inputs
-        .joints
-        .drain(|s| keep(recorder.record_joints(s, now_ns())))
-        .map_err(StepError::Ports)?;
-    inputs
-        .target
-        .drain(|s| {
-            let now = now_ns();
-            let r = recorder.record_target(s, now);
-            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.target(s, out))))
-        })
-        .map_err(StepError::Ports)?;
-    inputs
-        .command
-        .drain(|s| {
-            let now = now_ns();
-            let r = recorder.record_command(s, now);
-            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.command(s, out))))
-        })
-        .map_err(StepError::Ports)?;
-    inputs
-        .feedback
-        .drain(|s| {
-            let now = now_ns();
-            let r = recorder.record_feedback(s, now);
-            keep(r.and_then(|()| frames.record(recorder, now, |c, out| c.feedback(s, out))))
-        })
-        .map_err(StepError::Ports)?;
-    inputs
-        .status
-        .drain(|s| keep(recorder.record_status(s, now_ns())))
-        .map_err(StepError::Ports)?;
-    inputs
-        .truth
-        .drain(|s| keep(recorder.record_truth(s, now_ns())))
-        .map_err(StepError::Ports)?;
-    match first_error {
-        Some(e) => Err(StepError::Record(e)),
-        None => Ok(n),
-    }
-}
 
 fn run(args: Args) -> Result<ExitReason, Failure> {
     let instance = args.stage.instance()?;
@@ -153,22 +56,17 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     };
     let shutdown = Shutdown::install()?;
     let ports = Ports::new(instance.clone(), Stage::Recorder.name())?;
-    let buffer = qos::RECORDER_SUBSCRIBER_BUFFER;
-    let inputs = Inputs {
-        joints: ports.polled_subscriber(Topic::Joints, buffer)?,
-        target: ports.polled_subscriber(Topic::Target, buffer)?,
-        command: ports.polled_subscriber(Topic::Command, buffer)?,
-        feedback: ports.polled_subscriber(Topic::Feedback, buffer)?,
-        status: ports.polled_subscriber(Topic::Status, buffer)?,
-        digitizer: ports.polled_subscriber(Topic::Digitizer, qos::STAGE_SUBSCRIBER_BUFFER)?,
-        // The simulation's truth (jaw and arm, 500 Hz each): as deep as the pipeline's.
-        truth: ports.polled_subscriber(Topic::Truth, buffer)?,
-    };
+    let inputs = Inputs::open(&ports)?;
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
     let mut options = RecorderOptions::default();
     let mut cell_frames = None;
-    if let Ok(cell) = dynreg_config::CellConfig::load(&args.stage.config) {
+    let mut calibration = None;
+    match dynreg_config::CellConfig::load(&args.stage.config) {
+        Err(e) => tracing::warn!("the configuration's cell and calibration are not recorded: {e}"),
+        Ok(cell) => {
+        // The calibration files in use, with their quality and provenance.
+        calibration = Some(dynreg_recorder::calibration::metadata(&cell.calibration.applied));
         // The cell's frames for Foxglove's 3D panel (docs/foxglove.md).
         cell_frames = Some(CellFrames::new(
             cell.cell.T_D0_M0.pose(),
@@ -184,12 +82,14 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             dynreg_config::recorder::RecorderCompression::Zstd => RecordCompression::Zstd,
             dynreg_config::recorder::RecorderCompression::None => RecordCompression::None,
         };
+        }
     }
     let options = RecorderOptions {
         instance,
         overwrite: args.overwrite,
         config,
         arm,
+        calibration,
         ..options
     };
     let mut heartbeat = Heartbeat::new(&ports, Stage::Recorder)?;
@@ -202,12 +102,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     tracing::info!(file = %recorder.path().display(), "recording");
 
     let mut frames = FrameRecorder::new(cell_frames);
+    let mut watch = StageWatch::new(std::process::id());
     let mut last_input_ns = 0u64;
     // Drained on its own timer, never woken by a publisher: the recorder costs the pipeline
     // no wake-up per sample. Its buffers hold RECORDER_SUBSCRIBER_BUFFER samples a topic
     // (2 s at 4 kHz), far more than one drain period.
     let result = timer_loop(DRAIN_PERIOD, &shutdown, |wake| -> Result<Flow, StepError> {
-        let n = drain_all(&inputs, &mut recorder, &mut frames)?;
+        let n = inputs.drain_all(&mut recorder, &mut frames, &mut watch)?;
         if n > 0 {
             last_input_ns = wake.now_ns;
             heartbeat.count_messages(n);
@@ -228,13 +129,26 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         Ok(Flow::Continue)
     });
     // Whatever stopped the loop, what is buffered still goes into the file before it is
-    // finished; after a stop request, also what comes during the grace.
-    let mut tail = drain_all(&inputs, &mut recorder, &mut frames);
-    if result.is_ok() && shutdown.requested() {
-        let until = now_ns() + STOP_GRACE_NS;
-        while tail.is_ok() && now_ns() < until {
-            std::thread::sleep(Duration::from_millis(10));
-            tail = drain_all(&inputs, &mut recorder, &mut frames);
+    // finished. When the whole set stops at once (the supervisor died), also what the
+    // stages send on their way out, until they have exited (dynreg_recorder::stop).
+    let mut tail = inputs.drain_all(&mut recorder, &mut frames, &mut watch);
+    let supervisor = dynreg_runtime::parent::supervisor_pid();
+    if result.is_ok()
+        && shutdown.requested()
+        && set_is_stopping(supervisor, dynreg_runtime::parent::supervisor_gone)
+    {
+        let mut wait = FinalWait::new(&watch, now_ns(), STOP_WAIT_NS);
+        let end = loop {
+            if let Some(end) = wait.poll(now_ns(), process_alive) {
+                break end;
+            }
+            std::thread::sleep(DRAIN_PERIOD);
+            tail = tail.and(inputs.drain_all(&mut recorder, &mut frames, &mut watch));
+        };
+        // Everything the exited stages sent is buffered now.
+        tail = tail.and(inputs.drain_all(&mut recorder, &mut frames, &mut watch));
+        if let WaitEnd::TimedOut(still) = end {
+            tracing::warn!(?still, "stages still running when the recorder finished");
         }
     }
     if let Err(dynreg_runtime::wake::LoopError::Step(StepError::Record(e))) = &result

@@ -51,6 +51,17 @@ pub fn exit_with_supervisor() -> Result<Option<u32>, ParentError> {
     Ok(Some(pid))
 }
 
+/// The supervisor's pid named by [`SUPERVISOR_PID_ENV`], without tying this process to it
+/// (see [`exit_with_supervisor`]); `None` when unset or not a pid.
+pub fn supervisor_pid() -> Option<u32> {
+    std::env::var(SUPERVISOR_PID_ENV)
+        .ok()?
+        .trim()
+        .parse()
+        .ok()
+        .filter(|p| *p > 1)
+}
+
 /// True once the supervisor `expected` is no longer this process's parent (it died: the
 /// whole set is stopping at once, not in the supervisor's order).
 pub fn supervisor_gone(expected: u32) -> bool {

@@ -1,0 +1,225 @@
+//! How the recorder finishes after a stop request.
+//!
+//! In an ordered stop (`dynreg down`, the supervisor leaving) the recorder is stopped last:
+//! every stage it records has already exited and left its last messages in the recorder's
+//! buffers, so one final drain takes them. When the whole set stops at once — the
+//! supervisor died and every stage got SIGTERM together (`PR_SET_PDEATHSIG`,
+//! `dynreg_runtime::parent`) — the gate and the output send their last messages, the final
+//! holds they command on the way out, *after* the recorder was told to stop; on a busy host
+//! that can be hundreds of milliseconds later. So then the recorder keeps draining until
+//! every stage it heard a heartbeat from recently has exited (its process is gone: nothing
+//! more can come from it), at most [`STOP_WAIT_NS`]; the final drain follows. A recorder
+//! started without a supervisor is treated the same way (nobody orders its stop).
+
+use std::collections::BTreeMap;
+
+use dynreg_messages::StageStatus;
+
+/// Longest the recorder waits for the stages after a stop request.
+pub const STOP_WAIT_NS: u64 = 2_000_000_000;
+
+/// A stage counts as running when its last heartbeat came at most this long ago (ten
+/// heartbeat periods; the supervisor's default heartbeat timeout).
+pub const RECENT_NS: u64 = 1_000_000_000;
+
+/// The stage processes the recorder has heard heartbeats from.
+#[derive(Debug, Clone, Default)]
+pub struct StageWatch {
+    own_pid: u32,
+    /// pid → (stage code, when its last heartbeat was received, recorder's monotonic ns).
+    seen: BTreeMap<u32, (u32, u64)>,
+}
+
+/// A stage process the recorder waits for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Awaited {
+    /// Its pid.
+    pub pid: u32,
+    /// Its [`dynreg_messages::Stage`] code.
+    pub stage: u32,
+}
+
+impl StageWatch {
+    /// A watch for a recorder whose own pid is `own_pid` (its own heartbeats are ignored).
+    pub fn new(own_pid: u32) -> Self {
+        Self {
+            own_pid,
+            seen: BTreeMap::new(),
+        }
+    }
+
+    /// Takes in a heartbeat received at `now_ns`.
+    pub fn observe(&mut self, status: &StageStatus, now_ns: u64) {
+        if status.pid == 0 || status.pid == self.own_pid {
+            return;
+        }
+        self.seen.insert(status.pid, (status.stage, now_ns));
+    }
+
+    /// The processes that were running at `now_ns` (a heartbeat within [`RECENT_NS`]).
+    pub fn running(&self, now_ns: u64) -> Vec<Awaited> {
+        self.seen
+            .iter()
+            .filter(|(_, (_, t))| now_ns.saturating_sub(*t) <= RECENT_NS)
+            .map(|(&pid, &(stage, _))| Awaited { pid, stage })
+            .collect()
+    }
+}
+
+/// Whether the recorder should wait for the stages before finishing: when its supervisor
+/// (`supervisor`, from `DYNREG_SUPERVISOR_PID`) is gone, or it has none. With a live
+/// supervisor the stop is ordered: the stages stopped first.
+pub fn set_is_stopping(supervisor: Option<u32>, supervisor_gone: impl Fn(u32) -> bool) -> bool {
+    supervisor.is_none_or(supervisor_gone)
+}
+
+/// How a wait for the stages ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum WaitEnd {
+    /// Every awaited process exited.
+    AllExited,
+    /// The bound passed with these still running.
+    TimedOut(Vec<Awaited>),
+}
+
+/// A bounded wait for the stage processes running at a stop request to exit.
+#[derive(Debug, Clone)]
+pub struct FinalWait {
+    pending: Vec<Awaited>,
+    deadline_ns: u64,
+}
+
+impl FinalWait {
+    /// Waits for the stages `watch` saw running at `now_ns`, until `now_ns + bound_ns`.
+    pub fn new(watch: &StageWatch, now_ns: u64, bound_ns: u64) -> Self {
+        Self {
+            pending: watch.running(now_ns),
+            deadline_ns: now_ns.saturating_add(bound_ns),
+        }
+    }
+
+    /// The processes still awaited.
+    pub fn pending(&self) -> &[Awaited] {
+        &self.pending
+    }
+
+    /// Forgets the processes `alive` says are gone; `Some` once the wait is over (all gone,
+    /// or `now_ns` past the bound), `None` while it goes on.
+    pub fn poll(&mut self, now_ns: u64, alive: impl Fn(u32) -> bool) -> Option<WaitEnd> {
+        self.pending.retain(|a| alive(a.pid));
+        if self.pending.is_empty() {
+            Some(WaitEnd::AllExited)
+        } else if now_ns >= self.deadline_ns {
+            Some(WaitEnd::TimedOut(self.pending.clone()))
+        } else {
+            None
+        }
+    }
+}
+
+/// True while process `pid` exists and has not exited: a zombie (exited, not yet reaped by
+/// whoever inherited it) has said its last word and counts as gone.
+pub fn process_alive(pid: u32) -> bool {
+    let Ok(pid_t) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: kill(2) with signal 0 sends nothing; it only checks that the process exists.
+    if unsafe { libc::kill(pid_t, 0) } != 0 {
+        // ESRCH: gone. EPERM: it exists, another user's: not one of ours, but alive.
+        return std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+    }
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name (which may hold spaces).
+        Ok(stat) => !matches!(
+            stat.rsplit_once(')')
+                .and_then(|(_, rest)| rest.trim_start().chars().next()),
+            Some('Z' | 'X')
+        ),
+        Err(_) => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn beat(stage: u32, pid: u32) -> StageStatus {
+        StageStatus {
+            stage,
+            pid,
+            ..StageStatus::default()
+        }
+    }
+
+    #[test]
+    fn only_recent_other_processes_are_awaited() {
+        let mut w = StageWatch::new(100);
+        w.observe(&beat(5, 100), 1_000); // the recorder itself
+        w.observe(&beat(3, 200), 1_000);
+        w.observe(&beat(4, 300), 1_500_000_000);
+        w.observe(&beat(1, 400), 100); // stopped beating long ago
+        let now = 1_600_000_000;
+        assert_eq!(
+            w.running(now),
+            vec![Awaited { pid: 300, stage: 4 }],
+            "a stage silent for more than {RECENT_NS} ns is not awaited"
+        );
+        assert_eq!(w.running(1_000).len(), 3);
+    }
+
+    #[test]
+    fn the_wait_ends_when_every_stage_exited_and_not_before() {
+        let mut w = StageWatch::new(1);
+        w.observe(&beat(3, 200), 10);
+        w.observe(&beat(4, 300), 10);
+        let mut wait = FinalWait::new(&w, 20, STOP_WAIT_NS);
+        // Both alive: go on.
+        assert_eq!(wait.poll(30, |_| true), None);
+        // The gate exited, the output not yet: go on, the output still awaited.
+        assert_eq!(wait.poll(40, |pid| pid == 300), None);
+        assert_eq!(wait.pending(), &[Awaited { pid: 300, stage: 4 }]);
+        // The output exited: over.
+        assert_eq!(wait.poll(50, |_| false), Some(WaitEnd::AllExited));
+    }
+
+    #[test]
+    fn the_wait_is_bounded() {
+        let mut w = StageWatch::new(1);
+        w.observe(&beat(4, 300), 0);
+        let mut wait = FinalWait::new(&w, 0, 2_000);
+        assert_eq!(wait.poll(1_999, |_| true), None);
+        assert_eq!(
+            wait.poll(2_000, |_| true),
+            Some(WaitEnd::TimedOut(vec![Awaited { pid: 300, stage: 4 }]))
+        );
+        // Nothing seen: nothing to wait for.
+        let mut none = FinalWait::new(&StageWatch::new(1), 0, 2_000);
+        assert_eq!(none.poll(0, |_| true), Some(WaitEnd::AllExited));
+    }
+
+    #[test]
+    fn the_wait_applies_when_the_supervisor_is_gone_or_absent() {
+        assert!(set_is_stopping(None, |_| false));
+        assert!(set_is_stopping(Some(42), |_| true));
+        assert!(!set_is_stopping(Some(42), |_| false));
+    }
+
+    #[test]
+    fn a_process_is_alive_until_it_exits_and_a_zombie_is_gone() {
+        assert!(process_alive(std::process::id()));
+        let mut child = std::process::Command::new("sh")
+            .args(["-c", "exit 0"])
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        // Not reaped yet: a zombie once it exited.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while process_alive(pid) {
+            assert!(std::time::Instant::now() < deadline, "sh never exited");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        child.wait().unwrap();
+        assert!(!process_alive(pid));
+        assert!(!process_alive(u32::MAX));
+    }
+}
