@@ -1,13 +1,13 @@
 //! The calibration file: one calibration's result with its provenance (when, from what, with
 //! which digitizer model and tool, every point with its residual), TOML, written atomically
-//! (a temporary file in the same folder, synced, renamed over the old one) so a crash
-//! mid-write never leaves half a calibration for the configuration to read.
+//! (a temporary file in the same folder, synced, renamed over the old one, the folder
+//! synced: [`crate::durable`]) so a crash or a power loss mid-write never leaves half a
+//! calibration for the configuration to read.
 //!
 //! The configuration references such files (`[calibration]` in config/dynreg.toml,
 //! docs/calibration.md); the result is a transform written like every transform of the
 //! configuration: `translation_mm` and X-Y-Z fixed angles `xyz_fixed_deg`.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use dynreg_kinematics::Pose;
@@ -226,6 +226,91 @@ pub enum FileError {
         /// Why.
         detail: String,
     },
+    /// The file's recorded quality is worse than the limits its kind is fitted with now:
+    /// `dynreg calibrate` would refuse that fit, so the configuration refuses the file.
+    #[error("{path}: a {} calibration worse than its limits: {source}", .kind.name())]
+    Quality {
+        /// The file.
+        path: PathBuf,
+        /// Its kind.
+        kind: Kind,
+        /// Which limit it fails, with the figures.
+        source: crate::CalibrationError,
+    },
+}
+
+/// The limits a calibration of one kind is fitted with (the configuration's
+/// `[calibration.base]`, `[calibration.plan]` or `[calibration.pivot]`), as a file's
+/// recorded quality must meet them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QualityLimits {
+    /// Fewest points (poses) kept.
+    pub min_kept: usize,
+    /// Largest RMS residual, mm.
+    pub max_rms_mm: f64,
+    /// Smallest spread: mm along the principal axis (point fits), or degrees of rotation
+    /// about the weakest axis (pivots).
+    pub min_spread: f64,
+    /// Smallest ratio of the second to the first principal spread (point fits only).
+    pub min_ratio: Option<f64>,
+}
+
+impl CalibrationFile {
+    /// Refuses the file when its recorded quality is worse than `limits`: too few points
+    /// kept, RMS residual too large (or not finite), points too close together or
+    /// collinear, or (a pivot) too little rotation.
+    pub fn check_quality(&self, limits: &QualityLimits) -> Result<(), crate::CalibrationError> {
+        use crate::CalibrationError as E;
+        let q = &self.quality;
+        if q.kept < limits.min_kept {
+            return Err(E::TooFewPoints {
+                found: q.kept,
+                min: limits.min_kept,
+            });
+        }
+        if !(q.rms_mm.is_finite() && q.rms_mm <= limits.max_rms_mm) {
+            return Err(E::ResidualTooLarge {
+                rms_mm: q.rms_mm,
+                max_mm: limits.max_rms_mm,
+            });
+        }
+        let spread = q.spread[0];
+        match limits.min_ratio {
+            None => {
+                if !(spread.is_finite() && spread >= limits.min_spread) {
+                    return Err(E::TooLittleRotation {
+                        spread_deg: spread,
+                        min_deg: limits.min_spread,
+                    });
+                }
+            }
+            Some(min_ratio) => {
+                if !(spread.is_finite() && spread >= limits.min_spread) {
+                    return Err(E::TooClose {
+                        spread_mm: spread,
+                        min_mm: limits.min_spread,
+                    });
+                }
+                let ratio = q.spread[1] / spread;
+                if !(ratio.is_finite() && ratio >= min_ratio) {
+                    return Err(E::Collinear {
+                        across_mm: q.spread[1],
+                        ratio,
+                        min_ratio,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The digitizer model the points were read with (`digitizer_model_id` as a number),
+    /// `None` when none took part or the text is not 16 hex digits.
+    pub fn model_id(&self) -> Option<u64> {
+        self.digitizer_model_id
+            .as_deref()
+            .and_then(|t| u64::from_str_radix(t.trim(), 16).ok())
+    }
 }
 
 /// Reads and checks `path` (format version, finite result).
@@ -255,6 +340,13 @@ pub fn load(path: &Path) -> Result<CalibrationFile, FileError> {
     {
         return Err(format("transform: not finite".into()));
     }
+    if let Some(text) = &file.digitizer_model_id
+        && (text.len() != 16 || file.model_id().is_none())
+    {
+        return Err(format(format!(
+            "digitizer_model_id: expected 16 hex digits, found {text:?}"
+        )));
+    }
     Ok(file)
 }
 
@@ -264,17 +356,11 @@ pub fn save(path: &Path, file: &CalibrationFile) -> Result<(), FileError> {
         path: path.to_owned(),
         detail,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
-        _ => PathBuf::from("."),
-    };
+    let dir = crate::durable::folder_of(path);
     std::fs::create_dir_all(&dir).map_err(|e| err(e.to_string()))?;
     let text = toml::to_string(file).map_err(|e| err(e.to_string()))?;
-    let mut tmp = tempfile::NamedTempFile::new_in(&dir).map_err(|e| err(e.to_string()))?;
-    tmp.write_all(text.as_bytes())
-        .map_err(|e| err(e.to_string()))?;
-    tmp.as_file().sync_all().map_err(|e| err(e.to_string()))?;
-    tmp.persist(path).map_err(|e| err(e.error.to_string()))?;
+    // Renamed over the old file, then the folder synced: the rename survives a power loss.
+    crate::durable::write_atomic(path, text.as_bytes()).map_err(|e| err(e.to_string()))?;
     Ok(())
 }
 
@@ -359,6 +445,63 @@ mod tests {
             std::fs::read_dir(path.parent().unwrap()).unwrap().count(),
             1
         );
+    }
+
+    fn limits() -> QualityLimits {
+        QualityLimits {
+            min_kept: 1,
+            max_rms_mm: 0.5,
+            min_spread: 40.0,
+            min_ratio: Some(0.2),
+        }
+    }
+
+    #[test]
+    fn a_file_worse_than_its_limits_is_refused_for_its_own_reason() {
+        use crate::CalibrationError as E;
+        assert_eq!(sample().check_quality(&limits()), Ok(()));
+        let mut bad = sample();
+        bad.quality.rms_mm = 0.6;
+        assert!(matches!(
+            bad.check_quality(&limits()),
+            Err(E::ResidualTooLarge { .. })
+        ));
+        bad.quality.rms_mm = f64::NAN;
+        assert!(matches!(
+            bad.check_quality(&limits()),
+            Err(E::ResidualTooLarge { .. })
+        ));
+        let mut few = sample();
+        few.quality.kept = 0;
+        assert_eq!(
+            few.check_quality(&limits()),
+            Err(E::TooFewPoints { found: 0, min: 1 })
+        );
+        let mut close = sample();
+        close.quality.spread = [30.0, 20.0, 10.0];
+        assert!(matches!(
+            close.check_quality(&limits()),
+            Err(E::TooClose { .. })
+        ));
+        let mut line = sample();
+        line.quality.spread = [100.0, 5.0, 1.0];
+        assert!(matches!(
+            line.check_quality(&limits()),
+            Err(E::Collinear { .. })
+        ));
+        // A pivot's spread is its rotation, degrees.
+        let pivot = QualityLimits {
+            min_spread: 10.0,
+            min_ratio: None,
+            ..limits()
+        };
+        let mut turned = sample();
+        turned.quality.spread = [8.0, 0.0, 0.0];
+        assert!(matches!(
+            turned.check_quality(&pivot),
+            Err(E::TooLittleRotation { .. })
+        ));
+        assert_eq!(sample().model_id(), Some(0x0011_2233_aabb_ccdd));
     }
 
     #[test]

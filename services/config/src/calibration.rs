@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use dynreg_calibration::PointSetLimits;
-use dynreg_calibration::file::{self, CalibrationFile, Kind};
+use dynreg_calibration::file::{self, CalibrationFile, FileError, Kind, QualityLimits};
 use dynreg_calibration::pivot::PivotLimits;
 use dynreg_calibration::rigid::RejectionLimits;
 use serde::Deserialize;
@@ -424,6 +424,17 @@ impl CalibrationConfig {
                 );
                 continue;
             }
+            // Its recorded quality must meet the limits its kind is fitted with now: a fit
+            // `dynreg calibrate` would refuse is refused here too.
+            if let Err(source) = file.check_quality(&self.quality_limits(file.kind)) {
+                let err = FileError::Quality {
+                    path: path.clone(),
+                    kind: file.kind,
+                    source,
+                };
+                check.fail(e.field, err.to_string());
+                continue;
+            }
             let value = TransformConfig {
                 translation_mm: t.translation_mm,
                 xyz_fixed_deg: t.xyz_fixed_deg,
@@ -441,6 +452,31 @@ impl CalibrationConfig {
                 path,
                 file,
             });
+        }
+    }
+
+    /// The limits a calibration of `kind` is fitted with, as a file's recorded quality must
+    /// meet them at load.
+    pub fn quality_limits(&self, kind: Kind) -> QualityLimits {
+        match kind {
+            Kind::Base => QualityLimits {
+                min_kept: self.base.min_points,
+                max_rms_mm: self.base.max_rms_mm,
+                min_spread: self.base.min_spread_mm,
+                min_ratio: Some(self.base.min_ratio),
+            },
+            Kind::Plan => QualityLimits {
+                min_kept: self.plan.min_points,
+                max_rms_mm: self.plan.max_rms_mm,
+                min_spread: self.plan.min_spread_mm,
+                min_ratio: Some(self.plan.min_ratio),
+            },
+            Kind::Pivot => QualityLimits {
+                min_kept: self.pivot.min_poses,
+                max_rms_mm: self.pivot.max_rms_mm,
+                min_spread: self.pivot.min_rotation_deg,
+                min_ratio: None,
+            },
         }
     }
 

@@ -26,7 +26,8 @@ fn calibration(kind: Kind, to: &str, from: &str, t: [f64; 3], r: [f64; 3]) -> Ca
         quality: Quality {
             rms_mm: 0.04,
             max_mm: 0.08,
-            kept: 10,
+            // Enough points (poses) for any kind's limits.
+            kept: 25,
             rejected: 0,
             spread: [60.0, 50.0, 30.0],
             tre_mm: None,
@@ -164,4 +165,49 @@ fn every_wrong_reference_is_one_line_at_its_key() {
     );
     let c = CellConfig::load(&path).unwrap();
     assert_eq!(c.cell.T_M6_implant.translation_mm, [0.0, 30.0, -10.0]);
+}
+
+#[test]
+fn a_file_worse_than_the_limits_of_its_kind_is_refused_at_its_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut loose = calibration(Kind::Base, "D0", "M0", [1035.0, 45.0, 50.0], [0.0; 3]);
+    loose.quality.rms_mm = 0.9;
+    file::save(&dir.path().join("loose.toml"), &loose).unwrap();
+    let mut few = calibration(Kind::Pivot, "D6", "tool", [0.0, 0.0, 209.6], [0.0; 3]);
+    few.quality.kept = 12;
+    file::save(&dir.path().join("few.toml"), &few).unwrap();
+    let mut line = calibration(Kind::Plan, "M6", "implant", [0.0, 30.0, -10.0], [0.0; 3]);
+    line.quality.spread = [20.0, 1.0, 0.5];
+    file::save(&dir.path().join("line.toml"), &line).unwrap();
+    let cases = [
+        (
+            "T_D0_M0 = \"loose.toml\"",
+            "calibration.T_D0_M0",
+            "loose.toml: a base calibration worse than its limits: RMS residual 0.900 mm above the maximum 0.500 mm",
+        ),
+        (
+            "T_D6_tool = \"few.toml\"",
+            "calibration.T_D6_tool",
+            "few.toml: a pivot calibration worse than its limits: 12 points, at least 20 needed",
+        ),
+        (
+            "T_M6_implant = \"line.toml\"",
+            "calibration.T_M6_implant",
+            "line.toml: a plan calibration worse than its limits: points collinear",
+        ),
+    ];
+    for (section, key, message) in cases {
+        let path = config_with(dir.path(), &format!("\n[calibration]\n{section}\n"));
+        let e = CellConfig::load(&path).unwrap_err();
+        assert_eq!(e.key(), Some(key), "{section}: {e}");
+        let text = e.to_string();
+        assert!(text.contains(message), "{section}: {text}");
+        assert_eq!(text.lines().count(), 1, "{text}");
+    }
+    // The same base file passes once its kind's limit allows it.
+    let path = config_with(
+        dir.path(),
+        "\n[calibration]\nT_D0_M0 = \"loose.toml\"\n[calibration.base]\nmax_rms_mm = 1.0\n",
+    );
+    CellConfig::load(&path).unwrap();
 }

@@ -25,6 +25,18 @@ pub fn cell_id(cell: &Cell) -> u64 {
     if h == 0 { 1 } else { h }
 }
 
+/// The calibration files in use that were measured with the digitizer: (the key each
+/// replaced, the digitizer model it was read with). A file naming no model (a drill pivot,
+/// measured by the robot alone) is not listed.
+pub fn digitizer_models(config: &CellConfig) -> Vec<(&'static str, u64)> {
+    config
+        .calibration
+        .applied
+        .iter()
+        .filter_map(|a| Some((a.key, a.file.model_id()?)))
+        .collect()
+}
+
 /// The calibration in use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationInUse {

@@ -68,6 +68,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         None => tracing::info!("no calibration files: the nominal [cell] transforms are used"),
     }
     stage.set_calibration(calibration.as_ref().map(|c| c.id));
+    stage.set_calibration_models(dynreg_registration::calibration::digitizer_models(&config));
     // `dynreg calibrate base`'s moves, vetted with the robot's inverse kinematics.
     let limits = MoveLimits {
         workspace_min_mm: config.gate.workspace_min_mm,

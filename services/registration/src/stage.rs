@@ -98,6 +98,9 @@ pub struct RegistrationStage {
     placement: Option<Pose>,
     /// When the registration in use was captured (Unix s; saved again by a plan-update).
     captured_unix_s: u64,
+    /// The calibration files in use that were measured with the digitizer: the key each
+    /// replaced and the digitizer model it was read with.
+    calibration_models: Vec<(&'static str, u64)>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -120,6 +123,16 @@ pub enum Refusal {
     ModelMismatch {
         /// The registration's model (`None`: a version 1 save, model unknown).
         registered: Option<u64>,
+        /// The session's.
+        current: u64,
+    },
+    /// A calibration file in use (base, plan or stylus tip) was measured with another
+    /// digitizer model than the session's: its transform is not this arm's.
+    CalibrationModel {
+        /// The key the file replaced (`cell.T_D0_M0`, ...).
+        key: &'static str,
+        /// The model the file was measured with.
+        calibrated: u64,
         /// The session's.
         current: u64,
     },
@@ -148,6 +161,17 @@ impl std::fmt::Display for Refusal {
                 f,
                 "cell {:08x} ≠ {:08x}: calibration changed, register again",
                 registered >> 32,
+                current >> 32
+            ),
+            Refusal::CalibrationModel {
+                key,
+                calibrated,
+                current,
+            } => write!(
+                f,
+                "{} model {:08x} ≠ arm's {:08x}",
+                key.rsplit('.').next().unwrap_or(key),
+                calibrated >> 32,
                 current >> 32
             ),
             Refusal::ModelMismatch {
@@ -205,6 +229,7 @@ impl RegistrationStage {
             configured_placement,
             placement: None,
             captured_unix_s: 0,
+            calibration_models: Vec::new(),
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -229,6 +254,12 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// The calibration files in use that were measured with the digitizer (`key`, model
+    /// id): no registered target is computed from a session whose model differs from one.
+    pub fn set_calibration_models(&mut self, models: Vec<(&'static str, u64)>) {
+        self.calibration_models = models;
     }
 
     /// Offers calibration moves (`calibration-pose`) with `motion`.
@@ -375,7 +406,24 @@ impl RegistrationStage {
             target.flags = flags.bits();
             return target;
         }
-        if self.registration.is_some() && self.registration_model_id != Some(self.cell_model_id) {
+        let calibration_model = self
+            .calibration_models
+            .iter()
+            .find(|(_, m)| *m != self.cell_model_id)
+            .copied();
+        if self.registration.is_some()
+            && let Some((key, calibrated)) = calibration_model
+        {
+            // A calibration measured with another arm (or table): its transform places the
+            // jaw elsewhere than this arm's readings say.
+            self.last_refusal = Some(Refusal::CalibrationModel {
+                key,
+                calibrated,
+                current: self.cell_model_id,
+            });
+        } else if self.registration.is_some()
+            && self.registration_model_id != Some(self.cell_model_id)
+        {
             self.last_refusal = Some(Refusal::ModelMismatch {
                 registered: self.registration_model_id,
                 current: self.cell_model_id,

@@ -512,3 +512,34 @@ fn a_capture_that_cannot_be_saved_is_refused_and_not_used() {
     assert!(matches!(reply, Reply::StoreFailed(_)), "{reply}");
     assert_eq!(stage.registration_id(), 0);
 }
+
+#[test]
+fn no_registered_target_while_a_calibration_was_measured_with_another_arm() {
+    let config = config();
+    let home = config.digitizer_home_rad();
+    let configured_id = configured_model(&config, 0).model_id;
+    let mut stage = ready_stage(&config);
+    registered_id(register(&mut stage));
+    // A base calibration measured with this arm's model: applied.
+    stage.set_calibration_models(vec![("cell.T_D0_M0", configured_id)]);
+    let t = stage.on_joints(&sample(&home, 2), 2);
+    assert!(TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
+    // Another arm on the cable (its own table): the base calibration is not this arm's.
+    let arm = other_arm(&config, 5);
+    stage.on_model(&arm).unwrap();
+    let mut s = sample(&home, 3);
+    s.header.session = 5;
+    let t = stage.on_joints(&s, 3);
+    assert!(!TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
+    assert_eq!(t.registration_id, 0);
+    assert_eq!(
+        stage.last_refusal(),
+        Some(Refusal::CalibrationModel {
+            key: "cell.T_D0_M0",
+            calibrated: configured_id,
+            current: arm.model_id,
+        })
+    );
+    let said = stage.last_refusal().unwrap().to_string();
+    assert!(said.contains("T_D0_M0 model") && said.len() <= 64, "{said}");
+}
