@@ -65,6 +65,7 @@ fn every_request_and_its_reply_is_in_the_recording_with_pid_and_uid() {
         (ControlOp::Arm, armed.code, ControlService::Gate),
         (ControlOp::Hold, held.code, ControlService::Gate),
     ];
+    println!("{} requests recorded", rec.requests.len());
     let mut last_t = 0;
     for (op, code, service) in expect {
         let r = find(op, code);

@@ -89,18 +89,30 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
     // The robot's side: the last target it accepted is the output's final hold, and the
     // recording ends with both the gate's and the output's final hold.
     let recording = Recording::read(&run.join("recording.mcap")).expect("recording");
+    let logs = || {
+        ["safety", "denso-output", "recorder"]
+            .map(|s| {
+                format!(
+                    "--- {s} log:\n{}",
+                    std::fs::read_to_string(run.join(format!("logs/{s}.log"))).unwrap_or_default()
+                )
+            })
+            .join("\n")
+    };
     let final_hold = |flags: u32| HeaderFlags(flags).contains(HeaderFlags::FINAL_HOLD);
     let last_command = recording.commands.last().expect("commands recorded");
     assert!(
         final_hold(last_command.payload.header.flags) && last_command.payload.motion_allowed == 0,
-        "the gate's last command is not a final hold: {:?}",
-        last_command.payload
+        "the gate's last command is not a final hold: {:?}\n{}",
+        last_command.payload,
+        logs()
     );
     let last_fb = recording.feedback.last().expect("feedback recorded");
     assert!(
         final_hold(last_fb.payload.header.flags),
-        "the output's last feedback is not its final hold: {:?}",
-        last_fb.payload
+        "the output's last feedback is not its final hold: {:?}\n{}",
+        last_fb.payload,
+        logs()
     );
     assert_eq!(last_fb.payload.output_mode, OutputMode::Variable.code());
     let wire = motion_log::read(&run.join("sim-rc8-motion.jsonl")).expect("motion log");

@@ -2,9 +2,9 @@
 //!
 //! - [`inputs`]: a subscriber per recorded topic and [`inputs::Inputs::drain_all`], which
 //!   moves everything buffered into the file;
-//! - [`stop`]: how the recorder finishes after a stop request — when the whole set stops at
-//!   once (the supervisor died), only after the stages it records have exited, so their last
-//!   words (the gate's and the output's final holds) are in the file; bounded;
+//! - [`stop`]: how the recorder finishes after a stop request: only after the stages it
+//!   records have exited (bounded), so when the whole set stops at once (the supervisor
+//!   died) their last words, the gate's and the output's final holds, are in the file;
 //! - [`calibration`]: the calibration files in use, for the recording's metadata;
 //! - [`frames`]: the cell's frames for Foxglove, recorded beside their payloads.
 #![deny(missing_docs)]

@@ -9,9 +9,7 @@ use clap::Parser;
 use dynreg_messages::{Health, Stage};
 use dynreg_recorder::frames::FrameRecorder;
 use dynreg_recorder::inputs::{Inputs, StepError};
-use dynreg_recorder::stop::{
-    FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, process_alive, set_is_stopping,
-};
+use dynreg_recorder::stop::{FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, process_alive};
 use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -129,15 +127,13 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         Ok(Flow::Continue)
     });
     // Whatever stopped the loop, what is buffered still goes into the file before it is
-    // finished. When the whole set stops at once (the supervisor died), also what the
-    // stages send on their way out, until they have exited (dynreg_recorder::stop).
+    // finished; after a stop request, also what the stages still running send on their
+    // way out, until they have exited (dynreg_recorder::stop).
     let mut tail = inputs.drain_all(&mut recorder, &mut frames, &mut watch);
-    let supervisor = dynreg_runtime::parent::supervisor_pid();
-    if result.is_ok()
-        && shutdown.requested()
-        && set_is_stopping(supervisor, dynreg_runtime::parent::supervisor_gone)
-    {
-        let mut wait = FinalWait::new(&watch, now_ns(), STOP_WAIT_NS);
+    if result.is_ok() && shutdown.requested() {
+        let started = now_ns();
+        let mut wait = FinalWait::new(&watch, started, STOP_WAIT_NS);
+        tracing::info!(stages = ?wait.pending(), "stopping: waiting for the stages still running");
         let end = loop {
             if let Some(end) = wait.poll(now_ns(), process_alive) {
                 break end;
@@ -147,8 +143,12 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         };
         // Everything the exited stages sent is buffered now.
         tail = tail.and(inputs.drain_all(&mut recorder, &mut frames, &mut watch));
-        if let WaitEnd::TimedOut(still) = end {
-            tracing::warn!(?still, "stages still running when the recorder finished");
+        let waited_ms = (now_ns() - started) / 1_000_000;
+        match end {
+            WaitEnd::TimedOut(still) => {
+                tracing::warn!(?still, waited_ms, "stages still running when the recorder finished")
+            }
+            WaitEnd::AllExited => tracing::info!(waited_ms, "every stage exited"),
         }
     }
     if let Err(dynreg_runtime::wake::LoopError::Step(StepError::Record(e))) = &result

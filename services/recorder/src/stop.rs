@@ -6,10 +6,13 @@
 //! supervisor died and every stage got SIGTERM together (`PR_SET_PDEATHSIG`,
 //! `dynreg_runtime::parent`) — the gate and the output send their last messages, the final
 //! holds they command on the way out, *after* the recorder was told to stop; on a busy host
-//! that can be hundreds of milliseconds later. So then the recorder keeps draining until
-//! every stage it heard a heartbeat from recently has exited (its process is gone: nothing
-//! more can come from it), at most [`STOP_WAIT_NS`]; the final drain follows. A recorder
-//! started without a supervisor is treated the same way (nobody orders its stop).
+//! that can be hundreds of milliseconds later. So after any stop request the recorder keeps
+//! draining until every stage it heard a heartbeat from recently has exited (its process is
+//! gone: nothing more can come from it), at most [`STOP_WAIT_NS`]; the final drain follows.
+//! In an ordered stop that wait ends at once. It does not ask whether the supervisor died:
+//! at the moment the signal comes a killed supervisor can still look alive (see
+//! `dynreg_runtime::parent::supervisor_gone`). Stopped alone while the stages run, the
+//! recorder records on for the bound, then finishes.
 
 use std::collections::BTreeMap;
 
@@ -66,13 +69,6 @@ impl StageWatch {
     }
 }
 
-/// Whether the recorder should wait for the stages before finishing: when its supervisor
-/// (`supervisor`, from `DYNREG_SUPERVISOR_PID`) is gone, or it has none. With a live
-/// supervisor the stop is ordered: the stages stopped first.
-pub fn set_is_stopping(supervisor: Option<u32>, supervisor_gone: impl Fn(u32) -> bool) -> bool {
-    supervisor.is_none_or(supervisor_gone)
-}
-
 /// How a wait for the stages ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum WaitEnd {
@@ -117,27 +113,8 @@ impl FinalWait {
     }
 }
 
-/// True while process `pid` exists and has not exited: a zombie (exited, not yet reaped by
-/// whoever inherited it) has said its last word and counts as gone.
-pub fn process_alive(pid: u32) -> bool {
-    let Ok(pid_t) = libc::pid_t::try_from(pid) else {
-        return false;
-    };
-    // SAFETY: kill(2) with signal 0 sends nothing; it only checks that the process exists.
-    if unsafe { libc::kill(pid_t, 0) } != 0 {
-        // ESRCH: gone. EPERM: it exists, another user's: not one of ours, but alive.
-        return std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
-    }
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state follows the parenthesised command name (which may hold spaces).
-        Ok(stat) => !matches!(
-            stat.rsplit_once(')')
-                .and_then(|(_, rest)| rest.trim_start().chars().next()),
-            Some('Z' | 'X')
-        ),
-        Err(_) => false,
-    }
-}
+/// True while process `pid` runs (a zombie has exited): `dynreg_runtime`'s check.
+pub use dynreg_runtime::parent::process_running as process_alive;
 
 #[cfg(test)]
 mod tests {
@@ -198,28 +175,25 @@ mod tests {
     }
 
     #[test]
-    fn the_wait_applies_when_the_supervisor_is_gone_or_absent() {
-        assert!(set_is_stopping(None, |_| false));
-        assert!(set_is_stopping(Some(42), |_| true));
-        assert!(!set_is_stopping(Some(42), |_| false));
-    }
-
-    #[test]
-    fn a_process_is_alive_until_it_exits_and_a_zombie_is_gone() {
-        assert!(process_alive(std::process::id()));
-        let mut child = std::process::Command::new("sh")
-            .args(["-c", "exit 0"])
+    fn a_stage_process_counts_until_it_has_exited() {
+        let mut w = StageWatch::new(1);
+        let mut child = std::process::Command::new("sleep")
+            .arg("0.2")
             .spawn()
             .unwrap();
-        let pid = child.id();
-        // Not reaped yet: a zombie once it exited.
+        w.observe(&beat(3, child.id()), 0);
+        let mut wait = FinalWait::new(&w, 0, u64::MAX);
+        assert_eq!(wait.poll(0, process_alive), None, "sleep is running");
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
-        while process_alive(pid) {
-            assert!(std::time::Instant::now() < deadline, "sh never exited");
+        let end = loop {
+            if let Some(end) = wait.poll(0, process_alive) {
+                break end;
+            }
+            assert!(std::time::Instant::now() < deadline, "sleep never exited");
             std::thread::sleep(std::time::Duration::from_millis(5));
-        }
+        };
+        // Exited, not yet reaped (a zombie): over.
+        assert_eq!(end, WaitEnd::AllExited);
         child.wait().unwrap();
-        assert!(!process_alive(pid));
-        assert!(!process_alive(u32::MAX));
     }
 }

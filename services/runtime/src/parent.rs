@@ -51,22 +51,42 @@ pub fn exit_with_supervisor() -> Result<Option<u32>, ParentError> {
     Ok(Some(pid))
 }
 
-/// The supervisor's pid named by [`SUPERVISOR_PID_ENV`], without tying this process to it
-/// (see [`exit_with_supervisor`]); `None` when unset or not a pid.
-pub fn supervisor_pid() -> Option<u32> {
-    std::env::var(SUPERVISOR_PID_ENV)
-        .ok()?
-        .trim()
-        .parse()
-        .ok()
-        .filter(|p| *p > 1)
-}
-
-/// True once the supervisor `expected` is no longer this process's parent (it died: the
-/// whole set is stopping at once, not in the supervisor's order).
+/// True once the supervisor `expected` is no longer this process's parent, or is exiting (it
+/// died: the whole set is stopping at once, not in the supervisor's order).
+///
+/// The parent alone does not tell: Linux sends the death signal when the *thread* that
+/// forked exits, and while a killed supervisor's other threads are still exiting its
+/// children are handed to one of them, so `getppid()` still names the supervisor for a
+/// moment. Its main thread is a zombie then, which [`process_running`] sees.
 pub fn supervisor_gone(expected: u32) -> bool {
     // SAFETY: getppid(2) cannot fail.
-    (unsafe { libc::getppid() }) as u32 != expected
+    (unsafe { libc::getppid() }) as u32 != expected || !process_running(expected)
+}
+
+/// True while process `pid` exists and its main thread has not exited: a zombie (exited,
+/// not yet reaped, or whose other threads are still exiting) has said its last word and
+/// counts as gone. A process of another user counts as running.
+pub fn process_running(pid: u32) -> bool {
+    let Ok(pid_t) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    if pid_t <= 0 {
+        return false;
+    }
+    // SAFETY: kill(2) with signal 0 sends nothing; it only checks that the process exists.
+    if unsafe { libc::kill(pid_t, 0) } != 0 {
+        // ESRCH: gone. EPERM: it exists, another user's.
+        return std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+    }
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name (which may hold spaces).
+        Ok(stat) => !matches!(
+            stat.rsplit_once(')')
+                .and_then(|(_, rest)| rest.trim_start().chars().next()),
+            Some('Z' | 'X')
+        ),
+        Err(_) => false,
+    }
 }
 
 /// Asks for SIGTERM when the parent dies, then checks that the parent is `expected`.
@@ -97,6 +117,26 @@ pub fn exit_with(expected: u32) -> Result<(), ParentError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_process_runs_until_it_exits_and_a_zombie_is_gone() {
+        assert!(process_running(std::process::id()));
+        let mut child = std::process::Command::new("sh")
+            .args(["-c", "exit 0"])
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        // Not reaped yet: a zombie once it exited, and that counts as gone.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while process_running(pid) {
+            assert!(std::time::Instant::now() < deadline, "sh never exited");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(supervisor_gone(pid));
+        child.wait().unwrap();
+        assert!(!process_running(pid));
+        assert!(!process_running(0) && !process_running(u32::MAX));
+    }
 
     #[test]
     fn a_parent_that_is_not_ours_is_refused() {
