@@ -59,9 +59,17 @@ fn every_request_and_its_reply_is_in_the_recording_with_pid_and_uid() {
             })
     };
     let expect = [
-        (ControlOp::Register, registered.code, ControlService::Registration),
+        (
+            ControlOp::Register,
+            registered.code,
+            ControlService::Registration,
+        ),
         (ControlOp::Arm, wrong.code, ControlService::Gate),
-        (ControlOp::Hold, misdirected.code, ControlService::Registration),
+        (
+            ControlOp::Hold,
+            misdirected.code,
+            ControlService::Registration,
+        ),
         (ControlOp::Arm, armed.code, ControlService::Gate),
         (ControlOp::Hold, held.code, ControlService::Gate),
     ];

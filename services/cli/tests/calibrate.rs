@@ -229,3 +229,60 @@ fn calibrate_pivot_drill_recovers_the_tip_from_the_robots_poses() {
     let t = f.transform.translation_mm;
     assert!((nalgebra::Vector3::from(t) - tip).norm() < 1e-6, "{t:?}");
 }
+
+/// `dynreg config check` refuses a configuration whose calibration file is worse than the
+/// limits its kind is fitted with, naming the key, the file and the limit.
+#[test]
+fn config_check_refuses_a_calibration_file_worse_than_its_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(config_path()).unwrap();
+    let profiles = config_path().parent().unwrap().join("profiles/still.toml");
+    let head = shipped
+        .split("\n[calibration]\n")
+        .next()
+        .unwrap_or(&shipped)
+        .replace(
+            "profile = \"profiles/still.toml\"",
+            &format!("profile = {:?}", profiles.display().to_string()),
+        );
+    let base = file::CalibrationFile {
+        format: file::FORMAT,
+        kind: Kind::Base,
+        created_unix_s: 0,
+        created_utc: file::utc_text(0),
+        digitizer_model_id: Some("0011223344556677".into()),
+        tool: "stylus on the robot's tool tip".into(),
+        source: "test".into(),
+        note: String::new(),
+        transform: file::Transform::of(
+            &from_translation_xyz_fixed_deg([1035.0, 45.0, 50.0], [0.0; 3]),
+            "D0",
+            "M0",
+        ),
+        quality: file::Quality {
+            rms_mm: 1.2,
+            max_mm: 2.0,
+            kept: 10,
+            rejected: 0,
+            spread: [60.0, 50.0, 30.0],
+            tre_mm: None,
+            tre_target_mm: None,
+            fle_mm: None,
+        },
+        points: vec![],
+        poses: vec![],
+    };
+    file::save(&dir.path().join("base.toml"), &base).unwrap();
+    let config = dir.path().join("dynreg.toml");
+    std::fs::write(&config, head + "\n[calibration]\nT_D0_M0 = \"base.toml\"\n").unwrap();
+    let out = dynreg(&["config", "check", config.to_str().unwrap()]);
+    let said =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert!(!out.status.success(), "accepted: {said}");
+    assert!(
+        said.contains("calibration.T_D0_M0")
+            && said.contains("base.toml: a base calibration worse than its limits")
+            && said.contains("RMS residual 1.200 mm above the maximum 0.500 mm"),
+        "{said}"
+    );
+}

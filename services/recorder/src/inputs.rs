@@ -2,8 +2,7 @@
 
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth,
-    qos,
+    Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth, qos,
 };
 use dynreg_recording::writer::{RecordError, Recorder};
 use dynreg_runtime::{PolledSubscriber, Ports, PortsError, now_ns};

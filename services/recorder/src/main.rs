@@ -63,23 +63,25 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     match dynreg_config::CellConfig::load(&args.stage.config) {
         Err(e) => tracing::warn!("the configuration's cell and calibration are not recorded: {e}"),
         Ok(cell) => {
-        // The calibration files in use, with their quality and provenance.
-        calibration = Some(dynreg_recorder::calibration::metadata(&cell.calibration.applied));
-        // The cell's frames for Foxglove's 3D panel (docs/foxglove.md).
-        cell_frames = Some(CellFrames::new(
-            cell.cell.T_D0_M0.pose(),
-            cell.cell.T_D6_tool.pose(),
-        ));
-        let rows = dynreg_kinematics::pose::to_rows(&cell.cell.T_D6_tool.pose());
-        let text: Vec<String> = rows.iter().map(|v| format!("{v:?}")).collect();
-        arm.insert("T_D6_tool".to_owned(), format!("[{}]", text.join(",")));
-        // `[recorder]`, validated by the config (flush_interval_ms 10..=1000).
-        options.flush_interval_ns = cell.recorder.flush_interval_ns();
-        options.chunk_max_bytes = cell.recorder.chunk_bytes();
-        options.compression = match cell.recorder.compression {
-            dynreg_config::recorder::RecorderCompression::Zstd => RecordCompression::Zstd,
-            dynreg_config::recorder::RecorderCompression::None => RecordCompression::None,
-        };
+            // The calibration files in use, with their quality and provenance.
+            calibration = Some(dynreg_recorder::calibration::metadata(
+                &cell.calibration.applied,
+            ));
+            // The cell's frames for Foxglove's 3D panel (docs/foxglove.md).
+            cell_frames = Some(CellFrames::new(
+                cell.cell.T_D0_M0.pose(),
+                cell.cell.T_D6_tool.pose(),
+            ));
+            let rows = dynreg_kinematics::pose::to_rows(&cell.cell.T_D6_tool.pose());
+            let text: Vec<String> = rows.iter().map(|v| format!("{v:?}")).collect();
+            arm.insert("T_D6_tool".to_owned(), format!("[{}]", text.join(",")));
+            // `[recorder]`, validated by the config (flush_interval_ms 10..=1000).
+            options.flush_interval_ns = cell.recorder.flush_interval_ns();
+            options.chunk_max_bytes = cell.recorder.chunk_bytes();
+            options.compression = match cell.recorder.compression {
+                dynreg_config::recorder::RecorderCompression::Zstd => RecordCompression::Zstd,
+                dynreg_config::recorder::RecorderCompression::None => RecordCompression::None,
+            };
         }
     }
     let options = RecorderOptions {
@@ -146,7 +148,11 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         let waited_ms = (now_ns() - started) / 1_000_000;
         match end {
             WaitEnd::TimedOut(still) => {
-                tracing::warn!(?still, waited_ms, "stages still running when the recorder finished")
+                tracing::warn!(
+                    ?still,
+                    waited_ms,
+                    "stages still running when the recorder finished"
+                )
             }
             WaitEnd::AllExited => tracing::info!(waited_ms, "every stage exited"),
         }

@@ -442,7 +442,10 @@ mod tests {
         let reply = &schema["properties"]["reply"]["properties"];
         let code = reply["code"]["description"].as_str().unwrap();
         for c in ReplyCode::ALL {
-            assert!(code.contains(&format!("{} {}", c.code(), c.name())), "{code}");
+            assert!(
+                code.contains(&format!("{} {}", c.code(), c.name())),
+                "{code}"
+            );
         }
         assert!(request["peer"]["properties"]["port"]["description"].is_string());
     }
