@@ -142,6 +142,22 @@ wire_enum! {
         StepFromActual = 5 => "step-from-actual",
         /// After a (re)connect: the robot's actual pose has not been read back yet.
         NoActualPose = 6 => "no-actual-pose",
+        /// The command's FIG is not the arm's (another shoulder, elbow or wrist branch, or
+        /// FIG −1: the controller would choose), or names bits no figure has.
+        FigMismatch = 7 => "fig-mismatch",
+        /// A joint of the command (its inverse kinematics in its FIG, nearest the last
+        /// joints sent) moves faster than `output.max_joint_speed_deg_s` allows.
+        JointStep = 8 => "joint-step",
+        /// The command has no inverse solution within the robot's joint limits (in its FIG).
+        JointLimit = 9 => "joint-limit",
+        /// The flange position leaves the output's own workspace box (`output.envelope`).
+        OutsideEnvelope = 10 => "outside-envelope",
+        /// The commands on the wire would travel faster than `gate.max_speed_*` over some
+        /// window (the sliding bound, with its fixed tolerance spent).
+        SpeedBound = 11 => "speed-bound",
+        /// The arm's joints and figure are not known (nothing read back): joint space
+        /// cannot be vetted, nothing is sent.
+        UnknownJoints = 12 => "unknown-joints",
     }
 }
 

@@ -271,6 +271,19 @@ pub struct Feedback {
     /// re-approaches from here.
     #[serde(default = "pose_identity")]
     pub T_D0_D6_reference: PoseRows,
+    /// Non-zero when `q_actual_rad` holds the robot's joints read back (or mirrored by the
+    /// `null` sink). Zero: the joints are unknown, whatever `q_actual_rad` holds; nothing may
+    /// take them for the arm's. Recordings made before this field read 0.
+    #[serde(default)]
+    pub joints_valid: u32,
+    /// The arm's DENSO figure (FIG) as read back with the actual pose (or computed from the
+    /// joints read back); −1 when unknown. Recordings made before this field read −1.
+    #[serde(default = "fig_unknown")]
+    pub fig_actual: i32,
+}
+
+fn fig_unknown() -> i32 {
+    -1
 }
 
 fn pose_identity() -> PoseRows {
@@ -506,7 +519,7 @@ const _: () = {
     assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8 + 96 + 8);
     assert!(size_of::<Truth>() == 96 + 16 + 96 + 64 && align_of::<Truth>() == 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
-    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
+    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96 + 8);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
     assert!(size_of::<ControlRequest>() == 32 + 96 + 8);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
@@ -587,6 +600,8 @@ impl Default for Feedback {
             refusal: 0,
             reference_valid: 0,
             T_D0_D6_reference: POSE_IDENTITY,
+            joints_valid: 0,
+            fig_actual: -1,
         }
     }
 }

@@ -143,6 +143,8 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
                 refusal: "u32",
                 reference_valid: "u32",
                 T_D0_D6_reference: "f64[12]",
+                joints_valid: "u32",
+                fig_actual: "i32",
             }),
         ),
     ])

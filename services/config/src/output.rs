@@ -92,6 +92,38 @@ pub struct OutputConfig {
     pub actual_refresh_ms: u32,
     /// The simulated controller (`dynreg-sim-rc8`).
     pub sim_rc8: SimRc8Config,
+    /// The fastest any joint of a command may move (the inverse kinematics of the command in
+    /// its FIG, nearest the last joints sent), deg/s, (0, 3600]; over any window with the
+    /// fixed tolerance `speed_tolerance_ms` (`joint-step`). Default 90.
+    pub max_joint_speed_deg_s: f64,
+    /// The sliding speed bound's fixed tolerance, ms, 1..=1000: over any window the commands
+    /// on the wire travel at most `speed × window + speed × speed_tolerance_ms` (the gate's
+    /// `max_speed_mm_s`, `max_speed_deg_s`, and `max_joint_speed_deg_s` per joint). It covers
+    /// the spread of the delay between the gate's decision and the send, so at least
+    /// `max_command_age_ms`. Default 25.
+    pub speed_tolerance_ms: u32,
+    /// `[output.envelope]`: the output's own workspace box for the flange position.
+    pub envelope: EnvelopeConfig,
+}
+
+/// `[output.envelope]`: the box the flange position of every command sent must lie in,
+/// checked by the output on its own (`outside-envelope`), whatever the gate's box says.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvelopeConfig {
+    /// Lower corner, mm, robot base frame. Default [150, -600, 100] (the gate's default box).
+    pub min_mm: [f64; 3],
+    /// Upper corner, mm. Default [1000, 600, 1300].
+    pub max_mm: [f64; 3],
+}
+
+impl Default for EnvelopeConfig {
+    fn default() -> Self {
+        Self {
+            min_mm: [150.0, -600.0, 100.0],
+            max_mm: [1000.0, 600.0, 1300.0],
+        }
+    }
 }
 
 impl Default for OutputConfig {
@@ -116,6 +148,9 @@ impl Default for OutputConfig {
             max_command_age_ms: 20,
             actual_refresh_ms: 50,
             sim_rc8: SimRc8Config::default(),
+            max_joint_speed_deg_s: 90.0,
+            speed_tolerance_ms: 25,
+            envelope: EnvelopeConfig::default(),
         }
     }
 }
@@ -240,6 +275,32 @@ impl OutputConfig {
         );
         check.range("output.sim_rc8.tick_ms", s.tick_ms, 0.1, 100.0);
         check.range("output.sim_rc8.cycle_ms", s.cycle_ms, 1.0, 100.0);
+        check.positive("output.max_joint_speed_deg_s", self.max_joint_speed_deg_s);
+        check.range(
+            "output.max_joint_speed_deg_s",
+            self.max_joint_speed_deg_s,
+            0.0,
+            3600.0,
+        );
+        check.int_range(
+            "output.speed_tolerance_ms",
+            i64::from(self.speed_tolerance_ms),
+            i64::from(self.max_command_age_ms).min(1000),
+            1000,
+        );
+        let e = &self.envelope;
+        for axis in 0..3 {
+            let (lo, hi) = (e.min_mm[axis], e.max_mm[axis]);
+            check.range(&format!("output.envelope.min_mm[{axis}]"), lo, -1.0e5, 1.0e5);
+            check.range(&format!("output.envelope.max_mm[{axis}]"), hi, -1.0e5, 1.0e5);
+            check.require(
+                &format!("output.envelope.max_mm[{axis}]"),
+                hi > lo,
+                format!(
+                    "must be above output.envelope.min_mm[{axis}] ({lo} mm), found {hi} mm"
+                ),
+            );
+        }
     }
 }
 
@@ -266,13 +327,16 @@ mod tests {
         assert_eq!(c.sim_rc8.speed_share, 0.5);
         assert_eq!(c.max_command_age_ms, 20);
         assert_eq!(c.actual_refresh_ms, 50);
+        assert_eq!(c.max_joint_speed_deg_s, 90.0);
+        assert_eq!(c.speed_tolerance_ms, 25);
+        assert_eq!(c.envelope.min_mm, [150.0, -600.0, 100.0]);
     }
 
     #[test]
     fn keys_parse() {
         let c = parse(
             "mode = \"slave\"\ntransport = \"udp\"\nslave_mode = 0x102\naddress = \"rc8:5007\"\n\
-             max_command_age_ms = 30\nactual_refresh_ms = 25\n\
+             max_command_age_ms = 30\nactual_refresh_ms = 25\nspeed_tolerance_ms = 40\n\
              [sim_rc8]\nspeed_share = 0.25\ntick_ms = 0.5\n",
         )
         .unwrap();
@@ -305,6 +369,16 @@ mod tests {
             ("[sim_rc8]\nspeed_share = 0.0", "output.sim_rc8.speed_share"),
             ("[sim_rc8]\nspeed_share = 1.5", "output.sim_rc8.speed_share"),
             ("typo = 1", "typo"),
+            ("max_joint_speed_deg_s = 0.0", "output.max_joint_speed_deg_s"),
+            ("max_joint_speed_deg_s = 4000.0", "output.max_joint_speed_deg_s"),
+            ("speed_tolerance_ms = 10", "output.speed_tolerance_ms"),
+            ("speed_tolerance_ms = 1001", "output.speed_tolerance_ms"),
+            (
+                "[envelope]\nmin_mm = [0.0, 0.0, 0.0]\nmax_mm = [1.0, 1.0, 0.0]",
+                "output.envelope.max_mm[2]",
+            ),
+            ("[envelope]\nmin_mm = [0.0, 0.0]", "min_mm"),
+            ("[envelope]\nmargin = 1.0", "margin"),
         ] {
             let e = parse(text).unwrap_err();
             assert!(e.contains(key), "{text}: {e}");

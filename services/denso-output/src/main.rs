@@ -81,7 +81,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         t_ns: now_ns(),
     };
     let mut link = link::from_config(&output_config, home);
-    let mut stage = OutputStage::new(OutputSettings::from_config(&config, &output_config));
+    let settings = OutputSettings::from_config(&config, &output_config)
+        .map_err(|e| Failure::new(ExitReason::Config, format!("robot kinematics: {e}")))?;
+    let mut stage = OutputStage::new(settings);
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("denso-output", 25);

@@ -25,8 +25,9 @@
 
 use dynreg_config::CellConfig;
 use dynreg_config::output::OutputConfig;
-use dynreg_kinematics::denso::denso_p_to_pose;
-use dynreg_kinematics::{Chain, pose};
+use dynreg_kinematics::denso::{FIG_AUTO, denso_p_to_pose};
+use dynreg_kinematics::ik::{FIG_ALL_BITS, RobotIk};
+use dynreg_kinematics::pose;
 use dynreg_messages::{Command, Feedback, HeaderFlags, OutputMode, OutputRefusal, OutputStatus};
 
 use crate::batch::{Disposition, disposition};
@@ -34,7 +35,7 @@ use crate::link::{
     ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
     Skip,
 };
-use crate::vet::{self, Detail, Reference, Refused, VetLimits, Vetted};
+use crate::vet::{self, ArmModel, Detail, Reference, Refused, VetLimits, Vetted};
 
 /// What the stage is built from.
 #[derive(Debug, Clone)]
@@ -46,23 +47,30 @@ pub struct OutputSettings {
     /// Read the actual pose back when it is older than this, and publish a feedback without a
     /// command when none went out for this long, ns (`output.actual_refresh_ms`).
     pub actual_refresh_ns: u64,
-    /// The robot's chain when the link sends joints (slave mode with J values): their
-    /// forward kinematics is the pose vetted and sent.
-    pub joints: Option<Chain>,
+    /// The robot joint space is vetted in (and whether the link sends joints: slave mode
+    /// with J values, their forward kinematics is then the pose vetted and sent).
+    pub arm: ArmModel,
 }
 
 impl OutputSettings {
     /// The settings of `output` (which may differ from `cell.output` by command-line
-    /// overrides) in `cell`.
-    pub fn from_config(cell: &CellConfig, output: &OutputConfig) -> OutputSettings {
+    /// overrides) in `cell`. Fails when the robot's table has no closed-form inverse.
+    pub fn from_config(
+        cell: &CellConfig,
+        output: &OutputConfig,
+    ) -> Result<OutputSettings, dynreg_kinematics::ik::IkError> {
         let mode = output.mode.0;
         let sends_joints = mode == OutputMode::Slave && output.slave_mode & 0xF == 2;
-        OutputSettings {
+        Ok(OutputSettings {
             mode,
             limits: VetLimits::from_config(&cell.gate, output),
             actual_refresh_ns: u64::from(output.actual_refresh_ms) * 1_000_000,
-            joints: sends_joints.then(|| cell.robot_chain()),
-        }
+            arm: ArmModel {
+                ik: RobotIk::new(cell.robot_chain())?,
+                sends_joints,
+                home_q: cell.robot_home_rad(),
+            },
+        })
     }
 }
 
@@ -366,7 +374,7 @@ impl OutputStage {
             &command,
             &self.reference,
             &self.s.limits,
-            self.s.joints.as_ref(),
+            &self.s.arm,
             now,
         ) {
             Ok(v) => v,
@@ -464,13 +472,19 @@ impl OutputStage {
         );
     }
 
-    /// A command went out: it is the reference now.
+    /// A command went out: it is the reference now, and it spent its distance of the
+    /// sliding bound at the moment it went out (never earlier than it was vetted).
     fn sent(&mut self, command: &Command, vetted: &Vetted, reply: &LinkReply) {
+        let t_out = reply.t_sent_ns.max(vetted.budget.t_ns);
         self.reference = Reference::Sent {
             pose: vetted.pose,
             p: vetted.p,
+            joints: vetted.joints,
             t_gate_send_ns: command.header.timeline.t_gate_send_ns,
             t_sent_ns: reply.t_sent_ns,
+            budget: vetted
+                .budget
+                .after(&self.s.limits, t_out, &vetted.spend),
         };
         self.last_hresult = reply.hresult.0;
     }
@@ -578,6 +592,7 @@ impl OutputStage {
                 Ok(pose) => Reference::Actual {
                     pose,
                     p: a.p,
+                    joints: self.s.arm.joints_of_actual(&pose, a.p.fig, a.q_rad),
                     t_read_ns: a.t_ns,
                 },
                 Err(_) => Reference::Unknown,
@@ -673,7 +688,7 @@ impl OutputStage {
             }
             None => link.actual(),
         };
-        actual_fields(&mut fb, actual);
+        actual_fields(&mut fb, actual, &self.s.arm.ik);
         if let Some(p) = self.reference.pose() {
             fb.reference_valid = 1;
             fb.T_D0_D6_reference = pose::to_rows(p);
@@ -683,9 +698,12 @@ impl OutputStage {
     }
 }
 
-/// The actual-pose fields of a feedback.
+/// The actual-pose fields of a feedback: the joints only when read back (`joints_valid`),
+/// the FIG read with the pose (or the joints' own), −1 when unknown.
 #[allow(non_snake_case)]
-fn actual_fields(fb: &mut Feedback, actual: Option<ActualPose>) {
+fn actual_fields(fb: &mut Feedback, actual: Option<ActualPose>, ik: &RobotIk) {
+    fb.joints_valid = 0;
+    fb.fig_actual = FIG_AUTO;
     let Some(actual) = actual else {
         fb.pose_valid = 0;
         return;
@@ -704,8 +722,15 @@ fn actual_fields(fb: &mut Feedback, actual: Option<ActualPose>) {
         actual.p.ry_deg,
         actual.p.rz_deg,
     ];
-    if let Some(q) = actual.q_rad {
+    let q = actual.q_rad.filter(|q| q.iter().all(|v| v.is_finite()));
+    if let Some(q) = q {
         fb.q_actual_rad = q;
+        fb.joints_valid = 1;
     }
+    fb.fig_actual = if (0..=FIG_ALL_BITS).contains(&actual.p.fig) {
+        actual.p.fig
+    } else {
+        q.map_or(FIG_AUTO, |q| ik.fig_of(&q))
+    };
     fb.t_feedback_ns = actual.t_ns;
 }

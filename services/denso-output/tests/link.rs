@@ -180,14 +180,19 @@ fn variable_link_drives_the_arm_to_the_target_closed_loop() {
     let (sent, deferred, skipped) = stream(&mut link, &cmd, 1, Duration::from_millis(600));
     assert_eq!((deferred, skipped), (0, 0));
     assert!(sent > 100, "{sent}");
-    // Every command is written; the pose is read back every 4th.
+    // Every command is written; the pose and the joints are read back every 4th.
     assert_eq!(
         sim.call_count(FunctionId::VARIABLE_PUT_VALUE) - puts_before,
         sent as u64
     );
     let gets = sim.call_count(FunctionId::VARIABLE_GET_VALUE) - gets_before;
-    assert_eq!(gets, sent as u64 / 4);
+    assert_eq!(gets, 2 * (sent as u64 / 4));
     let actual = link.actual().unwrap();
+    // The joints read back are the arm's (the simulated controller's @CURRENT_ANGLE).
+    let q = actual.q_rad.expect("the joints read with the pose");
+    for (a, b) in q.iter().zip(sim.joints().iter()) {
+        assert!((a - b).abs() < 1e-3, "{q:?} vs {:?}", sim.joints());
+    }
     assert!(
         dist_mm(&actual.p, &target) < 0.05,
         "{:?} vs {target:?}",

@@ -45,7 +45,7 @@ fn a_stall_jump_is_refused_and_the_next_step_from_the_reference_clears_it() {
     let (x, count) = track(&mut stage, &mut link, &clock, &mut out, 0.0, 1, 20);
     assert_eq!(link.sent().len(), 20);
     let last_sent = link.sent().last().unwrap().p;
-    assert!((last_sent.x_mm - 502.0).abs() < 1e-9);
+    assert!((last_sent.x_mm - 702.0).abs() < 1e-9);
 
     // The output was stopped for 300 ms while the gate kept tracking at 15 mm/s: its
     // newest command is 4.5 mm ahead (the older ones are superseded in the same batch).
@@ -528,11 +528,11 @@ fn joints_are_vetted_exactly_when_the_link_sends_them() {
     ] {
         output.mode.0 = mode;
         output.slave_mode = word;
-        let s = OutputSettings::from_config(&cell, &output);
-        assert_eq!(s.joints.is_some(), joints, "{mode} 0x{word:X}");
+        let s = OutputSettings::from_config(&cell, &output).unwrap();
+        assert_eq!(s.arm.sends_joints, joints, "{mode} 0x{word:X}");
         assert_eq!(s.mode, mode);
     }
-    let s = OutputSettings::from_config(&cell, &cell.output);
+    let s = OutputSettings::from_config(&cell, &cell.output).unwrap();
     assert_eq!(s.limits.max_step_mm, cell.gate.max_step_mm);
     assert_eq!(
         s.limits.max_age_ns,

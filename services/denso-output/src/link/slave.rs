@@ -35,6 +35,8 @@ struct SlvSession {
     robot: Handle,
     /// `@CURRENT_POSITION`, kept for reading the pose back while nothing is commanded.
     position: Handle,
+    /// `@CURRENT_ANGLE`, read with it: the joints (the output vets joint space).
+    angle: Handle,
     initial: Option<ActualPose>,
 }
 
@@ -44,6 +46,7 @@ impl Session for SlvSession {
         c.set_timeout(Duration::from_millis(500));
         let _ = c.robot_execute(r, "slvChangeMode", Variant::I4(0));
         let _ = c.robot_execute(r, "GiveArm", Variant::Empty);
+        let _ = c.variable_release(self.angle);
         let _ = c.variable_release(self.position);
         let _ = c.robot_release(r);
         let _ = c.controller_disconnect(self.controller);
@@ -64,13 +67,21 @@ fn open(s: &SlaveSettings) -> Result<SlvSession, LinkError> {
     let v = client
         .variable_get_value(h)
         .map_err(step("Variable_GetValue(@CURRENT_POSITION)"))?;
+    let t_read = (s.bcap.clock)();
+    let angle = client
+        .robot_get_variable(robot, "@CURRENT_ANGLE", "")
+        .map_err(step("Robot_GetVariable(@CURRENT_ANGLE)"))?;
+    let j = client
+        .variable_get_value(angle)
+        .map_err(step("Variable_GetValue(@CURRENT_ANGLE)"))?;
+    let q_rad = j.as_f64_vec().and_then(|vals| q_from_degrees(&vals));
     let initial = v
         .as_f64_vec()
         .and_then(|vals| p_from_values(&vals))
         .map(|p| ActualPose {
             p,
-            q_rad: None,
-            t_ns: (s.bcap.clock)(),
+            q_rad,
+            t_ns: t_read,
         });
     let exec = |c: &mut Client, cmd: &'static str, param: Variant| {
         c.robot_execute(robot, cmd, param)
@@ -95,6 +106,7 @@ fn open(s: &SlaveSettings) -> Result<SlvSession, LinkError> {
         controller,
         robot,
         position: h,
+        angle,
         initial,
     })
 }
@@ -347,9 +359,20 @@ impl RobotLink for SlaveLink {
                 found: v.describe(),
             });
         };
+        let q_rad = match s.client.variable_get_value(s.angle) {
+            Ok(j) => j.as_f64_vec().and_then(|vals| q_from_degrees(&vals)),
+            Err(source) => {
+                self.core.fail(now_ns);
+                self.next_due_ns = None;
+                return Err(LinkError::Call {
+                    step: "Variable_GetValue(@CURRENT_ANGLE)",
+                    source,
+                });
+            }
+        };
         let a = ActualPose {
             p,
-            q_rad: None,
+            q_rad,
             t_ns: if t_reply != 0 { t_reply } else { clock() },
         };
         self.actual = Some(a);

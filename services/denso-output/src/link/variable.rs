@@ -1,5 +1,5 @@
 //! The paper's way: the controller runs a PAC program looping `MOVE P, P0`; the link keeps
-//! overwriting P0.
+//! overwriting P0. The actual pose is `@CURRENT_POSITION` with the joints of `@CURRENT_ANGLE`.
 
 use std::sync::Arc;
 
@@ -10,7 +10,7 @@ use dynreg_messages::OutputMode;
 use super::bcap_core::{BcapSettings, Core, Session};
 use super::{
     ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
-    Skip, p_from_values,
+    Skip, p_from_values, q_from_degrees,
 };
 
 /// The variable link's settings.
@@ -30,12 +30,15 @@ struct VarSession {
     target: Handle,
     robot: Handle,
     position: Handle,
+    /// `@CURRENT_ANGLE`: the joints, read with every pose (the output vets joint space).
+    angle: Handle,
     initial: Option<ActualPose>,
 }
 
 impl Session for VarSession {
     fn close(mut self) {
         let c = &mut self.client;
+        let _ = c.variable_release(self.angle);
         let _ = c.variable_release(self.position);
         let _ = c.robot_release(self.robot);
         let _ = c.variable_release(self.target);
@@ -44,16 +47,19 @@ impl Session for VarSession {
     }
 }
 
-/// Reads `@CURRENT_POSITION` through `h` as an actual pose stamped `t_ns`.
+/// Reads `@CURRENT_POSITION` through `h` and `@CURRENT_ANGLE` through `angle` as an actual
+/// pose stamped `t_ns` (0: the position reply's arrival).
 fn read_position(
     client: &mut Client,
     h: Handle,
+    angle: Handle,
     t_ns: u64,
     step: &'static str,
 ) -> Result<ActualPose, LinkError> {
     let v = client
         .variable_get_value(h)
         .map_err(|source| LinkError::Call { step, source })?;
+    let t_reply = client.last_timing().t_reply_ns;
     let p = v
         .as_f64_vec()
         .and_then(|vals| p_from_values(&vals))
@@ -61,10 +67,24 @@ fn read_position(
             step,
             found: v.describe(),
         })?;
+    let angle_step = "Variable_GetValue(@CURRENT_ANGLE)";
+    let j = client
+        .variable_get_value(angle)
+        .map_err(|source| LinkError::Call {
+            step: angle_step,
+            source,
+        })?;
+    let q_rad = j.as_f64_vec().and_then(|vals| q_from_degrees(&vals));
+    if q_rad.is_none() {
+        return Err(LinkError::BadReply {
+            step: angle_step,
+            found: j.describe(),
+        });
+    }
     Ok(ActualPose {
         p,
-        q_rad: None,
-        t_ns,
+        q_rad,
+        t_ns: if t_ns != 0 { t_ns } else { t_reply },
     })
 }
 
@@ -80,10 +100,14 @@ fn open(s: &VariableSettings) -> Result<VarSession, LinkError> {
     let position = client
         .robot_get_variable(robot, "@CURRENT_POSITION", "")
         .map_err(step("Robot_GetVariable(@CURRENT_POSITION)"))?;
+    let angle = client
+        .robot_get_variable(robot, "@CURRENT_ANGLE", "")
+        .map_err(step("Robot_GetVariable(@CURRENT_ANGLE)"))?;
     let t = (s.bcap.clock)();
     let here = read_position(
         &mut client,
         position,
+        angle,
         t,
         "Variable_GetValue(@CURRENT_POSITION)",
     )?;
@@ -100,6 +124,7 @@ fn open(s: &VariableSettings) -> Result<VarSession, LinkError> {
         target,
         robot,
         position,
+        angle,
         initial,
     })
 }
@@ -172,6 +197,7 @@ impl RobotLink for VariableLink {
             match read_position(
                 &mut s.client,
                 s.position,
+                s.angle,
                 t,
                 "Variable_GetValue(@CURRENT_POSITION)",
             ) {
@@ -219,14 +245,11 @@ impl RobotLink for VariableLink {
             return Ok(None);
         };
         let step = "Variable_GetValue(@CURRENT_POSITION)";
-        match read_position(&mut s.client, s.position, 0, step) {
+        match read_position(&mut s.client, s.position, s.angle, 0, step) {
             Ok(mut a) => {
-                let timing = s.client.last_timing();
-                a.t_ns = if timing.t_reply_ns != 0 {
-                    timing.t_reply_ns
-                } else {
-                    clock()
-                };
+                if a.t_ns == 0 {
+                    a.t_ns = clock();
+                }
                 self.actual = Some(a);
                 Ok(Some(a))
             }

@@ -3,7 +3,7 @@
 //! robot.
 #![allow(dead_code)]
 
-use std::sync::Arc;
+use std::sync::{Arc, LazyLock};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use dynreg_bcap::Hresult;
@@ -15,7 +15,8 @@ use dynreg_denso_output::link::{
     Skip,
 };
 use dynreg_denso_output::stage::{OutputSettings, OutputStage, StageOutput};
-use dynreg_denso_output::vet::VetLimits;
+use dynreg_denso_output::vet::{ArmModel, VetLimits};
+use dynreg_kinematics::ik::{IkSolution, RobotIk};
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::denso::{DensoP, denso_p_to_pose, pose_to_denso_p};
 use dynreg_kinematics::pose::{self, from_translation_xyz_fixed_deg};
@@ -245,32 +246,76 @@ pub fn settings() -> OutputSettings {
         mode: OutputMode::Variable,
         limits: VetLimits::from_config(&gate, &output),
         actual_refresh_ns: u64::from(output.actual_refresh_ms) * MS,
-        joints: None,
+        arm: arm(),
     }
 }
 
-pub fn cell() -> CellConfig {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
-    CellConfig::load(&path).unwrap()
+/// The shipped robot's joint space (P values sent, not joints).
+pub fn arm() -> ArmModel {
+    let cell = cell();
+    ArmModel {
+        ik: RobotIk::new(cell.robot_chain()).unwrap(),
+        sends_joints: false,
+        home_q: cell.robot_home_rad(),
+    }
 }
 
-/// A flange pose `x` mm along X and `rz` degrees about Z from a fixed start.
+static JOINTS_AT_START: LazyLock<IkSolution> = LazyLock::new(|| {
+    let cell = cell();
+    let ik = RobotIk::new(cell.robot_chain()).unwrap();
+    let s = ik.solve_nearest(&at(0.0, 0.0), &cell.robot_home_rad()).unwrap();
+    assert!(s.within_limits);
+    s
+});
+
+/// The arm's FIG around the start pose [`at`]`(0, 0)`.
+pub fn fig() -> i32 {
+    JOINTS_AT_START.fig
+}
+
+/// The arm's joints at `pose` (near the start pose, in its figure).
+pub fn joints_at(pose: &Pose) -> [f64; 6] {
+    let ik = RobotIk::new(cell().robot_chain()).unwrap();
+    ik.solve_fig(pose, fig(), &JOINTS_AT_START.q).unwrap().q
+}
+
+pub fn cell() -> CellConfig {
+    static CELL: LazyLock<CellConfig> = LazyLock::new(|| {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
+        CellConfig::load(&path).unwrap()
+    });
+    CELL.clone()
+}
+
+/// A flange pose `x` mm along X and `rz` degrees about Z from a fixed start (inside the
+/// shipped envelope, reachable in one figure around it).
 pub fn at(x: f64, rz_deg: f64) -> Pose {
-    from_translation_xyz_fixed_deg([500.0 + x, 0.0, 800.0], [180.0, 0.0, rz_deg])
+    from_translation_xyz_fixed_deg([700.0 + x, 0.0, 500.0], [180.0, 0.0, rz_deg])
 }
 
 pub fn p_at(x: f64, rz_deg: f64) -> DensoP {
-    pose_to_denso_p(&at(x, rz_deg), 5)
+    pose_to_denso_p(&at(x, rz_deg), fig())
 }
 
-/// A motion-allowed command to `pose`, stamped by the gate at `t_gate_send_ns`.
+/// A motion-allowed command to `pose`, stamped by the gate at `t_gate_send_ns`, with the
+/// arm's FIG and the joints of that figure (as the gate sends them).
 pub fn command(pose: &Pose, count: u64, t_gate_send_ns: u64) -> Command {
-    let p = pose_to_denso_p(pose, 5);
+    let p = pose_to_denso_p(pose, fig());
+    let q = if pose.translation.vector.iter().all(|v| v.is_finite()) {
+        RobotIk::new(cell().robot_chain())
+            .unwrap()
+            .solve_fig(pose, fig(), &JOINTS_AT_START.q)
+            .map_or([0.0; 6], |s| s.q)
+    } else {
+        [0.0; 6]
+    };
     let mut c = Command {
         motion_allowed: 1,
         T_D0_D6: pose::to_rows(pose),
         p_denso: [p.x_mm, p.y_mm, p.z_mm, p.rx_deg, p.ry_deg, p.rz_deg],
-        fig: 5,
+        fig: fig(),
+        q_robot_rad: q,
         command_count: count,
         ..Command::default()
     };

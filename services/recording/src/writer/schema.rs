@@ -243,6 +243,12 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Feedback", "reference_valid") => {
             "Non-zero when T_D0_D6_reference is valid.".into()
         }
+        ("dynreg.Feedback", "joints_valid") => {
+            "Non-zero when q_actual_rad holds the joints read back (zero: unknown).".into()
+        }
+        ("dynreg.Feedback", "fig_actual") => {
+            "The arm's DENSO FIG read back with the actual pose; -1 when unknown.".into()
+        }
         ("dynreg.Feedback", "T_D0_D6_reference") => format!(
             "The pose the output measures the next command's step from (last sent, or the actual pose after a reconnect). {pose}{float_note}"
         ),

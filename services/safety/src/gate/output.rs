@@ -24,8 +24,11 @@ use super::{Gate, SafePose};
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StartPose {
     pub pose: Pose,
-    /// The robot's actual joints, when finite (an IK seed).
+    /// The robot's actual joints, when the output read them back (`joints_valid`) and they
+    /// are finite (an IK seed). Never zeros taken for joints.
     pub q: Option<[f64; 6]>,
+    /// The arm's FIG read back with the pose (`fig_actual`), when known.
+    pub fig: Option<i32>,
     /// When the output read the robot's pose (`t_feedback_ns`; 0 = not said).
     pub t_feedback_ns: u64,
 }
@@ -128,14 +131,16 @@ impl Gate {
         let reference = (fb.reference_valid != 0)
             .then(|| from_rows(&fb.T_D0_D6_reference).ok())
             .flatten();
-        let q = fb
-            .q_actual_rad
-            .iter()
-            .all(|v| v.is_finite())
+        // Unknown joints are unknown: only joints the output says it read back.
+        let q = (fb.joints_valid != 0 && fb.q_actual_rad.iter().all(|v| v.is_finite()))
             .then_some(fb.q_actual_rad);
+        let fig = (0..=dynreg_kinematics::ik::FIG_ALL_BITS)
+            .contains(&fb.fig_actual)
+            .then_some(fb.fig_actual);
         let start = reference.or(actual).map(|pose| StartPose {
             pose,
             q,
+            fig,
             t_feedback_ns: fb.t_feedback_ns,
         });
         w.start = start;

@@ -27,6 +27,9 @@ pub enum PoseUnknown {
         /// The bound, ns.
         limit_ns: u64,
     },
+    /// Neither the arm's joints nor its figure were read back: the arming figure would be a
+    /// guess.
+    NoJoints,
 }
 
 impl fmt::Display for PoseUnknown {
@@ -45,6 +48,9 @@ impl fmt::Display for PoseUnknown {
                 *age_ns as f64 * 1e-6,
                 *limit_ns as f64 * 1e-6
             ),
+            PoseUnknown::NoJoints => {
+                f.write_str("the output reports neither the arm's joints nor its figure")
+            }
         }
     }
 }

@@ -145,10 +145,14 @@ impl Gate {
             Ok(s) => s,
             Err(why) => return GateReply::RobotPoseUnknown(why),
         };
-        let seed = start
-            .q
-            .unwrap_or_else(|| self.safe.map_or(self.home_q, |s| s.q));
-        let check = self.robot.check(&start.pose, &seed, None);
+        // The arming figure is the arm's: seeded at its joints read back, or held to the
+        // branch of the FIG read back with its pose; never from unknown joints.
+        let (seed, branch) = match (start.q, start.fig) {
+            (Some(q), fig) => (q, fig),
+            (None, Some(fig)) => (self.safe.map_or(self.home_q, |s| s.q), Some(fig)),
+            (None, None) => return GateReply::RobotPoseUnknown(PoseUnknown::NoJoints),
+        };
+        let check = self.robot.check(&start.pose, &seed, branch);
         if check
             .reasons
             .intersects(Reasons::UNREACHABLE | Reasons::OUTSIDE_WORKSPACE)
