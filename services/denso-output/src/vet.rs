@@ -48,9 +48,10 @@
 //! Over ANY window of the output's clock, the path of the commands on the wire is at most
 //! `max_speed × window + max_speed × speed_tolerance` (translation, rotation, and each joint
 //! with `max_joint_speed`), whatever the send rate: a token bucket ([`Budget`]) per quantity,
-//! holding at most `rate × speed_tolerance`, refilled at `rate` by the output's clock, emptied
-//! by the distance of every command sent from the previous one. A command whose step is more
-//! than the bucket holds is refused. The distance between two commands is at most the path
+//! holding at most `rate × speed_tolerance` after a send, refilled at `rate` by the output's
+//! clock, emptied by the distance of every command sent from the previous one. A command
+//! whose step is more than the bucket held after the last send plus the refill since is
+//! refused. The distance between two commands is at most the path
 //! between them, so the bound holds for distances too. The tolerance covers the spread of the
 //! delay between the gate's decision and the send (its limiter keeps `max_speed` on its own
 //! timeline; any command sent is at most `max_command_age` old), so the gate's regular
@@ -176,14 +177,18 @@ impl VetLimits {
 }
 
 /// The sliding speed bound's state: one token bucket per bounded quantity (translation mm,
-/// rotation rad, joints rad), each holding at most `rate × speed_tolerance` and refilled at
-/// `rate`. Every command sent spends its distance from the previous one; a command that
-/// would spend more than a bucket holds is refused. So over any window `[a, b]` of the
-/// output's clock, the path of the commands sent in it is at most
-/// `rate × (b − a) + rate × speed_tolerance`.
+/// rotation rad, joints rad), refilled at `rate` by the output's clock and holding at most
+/// `rate × speed_tolerance` between sends. A command may spend what the bucket held after the
+/// last send plus the refill since; what is left (capped) is carried to the next. So for any
+/// two commands sent at `a` and `b`, the path between them is at most
+/// `rate × (b − a) + rate × speed_tolerance`: the level after a send is the least, over
+/// every earlier send `m`, of `capacity + rate × (now − t_m) − path since m` (and the
+/// capacity). A debt within the float tolerance is carried, not forgiven, so no rate of
+/// sends earns more than the tolerance once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Budget {
-    /// What each bucket held just after the last send.
+    /// What each bucket held just after the last send (at most its capacity; may be a
+    /// float tolerance below 0).
     pub level: [f64; BOUNDED],
     /// When that was (the output's clock, ns).
     pub t_ns: u64,
@@ -198,13 +203,14 @@ impl Budget {
         }
     }
 
-    /// What the buckets hold at `t_ns` (refilled since the last send, never above capacity).
+    /// What a command sent at `t_ns` may spend: the level plus the refill since the last
+    /// send (not capped: the window between the two sends counts).
     pub fn at(&self, limits: &VetLimits, t_ns: u64) -> [f64; BOUNDED] {
         let dt = t_ns.saturating_sub(self.t_ns) as f64 * 1e-9;
-        let (rates, caps) = (limits.rates(), limits.capacities());
+        let rates = limits.rates();
         let mut out = [0.0; BOUNDED];
         for i in 0..BOUNDED {
-            out[i] = (self.level[i] + rates[i] * dt).min(caps[i]);
+            out[i] = self.level[i] + rates[i] * dt;
         }
         out
     }
@@ -212,9 +218,9 @@ impl Budget {
     /// The buckets after a command spending `spend` went out at `t_ns`.
     pub fn after(&self, limits: &VetLimits, t_ns: u64, spend: &[f64; BOUNDED]) -> Budget {
         let mut level = self.at(limits, t_ns);
-        for (l, s) in level.iter_mut().zip(spend) {
-            // Within the float tolerance a send may dip a hair below zero: none is carried.
-            *l = (*l - s).max(0.0);
+        let caps = limits.capacities();
+        for i in 0..BOUNDED {
+            level[i] = (level[i] - spend[i]).min(caps[i]);
         }
         Budget {
             level,
@@ -867,10 +873,10 @@ mod tests {
     fn a_sustained_step_faster_than_the_limit_is_refused_within_the_tolerance() {
         // 0.19 mm every 2 ms is 95 mm/s: each step passes the per-command rule, but the
         // sliding bound (50 mm/s plus 1.25 mm) refuses it once the tolerance is spent:
-        // before the k-th step the bound holds 1.25 − (k − 1) · 0.09 mm: 12 go out.
+        // the k-th step may spend 1.35 − (k − 1) · 0.09 mm: 13 go out.
         let (passed, code) = run_at(0.19, 2 * MS, 100);
         assert_eq!(code, Some(OutputRefusal::SpeedBound));
-        assert_eq!(passed, 12);
+        assert_eq!(passed, 13);
         let travelled = 0.19 * passed as f64;
         assert!(travelled <= 50.0 * (passed as f64 * 0.002) + 1.25 + 1e-6);
         // 5× the limit at 0.5 ms (the old allowance): refused as soon as 1.25 mm are spent.

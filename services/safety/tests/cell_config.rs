@@ -18,6 +18,8 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
     let chain = cell.robot_chain();
     let home = cell.robot_home_rad();
     let start = chain.fk(&home).expect("finite home");
+    // The output reports the arm's FIG with its pose (its joints unknown here).
+    let fig = RobotIk::new(chain.clone()).expect("closed form").fig_of(&home);
     let mut gate = Gate::new(&cell.gate, RobotIk::new(chain).expect("closed form"), home)
         .unwrap_or_else(|e| panic!("{e}"));
     let ms = 1_000_000u64;
@@ -28,6 +30,7 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
             pose_valid: 1,
             T_D0_D6_actual: to_rows(&start),
             t_feedback_ns: now,
+            fig_actual: fig,
             ..Feedback::default()
         },
         now,
@@ -59,6 +62,7 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
                 reference_valid: 1,
                 T_D0_D6_reference: to_rows(&start),
                 t_feedback_ns: now,
+                fig_actual: fig,
                 ..Feedback::default()
             },
             now,

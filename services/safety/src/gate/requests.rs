@@ -149,7 +149,17 @@ impl Gate {
         // branch of the FIG read back with its pose; never from unknown joints.
         let (seed, branch) = match (start.q, start.fig) {
             (Some(q), fig) => (q, fig),
-            (None, Some(fig)) => (self.safe.map_or(self.home_q, |s| s.q), Some(fig)),
+            (None, Some(fig)) => {
+                let near = self.safe.map_or(self.home_q, |s| s.q);
+                match self.robot.joints_in_fig(&start.pose, fig, &near) {
+                    Some(q) => (q, Some(fig)),
+                    None => {
+                        return GateReply::UnsafeStart {
+                            reasons: Reasons::UNREACHABLE,
+                        };
+                    }
+                }
+            }
             (None, None) => return GateReply::RobotPoseUnknown(PoseUnknown::NoJoints),
         };
         let check = self.robot.check(&start.pose, &seed, branch);

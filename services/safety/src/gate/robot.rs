@@ -61,6 +61,13 @@ impl Robot {
         })
     }
 
+    /// The joints of `pose` in the full figure `fig` nearest `near` (within limits or not),
+    /// `None` when it has none: the IK seed for an arm whose figure is known but not its
+    /// joints.
+    pub fn joints_in_fig(&self, pose: &Pose, fig: i32, near: &[f64; 6]) -> Option<[f64; 6]> {
+        self.ik.solve_fig(pose, fig, near).ok().map(|s| s.q)
+    }
+
     /// Every check of `pose`: inside the box, solvable within joint limits nearest `seed`
     /// in the arm branch `branch` (FIG bits 0..2: shoulder, elbow, wrist; `None`: any),
     /// clear of the limit margin and of singularities. Only the branch is held, not the

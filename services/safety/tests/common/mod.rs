@@ -263,11 +263,13 @@ impl Rig {
                 self.robot = pose_of(&c.T_D0_D6);
                 self.sent.push(self.robot);
                 fb.q_actual_rad = c.q_robot_rad;
+                fb.joints_valid = 1;
                 fb.header.timeline.t_out_sent_ns = self.now;
             }
         }
         if fb.header.timeline.t_out_sent_ns == 0 {
             fb.q_actual_rad = [f64::NAN; 6];
+            fb.joints_valid = 0;
         }
         fb.T_D0_D6_actual = to_rows(&self.robot);
         fb.T_D0_D6_reference = to_rows(&self.robot);
@@ -276,7 +278,14 @@ impl Rig {
 
     /// Give the gate `fb` now, and remember it (with the pose the output measures from: the
     /// reference, or the actual pose without one).
-    pub fn publish(&mut self, fb: Feedback) {
+    pub fn publish(&mut self, mut fb: Feedback) {
+        // The output reports the arm's FIG with every pose it read (docs/output.md): the
+        // figure of the arm at the pose, nearest home, unless the test set one.
+        if fb.fig_actual == -1 && fb.pose_valid != 0 {
+            fb.fig_actual = robot()
+                .solve_nearest(&pose_of(&fb.T_D0_D6_actual), &home_q())
+                .map_or(-1, |s| s.fig);
+        }
         self.last_feedback_ns = self.now;
         let start = if fb.reference_valid != 0 {
             fb.T_D0_D6_reference
