@@ -291,14 +291,22 @@ impl OutputConfig {
         let e = &self.envelope;
         for axis in 0..3 {
             let (lo, hi) = (e.min_mm[axis], e.max_mm[axis]);
-            check.range(&format!("output.envelope.min_mm[{axis}]"), lo, -1.0e5, 1.0e5);
-            check.range(&format!("output.envelope.max_mm[{axis}]"), hi, -1.0e5, 1.0e5);
+            check.range(
+                &format!("output.envelope.min_mm[{axis}]"),
+                lo,
+                -1.0e5,
+                1.0e5,
+            );
+            check.range(
+                &format!("output.envelope.max_mm[{axis}]"),
+                hi,
+                -1.0e5,
+                1.0e5,
+            );
             check.require(
                 &format!("output.envelope.max_mm[{axis}]"),
                 hi > lo,
-                format!(
-                    "must be above output.envelope.min_mm[{axis}] ({lo} mm), found {hi} mm"
-                ),
+                format!("must be above output.envelope.min_mm[{axis}] ({lo} mm), found {hi} mm"),
             );
         }
     }
@@ -369,8 +377,14 @@ mod tests {
             ("[sim_rc8]\nspeed_share = 0.0", "output.sim_rc8.speed_share"),
             ("[sim_rc8]\nspeed_share = 1.5", "output.sim_rc8.speed_share"),
             ("typo = 1", "typo"),
-            ("max_joint_speed_deg_s = 0.0", "output.max_joint_speed_deg_s"),
-            ("max_joint_speed_deg_s = 4000.0", "output.max_joint_speed_deg_s"),
+            (
+                "max_joint_speed_deg_s = 0.0",
+                "output.max_joint_speed_deg_s",
+            ),
+            (
+                "max_joint_speed_deg_s = 4000.0",
+                "output.max_joint_speed_deg_s",
+            ),
             ("speed_tolerance_ms = 10", "output.speed_tolerance_ms"),
             ("speed_tolerance_ms = 1001", "output.speed_tolerance_ms"),
             (

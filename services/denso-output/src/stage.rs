@@ -370,13 +370,7 @@ impl OutputStage {
     ) {
         let t_recv = command.header.timeline.t_out_recv_ns;
         let now = clock();
-        let vetted = match vet::vet(
-            &command,
-            &self.reference,
-            &self.s.limits,
-            &self.s.arm,
-            now,
-        ) {
+        let vetted = match vet::vet(&command, &self.reference, &self.s.limits, &self.s.arm, now) {
             Ok(v) => v,
             Err(refused) => {
                 self.refuse(link, &command, refused, now, out);
@@ -482,9 +476,7 @@ impl OutputStage {
             joints: vetted.joints,
             t_gate_send_ns: command.header.timeline.t_gate_send_ns,
             t_sent_ns: reply.t_sent_ns,
-            budget: vetted
-                .budget
-                .after(&self.s.limits, t_out, &vetted.spend),
+            budget: vetted.budget.after(&self.s.limits, t_out, &vetted.spend),
         };
         self.last_hresult = reply.hresult.0;
     }

@@ -500,7 +500,10 @@ impl fmt::Display for Refused {
                 write!(f, ": the command's FIG {command}, the arm's {arm}")
             }
             Detail::Limits { fig } => {
-                write!(f, ": no inverse solution in FIG {fig} within the joint limits")
+                write!(
+                    f,
+                    ": no inverse solution in FIG {fig} within the joint limits"
+                )
             }
             Detail::Bound { which, step, held } => match which {
                 0 => write!(
@@ -661,7 +664,11 @@ pub fn vet(
         ),
         Reference::Sent { t_gate_send_ns, .. } => {
             let dt = t.min(now_ns).saturating_sub(*t_gate_send_ns);
-            (limits.allowed_from_sent(dt), dt, OutputRefusal::StepFromSent)
+            (
+                limits.allowed_from_sent(dt),
+                dt,
+                OutputRefusal::StepFromSent,
+            )
         }
     };
     let (mut mm, mut rad) = (0.0f64, 0.0f64);
@@ -768,7 +775,10 @@ mod tests {
 
     /// The arm's joints at `pose`, nearest home (its figure included).
     fn joints_at(pose: &Pose) -> ArmJoints {
-        let s = arm().ik.solve_nearest(pose, &CELL.robot_home_rad()).unwrap();
+        let s = arm()
+            .ik
+            .solve_nearest(pose, &CELL.robot_home_rad())
+            .unwrap();
         assert!(s.within_limits);
         ArmJoints { q: s.q, fig: s.fig }
     }
@@ -910,10 +920,9 @@ mod tests {
         );
         // Sending joints: the flipped solution's joints (same flange pose, FK agrees).
         let a = arm();
-        let flipped = a
-            .ik
-            .solve_fig(&pose, arm_fig ^ FIG_FLIP, &joints_at(&pose).q)
-            .unwrap();
+        let flipped =
+            a.ik.solve_fig(&pose, arm_fig ^ FIG_FLIP, &joints_at(&pose).q)
+                .unwrap();
         let fk = a.ik.chain().fk(&flipped.q).unwrap();
         assert!(translation_distance_mm(&fk, &pose) < 1e-6);
         let mut c = cmd(&pose, now);
@@ -938,10 +947,7 @@ mod tests {
         c.fig = j.fig ^ FIG_J6_DOUBLE;
         let e = vet(&c, &reference, &limits(), None, now).unwrap_err();
         assert!(
-            matches!(
-                e.code,
-                OutputRefusal::JointStep | OutputRefusal::JointLimit
-            ),
+            matches!(e.code, OutputRefusal::JointStep | OutputRefusal::JointLimit),
             "{e}"
         );
         // Joints sent 3° from the last ones on J1 in 2 ms (90°/s allows 2.25° at most).
@@ -986,7 +992,13 @@ mod tests {
         let a = arm();
         let j = joints_at(&pose);
         let from_fig = a.joints_of_actual(&pose, j.fig, None).unwrap();
-        assert!(from_fig.q.iter().zip(&j.q).all(|(x, y)| (x - y).abs() < 1e-6));
+        assert!(
+            from_fig
+                .q
+                .iter()
+                .zip(&j.q)
+                .all(|(x, y)| (x - y).abs() < 1e-6)
+        );
         assert_eq!(a.joints_of_actual(&pose, -1, None), None);
         // Joints read back that disagree with the pose are not believed.
         let mut wrong = j.q;

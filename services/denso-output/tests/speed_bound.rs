@@ -181,6 +181,9 @@ fn a_feed_at_half_a_millisecond_stays_within_the_limit_on_the_wire() {
         b.1 - a.1 <= l.max_speed_mm_s * seconds + tolerance_mm + 1e-6,
         "{speed} mm/s over {seconds} s"
     );
-    assert!(speed > 0.9 * l.max_speed_mm_s, "{speed} mm/s: the bound is not a stop");
+    assert!(
+        speed > 0.9 * l.max_speed_mm_s,
+        "{speed} mm/s: the bound is not a stop"
+    );
     assert!(worst_excess_mm(&wire, l.max_speed_mm_s) <= tolerance_mm + 1e-6);
 }

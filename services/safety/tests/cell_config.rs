@@ -19,7 +19,9 @@ fn the_cell_config_builds_a_gate_that_arms_and_tracks_at_the_start_pose() {
     let home = cell.robot_home_rad();
     let start = chain.fk(&home).expect("finite home");
     // The output reports the arm's FIG with its pose (its joints unknown here).
-    let fig = RobotIk::new(chain.clone()).expect("closed form").fig_of(&home);
+    let fig = RobotIk::new(chain.clone())
+        .expect("closed form")
+        .fig_of(&home);
     let mut gate = Gate::new(&cell.gate, RobotIk::new(chain).expect("closed form"), home)
         .unwrap_or_else(|e| panic!("{e}"));
     let ms = 1_000_000u64;

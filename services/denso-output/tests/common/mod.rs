@@ -3,8 +3,8 @@
 //! robot.
 #![allow(dead_code)]
 
-use std::sync::{Arc, LazyLock};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, LazyLock};
 
 use dynreg_bcap::Hresult;
 use dynreg_config::CellConfig;
@@ -16,9 +16,9 @@ use dynreg_denso_output::link::{
 };
 use dynreg_denso_output::stage::{OutputSettings, OutputStage, StageOutput};
 use dynreg_denso_output::vet::{ArmModel, VetLimits};
-use dynreg_kinematics::ik::{IkSolution, RobotIk};
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::denso::{DensoP, denso_p_to_pose, pose_to_denso_p};
+use dynreg_kinematics::ik::{IkSolution, RobotIk};
 use dynreg_kinematics::pose::{self, from_translation_xyz_fixed_deg};
 use dynreg_messages::{Command, Feedback, OutputMode};
 
@@ -263,7 +263,9 @@ pub fn arm() -> ArmModel {
 static JOINTS_AT_START: LazyLock<IkSolution> = LazyLock::new(|| {
     let cell = cell();
     let ik = RobotIk::new(cell.robot_chain()).unwrap();
-    let s = ik.solve_nearest(&at(0.0, 0.0), &cell.robot_home_rad()).unwrap();
+    let s = ik
+        .solve_nearest(&at(0.0, 0.0), &cell.robot_home_rad())
+        .unwrap();
     assert!(s.within_limits);
     s
 });
