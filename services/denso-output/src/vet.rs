@@ -705,6 +705,8 @@ pub fn vet(
         } else {
             FLOAT_TOLERANCE_RAD
         };
+        // Written so that a NaN spend (never expected) is refused too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(spend[i] <= held[i] + tolerance) {
             let code = if i < 2 {
                 OutputRefusal::SpeedBound
