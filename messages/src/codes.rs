@@ -209,6 +209,19 @@ wire_enum! {
         UnknownPlanStep = 113 => "unknown-plan-step",
         /// Refused: the registration could not be saved.
         StoreFailed = 114 => "store-failed",
+        /// Refused (`register`): no robot pose, or the newest is not the arm's pose now (the
+        /// output's status is not `ok`, or the pose is older than
+        /// `[registration.capture] robot_max_age_ms`, unstamped or stamped in the future).
+        RobotPoseStale = 115 => "robot-pose-stale",
+        /// Refused (`register`): the newest digitizer sample is older than
+        /// `[registration.capture] sample_max_age_ms` (or unstamped, or in the future).
+        DigitizerStale = 116 => "digitizer-stale",
+        /// Refused (`register`): the newest digitizer sample carries a quality flag or gave no
+        /// jaw pose (its session's model unknown, not finite).
+        DigitizerDegraded = 117 => "digitizer-degraded",
+        /// Refused (`register`): the jaw has not stayed still (`still_mm` / `still_deg`) for
+        /// `[registration.capture] still_ms`.
+        JawMoving = 118 => "jaw-moving",
         /// Refused (`arm`): the newest target comes from a synthetic source (`sim`, `replay`)
         /// and the output is neither the null sink nor a controller the configuration names
         /// as simulated (`[output] controller = "simulated"`).

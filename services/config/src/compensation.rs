@@ -12,6 +12,8 @@ use crate::Check;
 pub struct RegistrationConfig {
     /// `[registration.compensation]`.
     pub compensation: CompensationConfig,
+    /// `[registration.capture]`: what `register` requires of its data.
+    pub capture: crate::capture::CaptureConfig,
 }
 
 /// `[registration.compensation]`: a constant-velocity Kalman filter on the jaw's position
@@ -85,6 +87,7 @@ impl RegistrationConfig {
     /// `max_step_mm` / `max_step_deg` are the gate's: a prediction may never stray from the
     /// measured target by more than the gate lets one command step.
     pub(crate) fn validate(&self, max_step_mm: f64, max_step_deg: f64, check: &mut Check) {
+        self.capture.validate(check);
         let c = &self.compensation;
         let k = |name: &str| format!("registration.compensation.{name}");
         check.range(&k("bandwidth_hz"), c.bandwidth_hz, 0.5, 50.0);

@@ -14,6 +14,7 @@ use serde::Deserialize;
 
 pub mod acquisition;
 pub mod calibration;
+pub mod capture;
 pub mod cell;
 mod check;
 pub mod compensation;

@@ -426,6 +426,24 @@ const BROKEN: &[Broken] = &[
         "gate.output_timeout_ms",
         "expected a number from 1 to 1000, found 0",
     ),
+    b(
+        "robot_max_age_ms = 200.0",
+        "robot_max_age_ms = 0.0",
+        "registration.capture.robot_max_age_ms",
+        "expected a number from 1 to 10000, found 0",
+    ),
+    b(
+        "still_mm = 1.0",
+        "still_mm = \"1\"",
+        "registration.capture.still_mm",
+        "invalid type",
+    ),
+    b(
+        "still_deg = 1.0",
+        "still_degrees = 1.0",
+        "registration.capture.still_degrees",
+        "unknown field `still_degrees`",
+    ),
 ];
 
 #[test]

@@ -15,6 +15,7 @@
 
 pub mod calibration;
 pub mod calibration_pose;
+pub mod capture;
 pub mod compensation;
 pub mod gate_watch;
 pub mod loop_delay;

@@ -90,6 +90,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             "resumed the saved registration"
         );
     }
+    // `[registration.capture]`: what `register` captures from.
+    stage.set_capture_limits(dynreg_registration::capture::CaptureLimits::from_config(
+        &config.registration.capture,
+    ));
     // `[registration.compensation]`: the jaw filtered and predicted (docs/tracking.md).
     stage.set_compensation(dynreg_registration::compensation::Compensation::from_config(&config));
     if stage.compensation().is_some() {

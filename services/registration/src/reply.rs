@@ -78,8 +78,9 @@ pub enum Reply {
     },
     /// `register` refused: no valid digitizer sample yet.
     NoDigitizerSample,
-    /// `register` refused: no robot pose reported yet.
-    NoRobotPose,
+    /// `register` refused: the data is not fresh or valid enough to capture from (a stale
+    /// robot pose or link down, a stale or flagged digitizer sample, a moving jaw).
+    CaptureRefused(crate::capture::CaptureRefusal),
     /// `register` refused: the capture's mathematics failed.
     CaptureFailed(String),
     /// `register` or `plan-step` refused: no such plan step.
@@ -124,9 +125,8 @@ impl Reply {
             Reply::PlanStepSet { .. } => ReplyCode::PlanStepSet,
             Reply::Report(_) => ReplyCode::Report,
             Reply::Tracking { .. } => ReplyCode::Tracking,
-            Reply::NoDigitizerSample | Reply::NoRobotPose | Reply::CaptureFailed(_) => {
-                ReplyCode::CannotRegister
-            }
+            Reply::NoDigitizerSample | Reply::CaptureFailed(_) => ReplyCode::CannotRegister,
+            Reply::CaptureRefused(why) => why.code(),
             Reply::UnknownPlanStep { .. } => ReplyCode::UnknownPlanStep,
             Reply::NotRegistered => ReplyCode::NotRegistered,
             Reply::StoreFailed(_) => ReplyCode::StoreFailed,
@@ -169,10 +169,8 @@ impl fmt::Display for Reply {
                 "the gate is tracking (registration {armed_registration:016x}): hold or disarm first"
             ),
             Reply::NoDigitizerSample => f.write_str("no valid digitizer sample yet"),
-            Reply::NoRobotPose => {
-                f.write_str("no robot pose reported yet (is dynreg-denso-output running?)")
-            }
             Reply::CaptureFailed(e) => write!(f, "capture failed: {e}"),
+            Reply::CaptureRefused(why) => write!(f, "not captured: {why}"),
             Reply::UnknownPlanStep { step, configured } => {
                 write!(
                     f,

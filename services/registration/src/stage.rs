@@ -98,6 +98,10 @@ pub struct RegistrationStage {
     placement: Option<Pose>,
     /// When the registration in use was captured (Unix s; saved again by a plan-update).
     captured_unix_s: u64,
+    /// What `register` captures from, and when it refuses ([`crate::capture`]).
+    capture: crate::capture::CaptureWatch,
+    /// The jaw pose of the sample being handled, when one was computed.
+    sample_implant: Option<Pose>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -205,6 +209,8 @@ impl RegistrationStage {
             configured_placement,
             placement: None,
             captured_unix_s: 0,
+            capture: crate::capture::CaptureWatch::new(Default::default()),
+            sample_implant: None,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -245,6 +251,11 @@ impl RegistrationStage {
     /// ([`crate::calibration::CalibrationInUse::id`]), for replies.
     pub fn set_calibration(&mut self, id: Option<u64>) {
         self.calibration = id;
+    }
+
+    /// The bounds `register` holds its data to (`[registration.capture]`).
+    pub fn set_capture_limits(&mut self, limits: crate::capture::CaptureLimits) {
+        self.capture = crate::capture::CaptureWatch::new(limits);
     }
 
     /// Switches the latency compensation on (`Some`) or off.
@@ -320,6 +331,20 @@ impl RegistrationStage {
     /// its session's digitizer model; without one nothing is computed
     /// ([`TargetFlags::NO_MODEL`]).
     pub fn on_joints(&mut self, sample: &JointSample, t_recv_ns: u64) -> Target {
+        // What `register` may capture from: every sample, with its jaw pose when one was
+        // computed (none: no model, not finite), judged by [`crate::capture`].
+        self.sample_implant = None;
+        let target = self.target_of(sample, t_recv_ns);
+        self.capture.on_sample(
+            sample.header.session,
+            sample.header.timeline.t_sample_ns,
+            sample.quality,
+            self.sample_implant.as_ref(),
+        );
+        target
+    }
+
+    fn target_of(&mut self, sample: &JointSample, t_recv_ns: u64) -> Target {
         let mut target = Target {
             header: sample.header,
             ..Target::default()
@@ -354,6 +379,7 @@ impl RegistrationStage {
             Ok(T_D0_implant) => {
                 target.T_D0_implant = pose::to_rows(&T_D0_implant);
                 self.last_q = Some(q);
+                self.sample_implant = Some(T_D0_implant);
             }
             Err(_) => {
                 flags.insert(TargetFlags::INVALID_INPUT);
@@ -422,6 +448,7 @@ impl RegistrationStage {
 
     /// Keeps the robot's reported pose for the next capture (and the loop's delay).
     pub fn on_feedback(&mut self, feedback: &Feedback) {
+        self.capture.on_feedback(feedback);
         if let Some(c) = &mut self.compensation {
             c.on_feedback(feedback);
         }
@@ -492,8 +519,13 @@ impl RegistrationStage {
         let Some(q) = self.last_q else {
             return Reply::NoDigitizerSample;
         };
-        let Some(T_D0_D6_actual) = self.T_D0_D6_actual else {
-            return Reply::NoRobotPose;
+        // Fresh data only (`[registration.capture]`): a robot pose from a connected output,
+        // read within the bound; the newest sample fresh, unflagged and with a jaw pose
+        // (`last_q` is then its joints); the jaw still.
+        let T_D0_D6_actual = match self.capture.check(now_ns) {
+            Ok(Some(p)) => p,
+            Ok(None) => return Reply::NoDigitizerSample,
+            Err(why) => return Reply::CaptureRefused(why),
         };
         if plan_step as usize > self.plan.len() {
             return Reply::UnknownPlanStep {

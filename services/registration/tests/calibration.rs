@@ -8,11 +8,17 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_kinematics::pose::from_translation_xyz_fixed_deg;
 use dynreg_messages::model::model_from_chain;
-use dynreg_messages::{ControlOp, ControlRequest, Feedback, JointSample, ModelOrigin, TargetFlags};
+use dynreg_messages::{
+    ControlOp, ControlRequest, Feedback, JointSample, ModelOrigin, OutputStatus, TargetFlags,
+};
 use dynreg_registration::calibration::CalibrationInUse;
+use dynreg_registration::capture::CaptureLimits;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::Reply;
 use dynreg_registration::stage::{Refusal, RegistrationStage};
+
+/// The tests' monotonic "now" for requests.
+const NOW: u64 = 10_000_000_000;
 
 fn shipped_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config")
@@ -69,6 +75,7 @@ fn home_sample(config: &CellConfig, seq: u64) -> JointSample {
     let q = config.digitizer_home_rad();
     let mut sample = JointSample::default();
     sample.header.seq = seq;
+    sample.header.timeline.t_sample_ns = NOW;
     sample.n_joints = q.len() as u32;
     sample.q_rad[..q.len()].copy_from_slice(&q);
     sample
@@ -82,6 +89,11 @@ fn stage_with_store(config: &CellConfig, store: Option<PathBuf>) -> Registration
         T_D6_tool: config.T_D6_tool(),
     };
     let mut s = RegistrationStage::new(cell, vec![], store).unwrap();
+    // One sample: stillness is tested in registration's stage tests.
+    s.set_capture_limits(CaptureLimits {
+        still_ns: 0,
+        ..CaptureLimits::default()
+    });
     let mut m = model_from_chain(
         &config.digitizer_chain(),
         config.counts_per_rev(),
@@ -95,6 +107,8 @@ fn stage_with_store(config: &CellConfig, store: Option<PathBuf>) -> Registration
     s.on_feedback(&Feedback {
         pose_valid: 1,
         T_D0_D6_actual: pose::to_rows(&flange),
+        status: OutputStatus::Ok.code(),
+        t_feedback_ns: NOW,
         ..Feedback::default()
     });
     s
@@ -106,7 +120,7 @@ fn register(s: &mut RegistrationStage) -> Reply {
         token: 1,
         ..Default::default()
     };
-    s.control(&request, 10_000_000_000, 0)
+    s.control(&request, NOW, 0)
 }
 
 #[test]

@@ -9,9 +9,10 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{
-    Command, ControlOp, ControlRequest, Feedback, GateState, JointSample, ModelOrigin, PoseRows,
-    ReplyCode,
+    Command, ControlOp, ControlRequest, Feedback, GateState, JointSample, ModelOrigin,
+    OutputStatus, PoseRows, ReplyCode,
 };
+use dynreg_registration::capture::CaptureLimits;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::Reply;
 use dynreg_registration::stage::RegistrationStage;
@@ -32,6 +33,11 @@ fn stage(config: &CellConfig, store: Option<std::path::PathBuf>) -> Registration
         T_D6_tool: config.cell.T_D6_tool.pose(),
     };
     let mut stage = RegistrationStage::new(cell, Vec::new(), store).unwrap();
+    // One sample: stillness is tested in registration's stage tests.
+    stage.set_capture_limits(CaptureLimits {
+        still_ns: 0,
+        ..CaptureLimits::default()
+    });
     let model = model_from_chain(
         &config.digitizer_chain(),
         config.counts_per_rev(),
@@ -42,6 +48,7 @@ fn stage(config: &CellConfig, store: Option<std::path::PathBuf>) -> Registration
     let q = config.digitizer_home_rad();
     let mut s = JointSample::default();
     s.header.seq = 1;
+    s.header.timeline.t_sample_ns = NOW;
     s.n_joints = q.len() as u32;
     s.q_rad[..q.len()].copy_from_slice(&q);
     stage.on_joints(&s, 1);
@@ -49,6 +56,8 @@ fn stage(config: &CellConfig, store: Option<std::path::PathBuf>) -> Registration
     stage.on_feedback(&Feedback {
         pose_valid: 1,
         T_D0_D6_actual: pose::to_rows(&flange),
+        status: OutputStatus::Ok.code(),
+        t_feedback_ns: NOW,
         ..Feedback::default()
     });
     stage
@@ -58,6 +67,7 @@ fn sample(config: &CellConfig) -> JointSample {
     let q = config.digitizer_home_rad();
     let mut s = JointSample::default();
     s.header.seq = 2;
+    s.header.timeline.t_sample_ns = NOW;
     s.n_joints = q.len() as u32;
     s.q_rad[..q.len()].copy_from_slice(&q);
     s

@@ -8,8 +8,9 @@ use dynreg_kinematics::{Chain, DhRow};
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{
     Command, ControlOp, ControlRequest, DigitizerModel, Feedback, GateState, JointSample,
-    ModelOrigin, ReplyCode, TargetFlags,
+    ModelOrigin, OutputStatus, ReplyCode, TargetFlags,
 };
+use dynreg_registration::capture::{CaptureLimits, CaptureRefusal};
 use dynreg_registration::gate_watch::{GATE_STATE_FRESH_NS, GateView};
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::{Reply, Summary};
@@ -53,6 +54,12 @@ fn stage_with(
     store: Option<std::path::PathBuf>,
 ) -> RegistrationStage {
     let mut stage = RegistrationStage::new(cell(config), plan, store).unwrap();
+    // These tests capture from one sample: stillness (several samples over `still_ms`) is
+    // tested on its own (`register_is_refused_while_the_jaw_moves`, capture.rs).
+    stage.set_capture_limits(CaptureLimits {
+        still_ns: 0,
+        ..CaptureLimits::default()
+    });
     stage.on_model(&configured_model(config, 0)).unwrap();
     stage
 }
@@ -60,6 +67,8 @@ fn stage_with(
 fn sample(q: &[f64], seq: u64) -> JointSample {
     let mut s = JointSample::default();
     s.header.seq = seq;
+    // Read just now (the capture bounds its age).
+    s.header.timeline.t_sample_ns = NOW;
     s.n_joints = q.len() as u32;
     s.q_rad[..q.len()].copy_from_slice(q);
     s
@@ -70,6 +79,9 @@ fn robot_feedback(config: &CellConfig) -> Feedback {
     Feedback {
         pose_valid: 1,
         T_D0_D6_actual: pose::to_rows(&flange),
+        // A connected output that read the pose just now (the capture bounds both).
+        status: OutputStatus::Ok.code(),
+        t_feedback_ns: NOW,
         ..Feedback::default()
     }
 }
@@ -143,7 +155,9 @@ fn register_is_refused_without_a_sample_or_a_robot_pose() {
         Some(ReplyCode::CannotRegister)
     );
     stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
-    assert_eq!(register(&mut stage), Reply::NoRobotPose);
+    let reply = register(&mut stage);
+    assert_eq!(reply, Reply::CaptureRefused(CaptureRefusal::NoRobotPose));
+    assert_eq!(reply.code(), ReplyCode::RobotPoseStale);
 }
 
 #[test]
@@ -337,6 +351,10 @@ fn a_registration_is_applied_only_with_the_model_it_was_captured_with() {
     };
     // Restarted with another arm on the cable: the saved relation is not applied.
     let mut restarted = RegistrationStage::new(cell(&config), Vec::new(), Some(store)).unwrap();
+    restarted.set_capture_limits(CaptureLimits {
+        still_ns: 0,
+        ..CaptureLimits::default()
+    });
     assert_eq!(restarted.registration_id(), id);
     let arm = other_arm(&config, 5);
     restarted.on_model(&arm).unwrap();
@@ -489,7 +507,13 @@ fn requests_of_the_gate_and_unknown_codes_are_refused_by_type() {
         Reply::Tracking {
             armed_registration: 1,
         },
-        Reply::NoRobotPose,
+        Reply::CaptureRefused(CaptureRefusal::NoRobotPose),
+        Reply::CaptureRefused(CaptureRefusal::JawMoving {
+            still_ns: 0,
+            needed_ns: 200 * MS,
+            still_mm: 1.0,
+            still_deg: 1.0,
+        }),
         Reply::StoreFailed("x".into()),
     ] {
         let wire = refusal.to_wire(id);
@@ -511,4 +535,208 @@ fn a_capture_that_cannot_be_saved_is_refused_and_not_used() {
     let reply = register(&mut stage);
     assert!(matches!(reply, Reply::StoreFailed(_)), "{reply}");
     assert_eq!(stage.registration_id(), 0);
+}
+
+/// A feedback read at `t_ns` by an output in `status`.
+fn feedback_at(config: &CellConfig, status: OutputStatus, t_ns: u64) -> Feedback {
+    Feedback {
+        status: status.code(),
+        t_feedback_ns: t_ns,
+        ..robot_feedback(config)
+    }
+}
+
+fn refusal(reply: Reply) -> CaptureRefusal {
+    match reply {
+        Reply::CaptureRefused(why) => why,
+        other => panic!("not a capture refusal: {other}"),
+    }
+}
+
+#[test]
+fn register_refuses_a_robot_pose_from_a_lost_link_or_too_old() {
+    let config = config();
+    // The link was lost 850 ms ago: the output still reports the last pose it read.
+    let mut stage = ready_stage(&config);
+    stage.on_feedback(&feedback_at(
+        &config,
+        OutputStatus::LinkLost,
+        NOW - 850 * MS,
+    ));
+    let reply = register(&mut stage);
+    assert_eq!(reply.code(), ReplyCode::RobotPoseStale);
+    assert_eq!(reply.to_wire(0).accepted, 0);
+    assert_eq!(
+        reply.to_string(),
+        "not captured: robot pose 850 ms old (bound 200 ms); output status link-lost"
+    );
+    assert_eq!(stage.registration_id(), 0);
+    // A fresh read, but the output is reconnecting or the controller reported an error.
+    for status in [
+        OutputStatus::Connecting,
+        OutputStatus::ControllerError,
+        OutputStatus::LinkLost,
+        OutputStatus::Idle,
+    ] {
+        stage.on_feedback(&feedback_at(&config, status, NOW - MS));
+        let why = refusal(register(&mut stage));
+        assert_eq!(
+            why,
+            CaptureRefusal::RobotPoseStale {
+                age_ns: Some(MS),
+                limit_ns: 200 * MS,
+                status: status.code()
+            },
+            "{status}"
+        );
+    }
+    // Connected, but the pose was read longer ago than the bound.
+    stage.on_feedback(&feedback_at(&config, OutputStatus::Ok, NOW - 201 * MS));
+    assert_eq!(register(&mut stage).code(), ReplyCode::RobotPoseStale);
+    // Unstamped, or stamped in the future (a lie): no age.
+    for t in [0, NOW + 50 * MS] {
+        stage.on_feedback(&feedback_at(&config, OutputStatus::Ok, t));
+        let why = refusal(register(&mut stage));
+        assert!(
+            matches!(why, CaptureRefusal::RobotPoseStale { age_ns: None, .. }),
+            "{why:?}"
+        );
+    }
+    // The newest feedback carries no pose (the one before did).
+    stage.on_feedback(&Feedback {
+        pose_valid: 0,
+        ..feedback_at(&config, OutputStatus::Ok, NOW)
+    });
+    assert_eq!(register(&mut stage).code(), ReplyCode::RobotPoseStale);
+    // Connected and fresh: accepted.
+    stage.on_feedback(&feedback_at(&config, OutputStatus::Ok, NOW - 200 * MS));
+    registered_id(register(&mut stage));
+}
+
+#[test]
+fn register_refuses_a_stale_flagged_or_unmodelled_digitizer_sample() {
+    let config = config();
+    let home = config.digitizer_home_rad();
+    let mut stage = ready_stage(&config);
+    // The newest sample was read 60 ms ago (the digitizer stopped).
+    let mut s = sample(&home, 2);
+    s.header.timeline.t_sample_ns = NOW - 60 * MS;
+    stage.on_joints(&s, 1);
+    let reply = register(&mut stage);
+    assert_eq!(reply.code(), ReplyCode::DigitizerStale);
+    assert_eq!(
+        reply.to_string(),
+        "not captured: digitizer sample 60 ms old (bound 50 ms)"
+    );
+    // Unstamped, or in the future.
+    for t in [0, NOW + 10 * MS] {
+        s.header.timeline.t_sample_ns = t;
+        stage.on_joints(&s, 1);
+        assert_eq!(
+            refusal(register(&mut stage)),
+            CaptureRefusal::SampleOld {
+                age_ns: None,
+                limit_ns: 50 * MS
+            }
+        );
+    }
+    // Fresh but flagged (the gate would hold on it too).
+    let mut s = sample(&home, 3);
+    s.quality = dynreg_messages::SampleQuality::DEVICE_STALE.bits();
+    stage.on_joints(&s, 1);
+    let reply = register(&mut stage);
+    assert_eq!(reply.code(), ReplyCode::DigitizerDegraded);
+    assert_eq!(
+        reply.to_string(),
+        "not captured: digitizer sample flagged device-stale"
+    );
+    // Fresh, unflagged, but from a session whose model is not known: no jaw pose.
+    let mut s = sample(&home, 4);
+    s.header.session = 9;
+    stage.on_joints(&s, 1);
+    assert_eq!(refusal(register(&mut stage)), CaptureRefusal::SampleInvalid);
+    // Not finite.
+    let mut s = sample(&home, 5);
+    s.q_rad[1] = f64::NAN;
+    stage.on_joints(&s, 1);
+    assert_eq!(register(&mut stage).code(), ReplyCode::DigitizerDegraded);
+    assert_eq!(stage.registration_id(), 0);
+    // A good sample again: accepted.
+    stage.on_joints(&sample(&home, 6), 1);
+    registered_id(register(&mut stage));
+}
+
+#[test]
+fn register_is_refused_while_the_jaw_moves() {
+    let config = config();
+    let home = config.digitizer_home_rad();
+    // The shipped bounds: still within 1 mm and 1 degree for 200 ms.
+    let mut stage = RegistrationStage::new(cell(&config), Vec::new(), None).unwrap();
+    stage.on_model(&configured_model(&config, 0)).unwrap();
+    stage.on_feedback(&robot_feedback(&config));
+    let at = |q: &[f64], k: u64, t_ns: u64| {
+        let mut s = sample(q, k);
+        s.header.timeline.t_sample_ns = t_ns;
+        s
+    };
+    // One sample: still for 0 ms.
+    stage.on_joints(&at(&home, 0, NOW), 1);
+    assert_eq!(
+        refusal(register(&mut stage)),
+        CaptureRefusal::JawMoving {
+            still_ns: 0,
+            needed_ns: 200 * MS,
+            still_mm: 1.0,
+            still_deg: 1.0
+        }
+    );
+    // The jaw moves for 400 ms (its first joint turns 0.5 degrees every 5 ms: more than
+    // 1 mm at the jaw each time).
+    let t0 = NOW + 5 * MS;
+    let mut q = home.clone();
+    for k in 0..80 {
+        q[0] = home[0] + (0.5 * k as f64).to_radians();
+        stage.on_joints(&at(&q, k, t0 + k * 5 * MS), 1);
+    }
+    let t_moved = t0 + 79 * 5 * MS;
+    stage.on_feedback(&feedback_at(&config, OutputStatus::Ok, t_moved));
+    let first = cell(&config).T_D0_implant(&home).unwrap();
+    let last = cell(&config).T_D0_implant(&q).unwrap();
+    let mut before = q.clone();
+    before[0] -= 0.5f64.to_radians();
+    let before = cell(&config).T_D0_implant(&before).unwrap();
+    assert!(pose::translation_distance_mm(&before, &last) > 1.0);
+    assert!(pose::translation_distance_mm(&first, &last) > 5.0);
+    let why = refusal(register_at(&mut stage, t_moved));
+    assert!(matches!(why, CaptureRefusal::JawMoving { still_ns, .. } if still_ns < 200 * MS));
+    assert_eq!(
+        register_at(&mut stage, t_moved).code(),
+        ReplyCode::JawMoving
+    );
+    assert!(
+        register_at(&mut stage, t_moved)
+            .to_string()
+            .starts_with("not captured: jaw moving: still (within 1 mm, 1 deg) for "),
+    );
+    // Then it stays (noise of 0.001 degrees) for 195 ms: still not enough.
+    let mut t = t_moved;
+    for k in 0..39 {
+        t += 5 * MS;
+        let mut n = q.clone();
+        n[1] += (0.001 * (k % 2) as f64).to_radians();
+        stage.on_joints(&at(&n, 100 + k, t), 1);
+    }
+    assert_eq!(register_at(&mut stage, t).code(), ReplyCode::JawMoving);
+    stage.on_feedback(&feedback_at(&config, OutputStatus::Ok, t + 5 * MS));
+    // 5 ms more and it has been still for 200 ms: accepted, with a fresh robot pose.
+    t += 5 * MS;
+    stage.on_joints(&at(&q, 200, t), 1);
+    registered_id(register_at(&mut stage, t));
+    // A gap in the samples longer than the sample bound starts the stillness again.
+    let mut stage2 = RegistrationStage::new(cell(&config), Vec::new(), None).unwrap();
+    stage2.on_model(&configured_model(&config, 0)).unwrap();
+    stage2.on_joints(&at(&home, 0, NOW - 300 * MS), 1);
+    stage2.on_joints(&at(&home, 1, NOW), 1);
+    stage2.on_feedback(&robot_feedback(&config));
+    assert_eq!(register(&mut stage2).code(), ReplyCode::JawMoving);
 }
