@@ -355,6 +355,26 @@ impl Set {
         registration_id: u64,
         timeout: Duration,
     ) -> ControlReply {
+        self.control_every(
+            service,
+            op,
+            arg,
+            registration_id,
+            timeout,
+            Duration::from_millis(100),
+        )
+    }
+
+    /// As [`Set::control_naming`], retrying every `every`.
+    fn control_every(
+        &self,
+        service: ControlService,
+        op: ControlOp,
+        arg: u32,
+        registration_id: u64,
+        timeout: Duration,
+        every: Duration,
+    ) -> ControlReply {
         let ports = Ports::new(self.instance(), &format!("test{}", std::process::id())).unwrap();
         let client = ports.control_client(service).unwrap();
         let deadline = Instant::now() + timeout;
@@ -372,7 +392,7 @@ impl Set {
             let result = client.request(request, Duration::from_secs(2));
             match result {
                 Ok(reply) if reply.accepted != 0 => return reply,
-                _ if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(100)),
+                _ if Instant::now() < deadline => std::thread::sleep(every),
                 Ok(reply) => return reply,
                 Err(e) => panic!("{op} on {service:?}: {e}"),
             }
@@ -413,13 +433,26 @@ impl Set {
 
     /// Captures the registration (retrying while the stages start) and remembers its id
     /// for [`Set::arm`].
+    ///
+    /// `register` is refused until the jaw has been still for `[registration.capture]
+    /// still_ms`: on a moving profile (the sinusoid) that is near its turning points, a
+    /// window of a few hundred ms every few seconds, so this asks every 20 ms for up to 30 s.
     pub fn register(&self) -> ControlReply {
-        let reply = self.require(
+        let reply = self.control_every(
             ControlService::Registration,
             ControlOp::Register,
-            Duration::from_secs(15),
-            &["registration", "acquisition", "denso-output"],
+            0,
+            0,
+            Duration::from_secs(30),
+            Duration::from_millis(20),
         );
+        if reply.accepted == 0 {
+            let mut text = String::new();
+            for name in ["registration", "acquisition", "denso-output"] {
+                text.push_str(&format!("--- {name} log:\n{}", self.log(name)));
+            }
+            panic!("register refused: {}\n{text}", reply.message);
+        }
         self.registered.set(reply.registration_id);
         reply
     }

@@ -234,7 +234,9 @@ fn arm_first(set: &mut Set) -> anyhow::Result<()> {
         if Instant::now() > deadline {
             bail!("registration was refused for 60 s (see the run's logs/registration.log)");
         }
-        std::thread::sleep(Duration::from_millis(200));
+        // `register` waits for a still jaw ([registration.capture] still_ms): on the
+        // sinusoid a window of a few hundred ms near its turning points, so ask often.
+        std::thread::sleep(Duration::from_millis(20));
     };
     println!("faults: registered {id:016x}");
     set.mark();
