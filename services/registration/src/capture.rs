@@ -329,3 +329,112 @@ impl CaptureWatch {
         Ok(Some(pose))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynreg_kinematics::pose::from_translation_xyz_fixed_deg;
+
+    const MS: u64 = 1_000_000;
+
+    fn watch() -> CaptureWatch {
+        let mut w = CaptureWatch::new(CaptureLimits::default());
+        w.on_feedback(&Feedback {
+            status: OutputStatus::Ok.code(),
+            pose_valid: 1,
+            T_D0_D6_actual: dynreg_messages::POSE_IDENTITY,
+            t_feedback_ns: 10_000 * MS,
+            ..Feedback::default()
+        });
+        w
+    }
+
+    fn at(x_mm: f64, rz_deg: f64) -> Pose {
+        from_translation_xyz_fixed_deg([x_mm, 0.0, 0.0], [0.0, 0.0, rz_deg])
+    }
+
+    /// Feeds 1 kHz samples from `t0` for `n` ms at `pose`.
+    fn feed(w: &mut CaptureWatch, session: u64, t0: u64, n: u64, pose: &Pose) -> u64 {
+        for k in 0..n {
+            w.on_sample(session, t0 + k * MS, 0, Some(pose));
+        }
+        t0 + (n - 1) * MS
+    }
+
+    #[test]
+    fn stillness_needs_still_ms_of_one_session_unflagged_within_the_tolerances() {
+        let mut w = watch();
+        let t0 = 10_000 * MS;
+        let t = feed(&mut w, 1, t0, 201, &at(0.0, 0.0));
+        assert_eq!(w.still_for_ns(), 200 * MS);
+        assert!(w.check(t).is_ok());
+        // Within 1 mm and 1 degree: still.
+        w.on_sample(1, t + MS, 0, Some(&at(0.9, 0.9)));
+        assert_eq!(w.still_for_ns(), 201 * MS);
+        // 1.1 mm from the first of the stretch: starts again.
+        w.on_sample(1, t + 2 * MS, 0, Some(&at(1.1, 0.0)));
+        assert_eq!(w.still_for_ns(), 0);
+        // A rotation beyond 1 degree too.
+        let t = feed(&mut w, 1, t + 3 * MS, 250, &at(1.1, 0.0));
+        assert_eq!(w.still_for_ns(), 250 * MS);
+        w.on_sample(1, t + MS, 0, Some(&at(1.1, 1.1)));
+        assert_eq!(w.still_for_ns(), 0);
+        // A flagged sample ends the stretch (and is itself refused).
+        let t = feed(&mut w, 1, t + 2 * MS, 250, &at(0.0, 0.0));
+        w.on_sample(
+            1,
+            t + MS,
+            SampleQuality::RESYNCED.bits(),
+            Some(&at(0.0, 0.0)),
+        );
+        assert_eq!(w.still_for_ns(), 0);
+        w.on_feedback(&Feedback {
+            status: OutputStatus::Ok.code(),
+            pose_valid: 1,
+            T_D0_D6_actual: dynreg_messages::POSE_IDENTITY,
+            t_feedback_ns: t + MS,
+            ..Feedback::default()
+        });
+        assert!(matches!(
+            w.check(t + MS),
+            Err(CaptureRefusal::SampleFlagged { quality: 1 })
+        ));
+        // A new session (another arm, a swapped source) starts again, same pose or not.
+        let t = feed(&mut w, 1, t + 2 * MS, 250, &at(0.0, 0.0));
+        w.on_sample(2, t + MS, 0, Some(&at(0.0, 0.0)));
+        assert_eq!(w.still_for_ns(), 0);
+        // No stillness needed when still_ms is 0.
+        let mut w0 = CaptureWatch::new(CaptureLimits {
+            still_ns: 0,
+            ..CaptureLimits::default()
+        });
+        w0.on_feedback(&Feedback {
+            status: OutputStatus::Ok.code(),
+            pose_valid: 1,
+            t_feedback_ns: 10_000 * MS,
+            T_D0_D6_actual: dynreg_messages::POSE_IDENTITY,
+            ..Feedback::default()
+        });
+        w0.on_sample(1, 10_000 * MS, 0, Some(&at(0.0, 0.0)));
+        assert!(w0.check(10_000 * MS).unwrap().is_some());
+    }
+
+    #[test]
+    fn the_robot_pose_is_checked_first_and_a_non_finite_one_is_none() {
+        let mut w = watch();
+        w.on_sample(1, 10_000 * MS, 0, Some(&at(0.0, 0.0)));
+        let mut rows = dynreg_messages::POSE_IDENTITY;
+        rows[3] = f64::NAN;
+        w.on_feedback(&Feedback {
+            status: OutputStatus::Ok.code(),
+            pose_valid: 1,
+            T_D0_D6_actual: rows,
+            t_feedback_ns: 10_000 * MS,
+            ..Feedback::default()
+        });
+        assert!(matches!(
+            w.check(10_000 * MS),
+            Err(CaptureRefusal::RobotPoseStale { age_ns: None, .. })
+        ));
+    }
+}
