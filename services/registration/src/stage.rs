@@ -101,6 +101,10 @@ pub struct RegistrationStage {
     /// The calibration files in use that were measured with the digitizer: the key each
     /// replaced and the digitizer model it was read with.
     calibration_models: Vec<(&'static str, u64)>,
+    /// What `register` captures from, and when it refuses ([`crate::capture`]).
+    capture: crate::capture::CaptureWatch,
+    /// The jaw pose of the sample being handled, when one was computed.
+    sample_implant: Option<Pose>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -230,6 +234,8 @@ impl RegistrationStage {
             placement: None,
             captured_unix_s: 0,
             calibration_models: Vec::new(),
+            capture: crate::capture::CaptureWatch::new(Default::default()),
+            sample_implant: None,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -276,6 +282,11 @@ impl RegistrationStage {
     /// ([`crate::calibration::CalibrationInUse::id`]), for replies.
     pub fn set_calibration(&mut self, id: Option<u64>) {
         self.calibration = id;
+    }
+
+    /// The bounds `register` holds its data to (`[registration.capture]`).
+    pub fn set_capture_limits(&mut self, limits: crate::capture::CaptureLimits) {
+        self.capture = crate::capture::CaptureWatch::new(limits);
     }
 
     /// Switches the latency compensation on (`Some`) or off.
@@ -351,6 +362,20 @@ impl RegistrationStage {
     /// its session's digitizer model; without one nothing is computed
     /// ([`TargetFlags::NO_MODEL`]).
     pub fn on_joints(&mut self, sample: &JointSample, t_recv_ns: u64) -> Target {
+        // What `register` may capture from: every sample, with its jaw pose when one was
+        // computed (none: no model, not finite), judged by [`crate::capture`].
+        self.sample_implant = None;
+        let target = self.target_of(sample, t_recv_ns);
+        self.capture.on_sample(
+            sample.header.session,
+            sample.header.timeline.t_sample_ns,
+            sample.quality,
+            self.sample_implant.as_ref(),
+        );
+        target
+    }
+
+    fn target_of(&mut self, sample: &JointSample, t_recv_ns: u64) -> Target {
         let mut target = Target {
             header: sample.header,
             ..Target::default()
@@ -385,6 +410,7 @@ impl RegistrationStage {
             Ok(T_D0_implant) => {
                 target.T_D0_implant = pose::to_rows(&T_D0_implant);
                 self.last_q = Some(q);
+                self.sample_implant = Some(T_D0_implant);
             }
             Err(_) => {
                 flags.insert(TargetFlags::INVALID_INPUT);
@@ -470,6 +496,7 @@ impl RegistrationStage {
 
     /// Keeps the robot's reported pose for the next capture (and the loop's delay).
     pub fn on_feedback(&mut self, feedback: &Feedback) {
+        self.capture.on_feedback(feedback);
         if let Some(c) = &mut self.compensation {
             c.on_feedback(feedback);
         }
@@ -540,8 +567,13 @@ impl RegistrationStage {
         let Some(q) = self.last_q else {
             return Reply::NoDigitizerSample;
         };
-        let Some(T_D0_D6_actual) = self.T_D0_D6_actual else {
-            return Reply::NoRobotPose;
+        // Fresh data only (`[registration.capture]`): a robot pose from a connected output,
+        // read within the bound; the newest sample fresh, unflagged and with a jaw pose
+        // (`last_q` is then its joints); the jaw still.
+        let T_D0_D6_actual = match self.capture.check(now_ns) {
+            Ok(Some(p)) => p,
+            Ok(None) => return Reply::NoDigitizerSample,
+            Err(why) => return Reply::CaptureRefused(why),
         };
         if plan_step as usize > self.plan.len() {
             return Reply::UnknownPlanStep {
