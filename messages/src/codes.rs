@@ -173,6 +173,13 @@ wire_enum! {
         Registered = 11 => "registered",
         /// The treatment-plan step was selected.
         PlanStepSet = 12 => "plan-step-set",
+        /// A plan from the network (`plan-update` with `[igtl] accept_plans` on) was kept as
+        /// a proposal: nothing uses it until an operator accepts it (`dynreg plan accept`).
+        PlanProposed = 31 => "plan-proposed",
+        /// `plan-show`: the pending proposal (or that there is none), unchanged.
+        PlanShown = 32 => "plan-shown",
+        /// `plan-refuse`: the operator refused the proposal; it was dropped.
+        ProposalRefused = 33 => "proposal-refused",
         /// The plan placement (`T_M6_implant`) was replaced by a `plan-update`.
         PlanUpdated = 30 => "plan-updated",
         /// A `calibration-pose` was accepted: the calibration target moves there.
@@ -209,6 +216,24 @@ wire_enum! {
         UnknownPlanStep = 113 => "unknown-plan-step",
         /// Refused: the registration could not be saved.
         StoreFailed = 114 => "store-failed",
+        /// Refused: a `plan-update` whose pose is not a rigid transform (non-finite values,
+        /// or a rotation that is not orthonormal), or that carries no pose.
+        /// Refused: a plan step asked for while the gate tracks. A move along the plan is an
+        /// operator move: hold (or disarm), select the step, then arm the new registration.
+        StepWhileTracking = 120 => "step-while-tracking",
+        /// Refused: a plan from the network while `[igtl] accept_plans` is off.
+        PlansNotAccepted = 121 => "plans-not-accepted",
+        /// Refused: a proposed plan moves the implant farther than `[igtl]
+        /// max_plan_change_mm` / `max_plan_change_deg` from the plan in use.
+        PlanChangeTooLarge = 122 => "plan-change-too-large",
+        /// Refused: `plan-accept` / `plan-refuse` / `plan-show` of a proposal that is not the
+        /// pending one (none pending, or another id).
+        NoSuchProposal = 123 => "no-such-proposal",
+        /// Refused: a `plan-accept` while the gate tracks (the target would move under it).
+        AcceptWhileTracking = 124 => "accept-while-tracking",
+        /// Refused: a plan step while registration was restarted in the middle of a move
+        /// along the plan: where the drill is on the way is unknown; register again.
+        MoveInterrupted = 125 => "move-interrupted",
         /// Refused: a `plan-update` whose pose is not a rigid transform (non-finite values,
         /// or a rotation that is not orthonormal), or that carries no pose.
         NotRigid = 130 => "not-rigid",
@@ -284,12 +309,25 @@ wire_enum! {
         /// Replace the plan placement `T_M6_implant` with `ControlRequest.pose` (registration;
         /// refused while the gate tracks). Sent by `dynreg-igtl` for a plan from 3D Slicer.
         PlanUpdate = 30 => "plan-update",
+        /// `dynreg plan show` (registration): the pending plan proposal; `arg` 0 the change
+        /// and the sender, 1 the plan in use (before), 2 the proposal (after).
+        PlanShow = 31 => "plan-show",
+        /// `dynreg plan accept ID` (registration): the proposal `arg` becomes the plan in use,
+        /// under a new registration id that must be armed; refused while the gate tracks.
+        PlanAccept = 32 => "plan-accept",
+        /// `dynreg plan refuse ID` (registration): the proposal `arg` is dropped.
+        PlanRefuse = 33 => "plan-refuse",
         /// `dynreg calibrate base` (registration): `arg` 1 moves the calibration target
         /// slowly to the flange pose `ControlRequest.pose` under the calibration's own
         /// registration id; `arg` 0 ends the calibration.
         CalibrationPose = 40 => "calibration-pose",
     }
 }
+
+/// `ControlOp::PlanStep`'s `arg` for the step after the one selected (or moved to).
+pub const PLAN_STEP_NEXT: u32 = u32::MAX;
+/// `ControlOp::PlanStep`'s `arg` for the step before the one selected (or moved to).
+pub const PLAN_STEP_PREV: u32 = u32::MAX - 1;
 
 /// Defines a `u32` bit set with named bits.
 macro_rules! wire_bits {
@@ -415,6 +453,13 @@ wire_bits! {
         RELOADED = 0x4 => "reloaded",
         /// No digitizer model is known for the sample's session yet: nothing was computed.
         NO_MODEL = 0x8 => "no-digitizer-model",
+        /// A move along the plan (`dynreg step`) is under way or waits for the gate to track
+        /// its registration: the tool-in-implant relation changes at `[plan] feed_mm_s`.
+        /// `Target::plan_remaining_um` says how far the drill tip still has to go.
+        PLANNED_MOVE = 0x10 => "planned-move",
+        /// A `dynreg calibrate base` target: a fixed robot trajectory, not a relation to the
+        /// jaw (the gate's plan-feed rule does not apply to it).
+        CALIBRATION_MOVE = 0x20 => "calibration-move",
     }
 }
 
@@ -471,5 +516,12 @@ wire_bits! {
         /// resynced, out-of-range). A repeated stamp is not fresh either: it ends in
         /// `stale-input` `hold_after_ms` after the last new reading.
         DEGRADED_SAMPLE = 0x400000 => "degraded-sample",
+        /// The target carries a move along the plan (`TargetFlags::PLANNED_MOVE`): the
+        /// drill is fed along the plan at `[plan] feed_mm_s` (informational).
+        PLANNED_MOVE = 0x0200_0000 => "planned-move",
+        /// The tool-in-implant relation of the targets (`T_D0_implant⁻¹ · T_D0_D6_measured`)
+        /// changed faster than `[plan] feed_mm_s` / `feed_deg_s` under one registration: a
+        /// plan step that would be a jump. Hold until an operator arms again.
+        PLAN_JUMP = 0x0400_0000 => "plan-jump",
     }
 }

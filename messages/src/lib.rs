@@ -183,9 +183,11 @@ pub struct Target {
     /// Recordings made before this field read it as 0.
     #[serde(default)]
     pub quality: u32,
-    /// Reserved, zero.
+    /// While a move along the plan is pending or under way ([`TargetFlags::PLANNED_MOVE`]):
+    /// how far the drill tip still has to travel relative to the jaw, µm (0 otherwise).
+    /// Recordings made before this field read it as 0.
     #[serde(default)]
-    pub reserved: u32,
+    pub plan_remaining_um: u32,
     /// `T_D0_D6*` computed from the measured jaw pose, before any latency compensation: with
     /// compensation off (or not applied to this sample) equal to `T_D0_D6`. Recordings made
     /// before this field read it as the identity.
@@ -365,6 +367,12 @@ pub struct ControlRequest {
     /// Reserved, zero.
     #[serde(default)]
     pub reserved: u32,
+    /// The network peer the request came from, for a requester that relays one (dynreg-igtl
+    /// fills in the OpenIGTLink client's address and port); none for a local operator.
+    /// Recorded with the request ([`RequestRecord`]). Requests from before this field read
+    /// none.
+    #[serde(default)]
+    pub peer: Peer,
 }
 
 /// The answer to a [`ControlRequest`].
@@ -508,7 +516,7 @@ const _: () = {
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
-    assert!(size_of::<ControlRequest>() == 32 + 96 + 8);
+    assert!(size_of::<ControlRequest>() == 32 + 96 + 8 + 24);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
     assert!(size_of::<DigitizerModel>() == 96 + 16 + 8 * 72 + 32 + 64);
@@ -544,7 +552,7 @@ impl Default for Target {
             flags: 0,
             plan_step: 0,
             quality: 0,
-            reserved: 0,
+            plan_remaining_um: 0,
             T_D0_D6_measured: POSE_IDENTITY,
             compensation: 0,
             horizon_us: 0,
@@ -626,5 +634,53 @@ impl Default for StageStatus {
             period_ns: 0,
             detail: Text::default(),
         }
+    }
+}
+
+// ---- The audit trail (issue 18): control requests and their replies, recorded. ----
+
+/// A network peer (address and port) a request was relayed from; `family` 0 = none.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("dynreg.Peer")]
+pub struct Peer {
+    /// The address: IPv4 in the first 4 bytes, or IPv6 in all 16.
+    pub addr: [u8; 16],
+    /// The port.
+    pub port: u16,
+    /// 0 = no peer, 4 = IPv4, 6 = IPv6.
+    pub family: u16,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Peer {
+    /// The peer at `addr`.
+    pub fn of(addr: std::net::SocketAddr) -> Self {
+        let mut peer = Peer {
+            port: addr.port(),
+            ..Peer::default()
+        };
+        match addr.ip() {
+            std::net::IpAddr::V4(ip) => {
+                peer.addr[..4].copy_from_slice(&ip.octets());
+                peer.family = 4;
+            }
+            std::net::IpAddr::V6(ip) => {
+                peer.addr = ip.octets();
+                peer.family = 6;
+            }
+        }
+        peer
+    }
+
+    /// The address and port, `None` when there is no peer (or the family is unknown).
+    pub fn socket_addr(&self) -> Option<std::net::SocketAddr> {
+        let ip = match self.family {
+            4 => std::net::IpAddr::from([self.addr[0], self.addr[1], self.addr[2], self.addr[3]]),
+            6 => std::net::IpAddr::from(self.addr),
+            _ => return None,
+        };
+        Some(std::net::SocketAddr::new(ip, self.port))
     }
 }

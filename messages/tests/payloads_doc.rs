@@ -104,7 +104,7 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
                 flags: "u32",
                 plan_step: "u32",
                 quality: "u32",
-                reserved: "u32",
+                plan_remaining_um: "u32",
                 T_D0_D6_measured: "f64[12]",
                 compensation: "u32",
                 horizon_us: "u32",

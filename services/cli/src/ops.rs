@@ -38,6 +38,31 @@ pub enum OpsCommand {
     Register(RegisterArgs),
     /// Set the gate mode: `track` or `stop-and-replan`.
     Mode(ModeArgs),
+    /// Move along the treatment plan: `next`, `prev` or a step number (0 = the captured
+    /// relation). Refused while the gate tracks: hold first; the move then runs at
+    /// `[plan] feed_mm_s` once the new registration id is armed (docs/gate.md).
+    Step(StepArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StepArgs {
+    #[command(flatten)]
+    pub target: InstanceArgs,
+    /// `next`, `prev`, or the step number (1 = the first `[[plan.steps]]`).
+    #[arg(value_parser = parse_step)]
+    pub step: u32,
+}
+
+/// `next` | `prev` | a step number, as `ControlOp::PlanStep`'s argument.
+fn parse_step(text: &str) -> Result<u32, String> {
+    match text {
+        "next" => Ok(dynreg_messages::PLAN_STEP_NEXT),
+        "prev" => Ok(dynreg_messages::PLAN_STEP_PREV),
+        n => match n.parse::<u32>() {
+            Ok(k) if k < dynreg_messages::PLAN_STEP_PREV => Ok(k),
+            _ => Err(format!("{n:?}: expected next, prev or a step number")),
+        },
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -93,6 +118,12 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
             ControlService::Registration,
             ControlOp::Register,
             a.plan_step,
+        ),
+        OpsCommand::Step(a) => control(
+            &a.target,
+            ControlService::Registration,
+            ControlOp::PlanStep,
+            a.step,
         ),
         OpsCommand::Mode(a) => {
             let Some(mode) = GateMode::from_name(&a.mode) else {

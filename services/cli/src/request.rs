@@ -85,7 +85,10 @@ pub fn control(
 ) -> anyhow::Result<ExitCode> {
     let reply = request(instance, service, op, arg, 0, REQUEST_TIMEOUT)?;
     println!("{}", describe_reply(op, &reply, service));
-    if op == ControlOp::Register && accepted(&reply) && reply.registration_id != 0 {
+    if matches!(op, ControlOp::Register | ControlOp::PlanStep)
+        && accepted(&reply)
+        && reply.registration_id != 0
+    {
         println!(
             "arm it with: dynreg arm --registration {}",
             registration_text(reply.registration_id)

@@ -11,12 +11,43 @@ use crate::Check;
 use crate::cell::MAX_TRANSLATION_MM;
 
 /// The `[plan]` section.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlanConfig {
     /// `[[plan.steps]]`, in treatment order; may be empty.
     #[serde(default)]
     pub steps: Vec<PlanStep>,
+    /// The feed of a move along the plan (`dynreg step`): the fastest the drill tip, and the
+    /// flange, move relative to the jaw between two plan steps, mm/s (0.01..=10). The jaw's
+    /// own motion is still followed at the gate's tracking speed.
+    #[serde(default = "default_feed_mm_s")]
+    pub feed_mm_s: f64,
+    /// The angular feed of such a move, deg/s (0.01..=30).
+    #[serde(default = "default_feed_deg_s")]
+    pub feed_deg_s: f64,
+}
+
+/// `[plan] feed_mm_s` by default: a drilling feed.
+pub const DEFAULT_FEED_MM_S: f64 = 1.0;
+/// `[plan] feed_deg_s` by default.
+pub const DEFAULT_FEED_DEG_S: f64 = 1.0;
+
+fn default_feed_mm_s() -> f64 {
+    DEFAULT_FEED_MM_S
+}
+
+fn default_feed_deg_s() -> f64 {
+    DEFAULT_FEED_DEG_S
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        Self {
+            steps: Vec::new(),
+            feed_mm_s: DEFAULT_FEED_MM_S,
+            feed_deg_s: DEFAULT_FEED_DEG_S,
+        }
+    }
 }
 
 /// One `[[plan.steps]]` entry: the tool (drill tip) pose in the implant frame.
@@ -42,6 +73,8 @@ impl PlanStep {
 
 impl PlanConfig {
     pub(crate) fn validate(&self, check: &mut Check) {
+        check.range("plan.feed_mm_s", self.feed_mm_s, 0.01, 10.0);
+        check.range("plan.feed_deg_s", self.feed_deg_s, 0.01, 30.0);
         let mut seen = HashSet::new();
         for (i, step) in self.steps.iter().enumerate() {
             let key = format!("plan.steps[{i}]");

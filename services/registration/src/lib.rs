@@ -8,6 +8,7 @@
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
 //! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking);
+//! - [`plan_move`]: a move along the plan (`dynreg step`), fed at `[plan] feed_mm_s`;
 //! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking;
 //! - [`predict`], [`loop_delay`], [`compensation`]: the jaw filtered and predicted ahead by
 //!   the loop's measured delay, bounded (docs/tracking.md).
@@ -18,6 +19,7 @@ pub mod calibration_pose;
 pub mod compensation;
 pub mod gate_watch;
 pub mod loop_delay;
+pub mod plan_move;
 pub mod plan_update;
 pub mod predict;
 pub mod registration;

@@ -57,6 +57,11 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .collect();
     let mut stage = RegistrationStage::new(cell, plan, args.store.clone())
         .map_err(|e| Failure::new(ExitReason::Input, e))?;
+    // `[plan]`: moves along the plan are fed (docs/gate.md, "Moving along the plan").
+    stage.set_feed(dynreg_registration::plan_move::Feed {
+        mm_s: config.plan.feed_mm_s,
+        deg_s: config.plan.feed_deg_s,
+    });
     // Which calibration the cell computes with: every file in the log, its id in replies.
     let calibration = CalibrationInUse::of(&config);
     match &calibration {
@@ -184,6 +189,11 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                     );
                 }
             }
+            if let Some(e) = stage.take_store_error() {
+                tracing::warn!(
+                    "the end of a plan move was not saved (a restart will refuse it): {e}"
+                );
+            }
             if stage.last_refusal() != last_refusal {
                 last_refusal = stage.last_refusal();
                 match last_refusal {
@@ -198,6 +208,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 tracing::info!(
                     pid = request.pid,
                     uid = request.uid,
+                    peer = request.peer.socket_addr().map(|p| p.to_string()),
                     code = %reply.code(),
                     accepted = reply.is_accepted(),
                     "operator request {}: {reply}",
@@ -225,6 +236,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                 // The detail allocates: made only when a heartbeat goes out.
                 let detail = match stage.last_refusal() {
                     Some(why) => why.to_string(),
+                    None if stage.plan_move().is_some() => {
+                        stage.plan_move_detail().unwrap_or_default()
+                    }
                     None if stage.registration_id() == 0 => "not registered".into(),
                     None if stage.reloaded() => "registered (reloaded)".into(),
                     None => "registered".into(),

@@ -25,6 +25,52 @@ pub struct Summary {
     /// The calibration in use ([`crate::calibration::CalibrationInUse::id`]; `None`: the
     /// nominal `[cell]`).
     pub calibration: Option<u64>,
+    /// A move along the plan pending or under way: (the step it goes to, the drill tip's
+    /// distance still to go in mm, whether it has started).
+    pub moving_to: Option<(u32, f64, bool)>,
+}
+
+/// A move along the plan, as the operator is told when selecting it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MoveSummary {
+    /// The step it goes to (0 = the captured relation).
+    pub step: u32,
+    /// Its name from the plan.
+    pub name: String,
+    /// The step's depth below the implant site, mm (negative: above it).
+    pub depth_mm: f64,
+    /// The distance the drill tip will travel relative to the jaw, mm.
+    pub distance_mm: f64,
+    /// The rotation it will turn, degrees.
+    pub angle_deg: f64,
+    /// How long it takes at the feed, s.
+    pub duration_s: f64,
+    /// The feed, mm/s.
+    pub feed_mm_s: f64,
+    /// The new registration id: the gate holds until an operator arms exactly it.
+    pub id: u64,
+    /// The registration's id before.
+    pub previous: u64,
+    /// Selected with a capture (`register --plan-step`).
+    pub captured: bool,
+}
+
+impl fmt::Display for MoveSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // The id first: the message is cut at 120 bytes.
+        write!(
+            f,
+            "registration {:016x}: arm it to feed to step {} {} depth {:.1} mm, {:.1} mm {:.1} deg at {} mm/s ({:.0} s)",
+            self.id,
+            self.step,
+            self.name,
+            self.depth_mm,
+            self.distance_mm,
+            self.angle_deg,
+            self.feed_mm_s,
+            self.duration_s
+        )
+    }
 }
 
 impl fmt::Display for Summary {
@@ -51,6 +97,11 @@ impl fmt::Display for Summary {
         if let Some(o) = self.origin {
             write!(f, " ({o})")?;
         }
+        match self.moving_to {
+            Some((step, mm, true)) => write!(f, ", moving to step {step}: {mm:.1} mm to go")?,
+            Some((step, mm, false)) => write!(f, ", step {step} pending ({mm:.1} mm): arm")?,
+            None => {}
+        }
         Ok(())
     }
 }
@@ -61,13 +112,20 @@ impl fmt::Display for Summary {
 pub enum Reply {
     /// `register`: captured and saved; the new registration.
     Registered(Summary),
-    /// `plan-step`: selected.
-    PlanStepSet {
-        /// The step (0 = the captured relation).
+    /// `plan-step` (or `register` with a plan step): a move along the plan to the step,
+    /// under a new registration id the operator must arm.
+    StepSelected(MoveSummary),
+    /// `plan-step` refused: the gate is tracking. A move along the plan is an operator move:
+    /// hold, select, arm the new id.
+    StepWhileTracking {
+        /// The registration the gate tracks.
+        armed_registration: u64,
+        /// The step asked for.
         step: u32,
-        /// Its name from the plan.
-        name: String,
     },
+    /// `plan-step` refused: registration was restarted in the middle of a move along the
+    /// plan; register again.
+    MoveInterrupted,
     /// `query`: the registration in use, if any.
     Report(Option<Summary>),
     /// `register` refused: the gate is tracking; registering now would move the target
@@ -121,7 +179,9 @@ impl Reply {
     pub fn code(&self) -> ReplyCode {
         match self {
             Reply::Registered(_) => ReplyCode::Registered,
-            Reply::PlanStepSet { .. } => ReplyCode::PlanStepSet,
+            Reply::StepSelected(_) => ReplyCode::PlanStepSet,
+            Reply::StepWhileTracking { .. } => ReplyCode::StepWhileTracking,
+            Reply::MoveInterrupted => ReplyCode::MoveInterrupted,
             Reply::Report(_) => ReplyCode::Report,
             Reply::Tracking { .. } => ReplyCode::Tracking,
             Reply::NoDigitizerSample | Reply::NoRobotPose | Reply::CaptureFailed(_) => {
@@ -161,7 +221,18 @@ impl fmt::Display for Reply {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Reply::Registered(s) => write!(f, "captured {s}"),
-            Reply::PlanStepSet { step, name } => write!(f, "plan step {step} ({name})"),
+            Reply::StepSelected(m) if m.captured => write!(f, "captured; {m}"),
+            Reply::StepSelected(m) => write!(f, "{m}"),
+            Reply::StepWhileTracking {
+                armed_registration,
+                step,
+            } => write!(
+                f,
+                "plan step {step} refused: the gate is tracking ({armed_registration:016x}): hold first, then arm the new id"
+            ),
+            Reply::MoveInterrupted => f.write_str(
+                "registration restarted mid plan move: where the drill is is unknown, register again",
+            ),
             Reply::Report(Some(s)) => write!(f, "{s}"),
             Reply::Report(None) => f.write_str("not registered"),
             Reply::Tracking { armed_registration } => write!(

@@ -12,9 +12,10 @@ use dynreg_messages::{
 };
 
 use crate::gate_watch::{GateView, GateWatch};
+use crate::plan_move::{self, Feed, PlanMove};
 use crate::plan_update;
 use crate::registration::{Cell, Registration};
-use crate::reply::{Reply, Summary};
+use crate::reply::{MoveSummary, Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
 
 /// Sessions whose digitizer model is kept (two at once is already a fault at the gate).
@@ -98,6 +99,15 @@ pub struct RegistrationStage {
     placement: Option<Pose>,
     /// When the registration in use was captured (Unix s; saved again by a plan-update).
     captured_unix_s: u64,
+    /// The move along the plan pending or under way (`dynreg step`), if any.
+    plan_move: Option<PlanMove>,
+    /// The feed of such moves.
+    feed: Feed,
+    /// The saved registration was reloaded in the middle of a move: nothing is applied
+    /// until registered again.
+    move_interrupted: bool,
+    /// Why saving the end of a move failed, for the process's log.
+    store_error: Option<String>,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -116,6 +126,9 @@ pub enum Refusal {
         /// The cell's.
         current: u64,
     },
+    /// Registration was restarted in the middle of a move along the plan: where the drill
+    /// is on the way is unknown.
+    MoveInterrupted,
     /// The registration was captured with another digitizer model than the session's.
     ModelMismatch {
         /// The registration's model (`None`: a version 1 save, model unknown).
@@ -131,6 +144,7 @@ impl std::fmt::Display for Refusal {
             Refusal::NoModel { session } => {
                 write!(f, "no digitizer model for session {session:016x} yet")
             }
+            Refusal::MoveInterrupted => f.write_str("restarted mid plan move: register again"),
             // Heartbeat details hold 64 bytes: short ids (the log has the whole ones).
             Refusal::ModelMismatch {
                 registered: Some(r),
@@ -205,6 +219,10 @@ impl RegistrationStage {
             configured_placement,
             placement: None,
             captured_unix_s: 0,
+            plan_move: None,
+            feed: Feed::default(),
+            move_interrupted: false,
+            store_error: None,
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -222,6 +240,7 @@ impl RegistrationStage {
             stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
             stage.captured_unix_s = saved.captured_unix_s;
+            stage.move_interrupted = saved.planned_move_to.is_some();
             if let Some(rows) = &saved.T_M6_implant {
                 let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
                 stage.cell.T_M6_implant = p;
@@ -229,6 +248,46 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// Sets the feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`).
+    pub fn set_feed(&mut self, feed: Feed) {
+        self.feed = feed;
+    }
+
+    /// The move along the plan pending or under way, if any.
+    pub fn plan_move(&self) -> Option<&PlanMove> {
+        self.plan_move.as_ref()
+    }
+
+    /// Why saving the end of a move along the plan failed, since the last call.
+    pub fn take_store_error(&mut self) -> Option<String> {
+        self.store_error.take()
+    }
+
+    /// The name of plan step `step` (0: the captured relation).
+    pub fn step_name(&self, step: u32) -> &str {
+        match step {
+            0 => "captured",
+            k => self
+                .plan
+                .get(k as usize - 1)
+                .map_or("?", |(name, _)| name.as_str()),
+        }
+    }
+
+    /// One line for the heartbeat (64 bytes) while a move along the plan is pending or under
+    /// way: the step, its depth, the distance to go.
+    pub fn plan_move_detail(&self) -> Option<String> {
+        let m = self.plan_move.as_ref()?;
+        let depth = plan_move::depth_mm(&m.destination());
+        let what = if m.started() { "to go" } else { "arm it" };
+        Some(format!(
+            "step {} {} depth {depth:.1}mm: {:.1}mm {what}",
+            m.to_step,
+            self.step_name(m.to_step),
+            m.remaining_mm()
+        ))
     }
 
     /// Offers calibration moves (`calibration-pose`) with `motion`.
@@ -371,11 +430,15 @@ impl RegistrationStage {
             target.T_D0_D6_measured = target.T_D0_D6;
             target.registration_id = id;
             target.plan_step = 0;
-            flags.insert(TargetFlags::REGISTERED);
+            flags.insert(TargetFlags::REGISTERED | TargetFlags::CALIBRATION_MOVE);
             target.flags = flags.bits();
             return target;
         }
-        if self.registration.is_some() && self.registration_model_id != Some(self.cell_model_id) {
+        if self.registration.is_some() && self.move_interrupted {
+            self.last_refusal = Some(Refusal::MoveInterrupted);
+        } else if self.registration.is_some()
+            && self.registration_model_id != Some(self.cell_model_id)
+        {
             self.last_refusal = Some(Refusal::ModelMismatch {
                 registered: self.registration_model_id,
                 current: self.cell_model_id,
@@ -390,11 +453,12 @@ impl RegistrationStage {
                 registered,
                 current: self.cell_id,
             });
-        } else if let Some(registration) = &self.registration {
-            let relation = match self.plan_step {
-                0 => registration.T_implant_tool,
-                k => self.plan[k as usize - 1].1,
-            };
+        } else if self.registration.is_some() {
+            let relation = self.relation_now(sample.header.timeline.t_sample_ns, t_recv_ns);
+            if let Some(m) = &self.plan_move {
+                flags.insert(TargetFlags::PLANNED_MOVE);
+                target.plan_remaining_um = (m.remaining_mm() * 1000.0).round().max(0.0) as u32;
+            }
             match self.cell.flange_target(&relation, &q[..n]) {
                 Ok(T_D0_D6) => {
                     target.T_D0_D6 = pose::to_rows(&T_D0_D6);
@@ -418,6 +482,63 @@ impl RegistrationStage {
         }
         target.flags = flags.bits();
         target
+    }
+
+    /// The relation of step `step` (0: the captured one).
+    fn step_relation(&self, step: u32) -> Option<Pose> {
+        match step {
+            0 => self.registration.map(|r| r.T_implant_tool),
+            k => self.plan.get(k as usize - 1).map(|(_, p)| *p),
+        }
+    }
+
+    /// The relation targets are computed with for the sample read at `t_sample_ns`: the
+    /// selected step's, or the move's of the moment (advanced while the gate tracks it; at
+    /// its end the step is reached and saved).
+    fn relation_now(&mut self, t_sample_ns: u64, now_ns: u64) -> Pose {
+        let gate = self.gate.view(now_ns);
+        let Some(m) = &mut self.plan_move else {
+            return self
+                .step_relation(self.plan_step)
+                .unwrap_or_else(Pose::identity);
+        };
+        let running = matches!(
+            gate,
+            GateView::Known { registration_id, .. } if registration_id == m.id
+        ) && gate.is_tracking();
+        m.advance(t_sample_ns, running);
+        let relation = m.relation();
+        if m.done() {
+            let (step, id) = (m.to_step, m.id);
+            self.plan_move = None;
+            self.plan_step = step;
+            // The step reached is the registration's now; a failed save leaves the move
+            // recorded as under way, so a restart applies nothing (conservative).
+            if let Err(e) = self.save(id, step, None) {
+                self.store_error = Some(e);
+            }
+        }
+        relation
+    }
+
+    /// Saves the registration in use under `id` with step `plan_step` and the move under way
+    /// (`None`: none). Without a store, nothing (and no error).
+    fn save(&self, id: u64, plan_step: u32, planned_move_to: Option<u32>) -> Result<(), String> {
+        let (Some(path), Some(r)) = (&self.store, &self.registration) else {
+            return Ok(());
+        };
+        let saved = SavedRegistration {
+            version: STORE_VERSION,
+            id,
+            T_implant_tool: pose::to_rows(&r.T_implant_tool),
+            plan_step,
+            captured_unix_s: self.captured_unix_s,
+            digitizer_model_id: self.registration_model_id,
+            T_M6_implant: self.placement.as_ref().map(pose::to_rows),
+            cell_id: self.registration_cell_id,
+            planned_move_to,
+        };
+        store::save(path, &saved).map_err(|e| e.to_string())
     }
 
     /// Keeps the robot's reported pose for the next capture (and the loop's delay).
@@ -448,7 +569,7 @@ impl RegistrationStage {
     pub fn control(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
-            Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
+            Some(ControlOp::PlanStep) => self.select_plan_step(request.arg, now_ns),
             Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
             Some(ControlOp::CalibrationPose) => self.calibration_pose(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
@@ -474,6 +595,10 @@ impl RegistrationStage {
             model_id: self.registration_model_id,
             origin,
             calibration: self.calibration,
+            moving_to: self
+                .plan_move
+                .as_ref()
+                .map(|m| (m.to_step, m.remaining_mm(), m.started())),
         })
     }
 
@@ -512,11 +637,12 @@ impl RegistrationStage {
                 version: STORE_VERSION,
                 id,
                 T_implant_tool: pose::to_rows(&registration.T_implant_tool),
-                plan_step,
+                plan_step: 0,
                 captured_unix_s: now_unix_s,
                 digitizer_model_id: Some(self.cell_model_id),
                 T_M6_implant: self.placement.as_ref().map(pose::to_rows),
                 cell_id: Some(self.cell_id),
+                planned_move_to: None,
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
@@ -527,9 +653,16 @@ impl RegistrationStage {
         self.registration_id = id;
         self.registration_model_id = Some(self.cell_model_id);
         self.registration_cell_id = Some(self.cell_id);
-        self.plan_step = plan_step;
+        // The capture is where the drill is: its relation is the one applied. A plan step
+        // asked for with it is a move along the plan from there, at the feed, once armed.
+        self.plan_step = 0;
+        self.plan_move = None;
+        self.move_interrupted = false;
         self.captured_unix_s = now_unix_s;
         self.reloaded = false;
+        if plan_step != 0 {
+            return self.start_move(plan_step, now_ns, true);
+        }
         match self.summary() {
             Some(s) => Reply::Registered(s),
             None => Reply::NotRegistered,
@@ -558,6 +691,7 @@ impl RegistrationStage {
                     digitizer_model_id: self.registration_model_id,
                     T_M6_implant: over.as_ref().map(pose::to_rows),
                     cell_id: self.registration_cell_id,
+                    planned_move_to: self.plan_move.map(|m| m.to_step),
                 };
                 // Not saved means a restart would return to the old plan: refuse instead.
                 if let Err(e) = store::save(path, &saved) {
@@ -565,6 +699,13 @@ impl RegistrationStage {
                 }
             }
             self.registration_id = now;
+        }
+        // A move along the plan pending (or paused) keeps needing an arm: its own new id
+        // (never an id the gate may still be armed with).
+        if let Some(m) = &mut self.plan_move {
+            m.id = plan_move::move_id(now, m.to_step, now_ns);
+            self.registration_id = m.id;
+            now = m.id;
         }
         self.cell.T_M6_implant = placement;
         self.placement = over;
@@ -596,21 +737,85 @@ impl RegistrationStage {
         }
     }
 
-    fn select_plan_step(&mut self, step: u32) -> Reply {
+    /// `plan-step` (see [`crate::plan_move`]): refused while the gate tracks; otherwise a
+    /// move along the plan to `step` under a new registration id, pending until the gate
+    /// tracks that id.
+    fn select_plan_step(&mut self, step: u32, now_ns: u64) -> Reply {
+        let gate = self.gate.view(now_ns);
+        if let GateView::Known {
+            registration_id, ..
+        } = gate
+            && gate.is_tracking()
+        {
+            return Reply::StepWhileTracking {
+                armed_registration: registration_id,
+                step,
+            };
+        }
         if self.registration.is_none() {
             return Reply::NotRegistered;
         }
+        if self.move_interrupted {
+            return Reply::MoveInterrupted;
+        }
+        // Relative to the step selected last (the one a pending move goes to).
+        let current = self.plan_move.map_or(self.plan_step, |m| m.to_step);
+        let step = match step {
+            dynreg_messages::PLAN_STEP_NEXT => current.saturating_add(1),
+            dynreg_messages::PLAN_STEP_PREV if current == 0 => {
+                return Reply::UnknownPlanStep {
+                    step: 0,
+                    configured: self.plan.len(),
+                };
+            }
+            dynreg_messages::PLAN_STEP_PREV => current - 1,
+            k => k,
+        };
         if step as usize > self.plan.len() {
             return Reply::UnknownPlanStep {
                 step,
                 configured: self.plan.len(),
             };
         }
-        self.plan_step = step;
-        let name = match step {
-            0 => "captured relation".to_owned(),
-            k => self.plan[k as usize - 1].0.clone(),
+        self.start_move(step, now_ns, false)
+    }
+
+    /// Starts a move to `step` (checked to exist) from the relation of the moment, under a
+    /// new id, saved as under way.
+    fn start_move(&mut self, step: u32, now_ns: u64, captured: bool) -> Reply {
+        let Some(to) = self.step_relation(step) else {
+            return Reply::UnknownPlanStep {
+                step,
+                configured: self.plan.len(),
+            };
         };
-        Reply::PlanStepSet { step, name }
+        let from = match &self.plan_move {
+            Some(m) => m.relation(),
+            None => match self.step_relation(self.plan_step) {
+                Some(r) => r,
+                None => return Reply::NotRegistered,
+            },
+        };
+        let previous = self.registration_id;
+        let id = plan_move::move_id(previous, step, now_ns);
+        let m = PlanMove::new(from, to, step, id, self.feed, &self.cell.T_D6_tool);
+        // Saved as under way before it is used: a restart mid-move applies nothing.
+        if let Err(e) = self.save(id, self.plan_step, Some(step)) {
+            return Reply::StoreFailed(e);
+        }
+        self.plan_move = Some(m);
+        self.registration_id = id;
+        Reply::StepSelected(MoveSummary {
+            step,
+            name: self.step_name(step).to_owned(),
+            depth_mm: plan_move::depth_mm(&to),
+            distance_mm: m.distance_mm,
+            angle_deg: m.angle_deg,
+            duration_s: m.duration_s(),
+            feed_mm_s: self.feed.mm_s,
+            id,
+            previous,
+            captured,
+        })
     }
 }

@@ -36,6 +36,11 @@ pub struct SavedRegistration {
     /// not applied. Absent in older files (applied as before).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cell_id: Option<u64>,
+    /// A move along the plan to this step was selected and had not ended when saved: a
+    /// restarted registration does not know where on the way the drill is and applies
+    /// nothing until registered again. Absent when no move is under way.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned_move_to: Option<u32>,
 }
 
 /// The format version [`save`] writes.
@@ -134,6 +139,7 @@ mod tests {
             digitizer_model_id: Some(0xfeed),
             T_M6_implant: None,
             cell_id: Some(0xcafe),
+            planned_move_to: None,
         }
     }
 

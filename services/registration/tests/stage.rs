@@ -12,7 +12,7 @@ use dynreg_messages::{
 };
 use dynreg_registration::gate_watch::{GATE_STATE_FRESH_NS, GateView};
 use dynreg_registration::registration::Cell;
-use dynreg_registration::reply::{Reply, Summary};
+use dynreg_registration::reply::{MoveSummary, Reply, Summary};
 use dynreg_registration::stage::{ModelUpdate, Refusal, RegistrationStage};
 
 const MS: u64 = 1_000_000;
@@ -216,48 +216,158 @@ fn non_finite_joints_are_flagged_not_propagated() {
     assert!(t.T_D0_implant.iter().all(|v| v.is_finite()));
 }
 
+/// The shipped plan's steps, as the registration process builds them.
+fn shipped_plan(config: &CellConfig) -> Vec<(String, dynreg_kinematics::Pose)> {
+    config
+        .plan
+        .steps
+        .iter()
+        .map(|s| (s.name.clone(), s.T_implant_tool()))
+        .collect()
+}
+
+fn pick_at(stage: &mut RegistrationStage, step: u32, now_ns: u64) -> Reply {
+    stage.control(
+        &ControlRequest {
+            op: ControlOp::PlanStep.code(),
+            arg: step,
+            token: 1,
+            ..Default::default()
+        },
+        now_ns,
+        0,
+    )
+}
+
+/// A sample read at `t_ns`.
+fn sample_at(q: &[f64], seq: u64, t_ns: u64) -> JointSample {
+    let mut s = sample(q, seq);
+    s.header.timeline.t_sample_ns = t_ns;
+    s
+}
+
+/// The tool-in-implant relation of a target (the gate's plan-feed rule reads the same).
+fn relation(t: &dynreg_messages::Target) -> dynreg_kinematics::Pose {
+    let implant = pose::from_rows(&t.T_D0_implant).unwrap();
+    let flange = pose::from_rows(&t.T_D0_D6).unwrap();
+    implant.inverse() * flange
+}
+
 #[test]
-fn plan_steps_are_selected_by_number_and_unknown_ones_refused() {
+fn plan_steps_are_moves_armed_by_id_and_fed_while_the_gate_tracks_them() {
     let config = config();
-    let plan = vec![(
-        "pilot".to_owned(),
-        pose::from_translation_xyz_fixed_deg([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]),
-    )];
-    let mut stage = stage_with(&config, plan, None);
-    stage.on_joints(&sample(&config.digitizer_home_rad(), 1), 1);
+    let mut stage = stage_with(&config, shipped_plan(&config), None);
+    let q = config.digitizer_home_rad();
+    stage.on_joints(&sample_at(&q, 1, NOW - 10 * MS), NOW - 10 * MS);
     stage.on_feedback(&robot_feedback(&config));
-    registered_id(register(&mut stage));
-    let pick = |stage: &mut RegistrationStage, step| {
-        stage.control(
-            &ControlRequest {
-                op: ControlOp::PlanStep.code(),
-                arg: step,
-                token: 1,
-                ..Default::default()
-            },
-            NOW,
-            0,
-        )
+    let captured = registered_id(register(&mut stage));
+    // While the gate tracks, a plan step is refused with its own code, nothing changes.
+    stage.on_command(&gate_command(GateState::Tracking, captured), NOW);
+    let refused = pick_at(&mut stage, 3, NOW);
+    assert_eq!(
+        refused,
+        Reply::StepWhileTracking {
+            armed_registration: captured,
+            step: 3
+        }
+    );
+    assert_eq!(refused.code(), ReplyCode::StepWhileTracking);
+    assert_eq!(stage.registration_id(), captured);
+    assert!(stage.plan_move().is_none());
+    // Held: the step is a move under a new id, named with its depth and distance.
+    stage.on_command(&gate_command(GateState::Holding, captured), NOW);
+    let m = match pick_at(&mut stage, 3, NOW) {
+        Reply::StepSelected(m) => m,
+        other => panic!("{other}"),
     };
     assert_eq!(
-        pick(&mut stage, 1),
-        Reply::PlanStepSet {
-            step: 1,
-            name: "pilot".into()
-        }
+        (m.step, m.name.as_str(), m.captured),
+        (3, "osteotomy-10mm", false)
     );
-    assert_eq!(stage.plan_step(), 1);
-    let t = stage.on_joints(&sample(&config.digitizer_home_rad(), 2), 2);
-    assert_eq!(t.plan_step, 1);
-    let reply = pick(&mut stage, 2);
+    assert!((m.depth_mm - 10.0).abs() < 1e-9, "{}", m.depth_mm);
+    assert_ne!(m.id, captured);
+    assert_eq!(stage.registration_id(), m.id);
+    let text = Reply::StepSelected(m.clone()).to_string();
+    assert!(
+        text.starts_with(&format!("registration {:016x}", m.id)),
+        "{text}"
+    );
+    assert!(text.contains("depth 10.0 mm"), "{text}");
+    // Pending: the relation stays where it was (the captured one) however long the gate
+    // holds, and the targets say a planned move waits.
+    let mut t = NOW;
+    let mut seq = 2;
+    let next = |stage: &mut RegistrationStage, t: &mut u64, seq: &mut u64| {
+        *t += 2 * MS;
+        *seq += 1;
+        stage.on_joints(&sample_at(&q, *seq, *t), *t)
+    };
+    let first = next(&mut stage, &mut t, &mut seq);
+    assert!(TargetFlags(first.flags).contains(TargetFlags::PLANNED_MOVE));
+    assert_eq!(first.registration_id, m.id);
     assert_eq!(
-        reply,
+        first.plan_remaining_um,
+        (m.distance_mm * 1000.0).round() as u32
+    );
+    for _ in 0..100 {
+        stage.on_command(&gate_command(GateState::Holding, captured), t);
+        let target = next(&mut stage, &mut t, &mut seq);
+        assert_eq!(target.T_D0_D6, first.T_D0_D6, "moved while pending");
+    }
+    // Even a gate tracking the old id does not start it.
+    for _ in 0..10 {
+        stage.on_command(&gate_command(GateState::Tracking, captured), t);
+        assert_eq!(next(&mut stage, &mut t, &mut seq).T_D0_D6, first.T_D0_D6);
+    }
+    // Tracking the move's id: the relation advances at the feed, no faster, to the step.
+    let mut prev = relation(&first);
+    let mut moved = 0.0;
+    let mut samples = 0;
+    loop {
+        stage.on_command(&gate_command(GateState::Tracking, m.id), t);
+        let target = next(&mut stage, &mut t, &mut seq);
+        let r = relation(&target);
+        let step_mm = pose::translation_distance_mm(&prev, &r);
+        assert!(step_mm <= 1.0 * 0.002 + 1e-6, "{step_mm} mm in 2 ms");
+        moved += step_mm;
+        prev = r;
+        samples += 1;
+        if !TargetFlags(target.flags).contains(TargetFlags::PLANNED_MOVE) {
+            assert_eq!(target.plan_step, 3);
+            assert_eq!(target.registration_id, m.id);
+            break;
+        }
+        // A hold pauses it.
+        if samples == 1000 {
+            stage.on_command(&gate_command(GateState::Holding, m.id), t);
+            let held = next(&mut stage, &mut t, &mut seq);
+            assert_eq!(relation(&held), r);
+        }
+        assert!(samples < 100_000, "the move never ended");
+    }
+    assert_eq!(stage.plan_step(), 3);
+    assert!(stage.plan_move().is_none());
+    // About the flange's path length at the feed (the drill turns nothing here).
+    assert!(moved > 0.9 * m.distance_mm, "{moved} of {}", m.distance_mm);
+    let end = config.plan.steps[2].T_implant_tool() * config.cell.T_D6_tool.pose().inverse();
+    assert!(pose::translation_distance_mm(&prev, &end) < 1e-6);
+    // next / prev are relative to the step reached; beyond the plan is refused.
+    stage.on_command(&gate_command(GateState::Holding, m.id), t);
+    assert!(matches!(
+        pick_at(&mut stage, dynreg_messages::PLAN_STEP_PREV, t),
+        Reply::StepSelected(MoveSummary { step: 2, .. })
+    ));
+    assert_eq!(
+        pick_at(&mut stage, 9, t),
         Reply::UnknownPlanStep {
-            step: 2,
-            configured: 1
+            step: 9,
+            configured: 3
         }
     );
-    assert_eq!(reply.to_wire(0).accepted, 0);
+    assert!(matches!(
+        pick_at(&mut stage, dynreg_messages::PLAN_STEP_NEXT, t),
+        Reply::StepSelected(MoveSummary { step: 3, .. })
+    ));
 }
 
 /// The configured table with the elbow link 0.5 mm longer: another arm of the same model.
@@ -272,6 +382,66 @@ fn other_arm(config: &CellConfig, session: u64) -> DigitizerModel {
     );
     m.header.session = session;
     m
+}
+
+#[test]
+fn a_restart_in_the_middle_of_a_plan_move_applies_nothing_until_registered_again() {
+    let config = config();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("registration.json");
+    let q = config.digitizer_home_rad();
+    let mut stage = stage_with(&config, shipped_plan(&config), Some(path.clone()));
+    stage.on_joints(&sample_at(&q, 1, NOW - 10 * MS), NOW - 10 * MS);
+    stage.on_feedback(&robot_feedback(&config));
+    registered_id(register(&mut stage));
+    let m = match pick_at(&mut stage, 2, NOW) {
+        Reply::StepSelected(m) => m,
+        other => panic!("{other}"),
+    };
+    drop(stage);
+    let mut again = stage_with(&config, shipped_plan(&config), Some(path.clone()));
+    let t = again.on_joints(&sample_at(&q, 2, NOW), NOW);
+    assert!(!TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
+    assert_eq!(again.last_refusal(), Some(Refusal::MoveInterrupted));
+    assert_eq!(pick_at(&mut again, 1, NOW), Reply::MoveInterrupted);
+    assert_eq!(again.registration_id(), m.id);
+    // Registering again captures where the drill is; targets flow.
+    again.on_feedback(&robot_feedback(&config));
+    registered_id(register(&mut again));
+    let t = again.on_joints(&sample_at(&q, 3, NOW + 2 * MS), NOW + 2 * MS);
+    assert!(TargetFlags(t.flags).contains(TargetFlags::REGISTERED));
+}
+
+#[test]
+fn register_with_a_plan_step_captures_where_the_drill_is_and_moves_at_the_feed() {
+    let config = config();
+    let mut stage = stage_with(&config, shipped_plan(&config), None);
+    let q = config.digitizer_home_rad();
+    let before = stage.on_joints(&sample_at(&q, 1, NOW - 10 * MS), NOW - 10 * MS);
+    assert!(!TargetFlags(before.flags).contains(TargetFlags::REGISTERED));
+    stage.on_feedback(&robot_feedback(&config));
+    let reply = stage.control(
+        &ControlRequest {
+            op: ControlOp::Register.code(),
+            arg: 3,
+            token: 1,
+            ..Default::default()
+        },
+        NOW,
+        0,
+    );
+    let m = match reply {
+        Reply::StepSelected(m) => m,
+        other => panic!("{other}"),
+    };
+    assert!(m.captured);
+    // The first target is where the robot is (the capture), not the step.
+    let t = stage.on_joints(&sample_at(&q, 2, NOW + 2 * MS), NOW + 2 * MS);
+    let flange = config.robot_chain().fk(&config.robot_home_rad()).unwrap();
+    let target = pose::from_rows(&t.T_D0_D6).unwrap();
+    assert!(pose::translation_distance_mm(&flange, &target) < 1e-6);
+    assert_eq!(t.registration_id, m.id);
+    assert!(TargetFlags(t.flags).contains(TargetFlags::PLANNED_MOVE));
 }
 
 #[test]

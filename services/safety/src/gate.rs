@@ -116,7 +116,8 @@ pub const HOLD_REASONS: Reasons = Reasons(
         | Reasons::NEW_SESSION.0
         | Reasons::OUTPUT_LOST.0
         | Reasons::OUTPUT_REFUSED.0
-        | Reasons::DEGRADED_SAMPLE.0,
+        | Reasons::DEGRADED_SAMPLE.0
+        | Reasons::PLAN_JUMP.0,
 );
 
 /// Reasons the robot checks give.
@@ -216,6 +217,10 @@ struct PrevSample {
     t_ns: u64,
     q: [f64; MAX_JOINTS],
     flange: Pose,
+    /// The registration the target carried, and its tool-in-implant relation
+    /// (`T_D0_implant⁻¹ · T_D0_D6_measured`; `None`: unregistered or a calibration move).
+    registration_id: u64,
+    relation: Option<Pose>,
 }
 
 /// The newest valid target.
@@ -281,6 +286,8 @@ pub struct Gate {
     last_degraded: SampleQuality,
     last_jump: Option<(usize, f64, f64)>,
     last_mismatch: Option<(f64, f64)>,
+    /// The last relation jump: (mm, deg, allowed mm) for the summary.
+    last_plan_jump: Option<(f64, f64, f64)>,
 }
 
 impl Gate {
@@ -339,7 +346,18 @@ impl Gate {
             last_degraded: SampleQuality::empty(),
             last_jump: None,
             last_mismatch: None,
+            last_plan_jump: None,
         })
+    }
+
+    /// Sets the feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`): the tool-in-
+    /// implant relation of the targets may change no faster (the `plan-jump` rule). Both must
+    /// be positive and finite; others are ignored (the defaults stay).
+    pub fn set_plan_feed(&mut self, feed_mm_s: f64, feed_deg_s: f64) {
+        if feed_mm_s.is_finite() && feed_mm_s > 0.0 && feed_deg_s.is_finite() && feed_deg_s > 0.0 {
+            self.p.plan_feed_mm_s = feed_mm_s;
+            self.p.plan_feed_rad_s = feed_deg_s.to_radians();
+        }
     }
 
     // ------------------------------------------------------------------ queries
@@ -496,6 +514,14 @@ impl Gate {
             }
             if self.reasons.contains(Reasons::DEGRADED_SAMPLE) {
                 let _ = write!(s, "; sample {}", self.last_degraded);
+            }
+            if self.reasons.contains(Reasons::PLAN_JUMP)
+                && let Some((mm, deg, allowed)) = self.last_plan_jump
+            {
+                let _ = write!(
+                    s,
+                    "; plan jump {mm:.3} mm {deg:.3} deg (feed allows {allowed:.3} mm): arm again"
+                );
             }
             match self.output.lost {
                 Some(Lost::Silent) => {

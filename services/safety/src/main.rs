@@ -41,6 +41,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .map_err(|e| Failure::new(ExitReason::Config, format!("robot kinematics: {e}")))?;
     let mut gate = Gate::new(&config.gate, robot, config.robot_home_rad())
         .map_err(|e| Failure::new(ExitReason::Config, e))?;
+    gate.set_plan_feed(config.plan.feed_mm_s, config.plan.feed_deg_s);
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("safety", 30);

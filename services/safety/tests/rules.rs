@@ -429,7 +429,7 @@ const RULES: &[Rule] = &[
         cleared: GateState::Tracking,
     },
     Rule {
-        name: "target step beyond the per-cycle limit",
+        name: "the tool-in-implant relation jumped under one registration (a plan step)",
         config,
         start_deg: HOME_Q_DEG,
         trigger: |r| {
@@ -437,9 +437,61 @@ const RULES: &[Rule] = &[
             r.sample();
         },
         state: GateState::Holding,
+        reason: Reasons::PLAN_JUMP,
+        clear: |r| {
+            // Not by waiting: an operator must arm again (having seen the new target).
+            let d = r.samples(400);
+            assert_eq!(d.state(), GateState::Holding);
+            assert!(d.reasons().contains(Reasons::PLAN_JUMP), "{}", d.reasons());
+            let out = r.control(ControlOp::Arm, 0);
+            assert!(matches!(out, GateReply::Released { .. }), "{out}");
+            let d = r.sample();
+            assert!(
+                d.reasons().contains(Reasons::APPROACHING),
+                "{}",
+                d.reasons()
+            );
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "a relation fed slower than the plan feed is followed",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            // 0.9 mm/s along the plan (the feed is 1 mm/s): followed, no hold.
+            for _ in 0..200 {
+                shift_flange(&mut r.stream, [0.0018, 0.0, 0.0]);
+                let mut t = r.stream.next(r.now + PERIOD);
+                t.flags |= TargetFlags::PLANNED_MOVE.bits();
+                let d = r.send(&t);
+                assert_eq!(d.state(), GateState::Tracking, "{}", d.reasons());
+            }
+        },
+        state: GateState::Tracking,
+        reason: Reasons::PLANNED_MOVE,
+        clear: |r| {
+            r.sample();
+        },
+        cleared: GateState::Tracking,
+    },
+    Rule {
+        name: "target step beyond the per-cycle limit",
+        config,
+        start_deg: HOME_Q_DEG,
+        trigger: |r| {
+            // The jaw jumps (the relation stays): the target follows it in one sample.
+            r.stream.translate([3.0, 0.0, 0.0]);
+            r.sample();
+        },
+        state: GateState::Holding,
         reason: Reasons::STEP_LIMIT,
         clear: |r| {
-            let d = r.samples(151);
+            // A jump is also jaw motion: released once the jaw was followable for the still
+            // time, then a bounded approach.
+            r.until(400, |d| d.state() == GateState::Tracking)
+                .expect("tracking again");
+            let d = r.last.expect("a decision");
             assert!(
                 d.reasons().contains(Reasons::APPROACHING),
                 "{}",
@@ -490,6 +542,10 @@ const RULES: &[Rule] = &[
         clear: |r| {
             shift_flange(&mut r.stream, [-400.0, 0.0, 0.0]);
             r.samples(160);
+            // The jump back is a plan jump too: an operator arms again.
+            let out = r.control(ControlOp::Arm, 0);
+            assert!(matches!(out, GateReply::Released { .. }), "{out}");
+            r.samples(5);
         },
         cleared: GateState::Tracking,
     },

@@ -22,6 +22,10 @@ pub(crate) struct Params {
     pub feedback: FeedbackLimits,
     pub output_timeout_ns: u64,
     pub arm_pose_max_age_ns: u64,
+    /// `[plan] feed_mm_s`: the fastest the tool-in-implant relation may change, mm/s.
+    pub plan_feed_mm_s: f64,
+    /// `[plan] feed_deg_s`, rad/s.
+    pub plan_feed_rad_s: f64,
 }
 
 fn ms_to_ns(ms: f64) -> u64 {
@@ -66,6 +70,8 @@ impl Params {
             },
             output_timeout_ns: ms_to_ns(c.output_timeout_ms),
             arm_pose_max_age_ns: ms_to_ns(c.arm_pose_max_age_ms),
+            plan_feed_mm_s: dynreg_config::plan::DEFAULT_FEED_MM_S,
+            plan_feed_rad_s: dynreg_config::plan::DEFAULT_FEED_DEG_S.to_radians(),
         }
     }
 }

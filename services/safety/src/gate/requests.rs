@@ -25,6 +25,9 @@ impl Gate {
             ControlOp::Register
             | ControlOp::PlanStep
             | ControlOp::PlanUpdate
+            | ControlOp::PlanShow
+            | ControlOp::PlanAccept
+            | ControlOp::PlanRefuse
             | ControlOp::CalibrationPose => GateReply::WrongService { op },
         };
         self.refresh_state(now_ns);
@@ -122,10 +125,11 @@ impl Gate {
             };
         }
         if self.armed {
-            let released =
-                Reasons(self.latched.0 & (Reasons::OPERATOR_HOLD | Reasons::NOT_REGISTERED).0);
-            self.latched
-                .remove(Reasons::OPERATOR_HOLD | Reasons::NOT_REGISTERED);
+            // An operator's arm releases what only an operator may release: a hold, a new
+            // registration, a relation that jumped (the plan-jump rule).
+            let operator = Reasons::OPERATOR_HOLD | Reasons::NOT_REGISTERED | Reasons::PLAN_JUMP;
+            let released = Reasons(self.latched.0 & operator.0);
+            self.latched.remove(operator);
             let previous_registration = self.armed_registration;
             self.armed_registration = latest.registration_id;
             return if released.is_empty() && previous_registration == latest.registration_id {

@@ -2,11 +2,42 @@
 //! continuity within the session, freshness, jaw motion, registration and what the robot
 //! can do with the target. Each check adds its reason; the decision is `decide`'s.
 
-use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
-use dynreg_messages::{GateMode, MAX_JOINTS, Reasons, SampleQuality, Target, TargetFlags};
+use dynreg_kinematics::Pose;
+use dynreg_kinematics::pose::{from_rows, rotation_distance_rad, translation_distance_mm};
+use dynreg_messages::{
+    CompensationFlags, GateMode, MAX_JOINTS, Reasons, SampleQuality, Target, TargetFlags,
+};
 
 use super::input::{self, InvalidInput, SessionEvent};
 use super::{DEGRADED_QUALITY, Decision, Gate, Latest, PrevSample};
+
+/// The plan-feed rule allows the feed with this margin (a move is fed at the feed exactly).
+const PLAN_FEED_MARGIN: f64 = 1.05;
+/// And this much change per sample whatever the time: the rounding of the relation's
+/// computation (about 1e-13 mm at 1 m from the base) with a wide margin.
+const PLAN_SLACK_MM: f64 = 1e-4;
+const PLAN_SLACK_RAD: f64 = 1e-7;
+
+/// The tool-in-implant relation a registered target carries: `T_D0_implant⁻¹ · T_D0_D6`
+/// of the measured target (`T_D0_D6_measured` with the latency compensation on, whose
+/// prediction moves `T_D0_D6` ahead of the measured jaw). `None` for an unregistered target
+/// and a calibration move (a fixed robot trajectory, no relation to the jaw).
+fn relation_of(target: &Target, implant: &Pose, flange: &Pose) -> Option<Pose> {
+    let flags = TargetFlags(target.flags);
+    if !flags.contains(TargetFlags::REGISTERED)
+        || target.registration_id == 0
+        || flags.contains(TargetFlags::CALIBRATION_MOVE)
+    {
+        return None;
+    }
+    let measured = if CompensationFlags(target.compensation).contains(CompensationFlags::ON) {
+        // A measured pose that is no pose is judged by the flange target (never skipped).
+        from_rows(&target.T_D0_D6_measured).unwrap_or(*flange)
+    } else {
+        *flange
+    };
+    Some(implant.inverse() * measured)
+}
 
 impl Gate {
     /// Decide for one received target (call once per target, in arrival order).
@@ -72,6 +103,7 @@ impl Gate {
         // new: it is not fresh and tells the jaw-motion monitor nothing.
         let seq = target.header.seq;
         let repeated = prev.is_some_and(|p| p.t_ns == t_sample);
+        let relation = relation_of(target, &parsed.implant, &parsed.flange);
         self.last_sample_jumped = false;
         self.target_speed = (0.0, 0.0);
         if let Some(prev) = prev {
@@ -107,6 +139,30 @@ impl Gate {
                     self.latched.insert(Reasons::STEP_LIMIT);
                 }
             }
+            // The plan-feed rule: under one registration the tool-in-implant relation
+            // changes only along the plan, at the feed. Faster is a step that would reach the
+            // robot as a fast move into bone: hold until an operator arms again.
+            if prev.registration_id == target.registration_id
+                && let (Some(a), Some(b)) = (prev.relation, relation)
+            {
+                let dt_s = t_sample.saturating_sub(prev.t_ns) as f64 * 1e-9;
+                let (mm, rad) = (
+                    translation_distance_mm(&a, &b),
+                    rotation_distance_rad(&a, &b),
+                );
+                let allowed_mm = self.p.plan_feed_mm_s * PLAN_FEED_MARGIN * dt_s + PLAN_SLACK_MM;
+                let allowed_rad = self.p.plan_feed_rad_s * PLAN_FEED_MARGIN * dt_s + PLAN_SLACK_RAD;
+                if mm > allowed_mm || rad > allowed_rad {
+                    self.last_plan_jump = Some((mm, rad.to_degrees(), allowed_mm));
+                    transient.insert(Reasons::PLAN_JUMP);
+                    if self.armed {
+                        self.latched.insert(Reasons::PLAN_JUMP);
+                    }
+                }
+            }
+        }
+        if TargetFlags(target.flags).contains(TargetFlags::PLANNED_MOVE) {
+            transient.insert(Reasons::PLANNED_MOVE);
         }
         self.prev = Some(PrevSample {
             session,
@@ -114,6 +170,8 @@ impl Gate {
             t_ns: t_sample,
             q: target.q_digitizer_rad,
             flange: parsed.flange,
+            registration_id: target.registration_id,
+            relation,
         });
 
         // Freshness: a sample that took too long to get here is stale data; a repeated
