@@ -100,7 +100,7 @@ nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$out" --
   --output variable --record "$out/recording.mcap" -- --source sim --profile "$profile" \
   >"$out/supervisor.log" 2>&1 &
 sup=$!
-stages=$("$bin/dynreg" plan --config "$config" --instance "$instance" --output variable --heartbeats)
+stages=$("$bin/dynreg" up --dry-run --config "$config" --instance "$instance" --output variable --heartbeats)
 up=""
 for _ in $(seq 1 150); do
   kill -0 "$sup" 2>/dev/null || break

@@ -59,8 +59,8 @@ nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$run" \
 sup=$!
 
 # Wait until every planned stage with a heartbeat reports (or the supervisor dies); the list
-# is the stage plan's (`dynreg plan`), the one `dynreg up` starts from.
-stages=$("$bin/dynreg" plan --config "$config" --instance "$instance" "${up_args[@]}" --heartbeats)
+# is the stage plan's (`dynreg up --dry-run`), the one `dynreg up` starts from.
+stages=$("$bin/dynreg" up --dry-run --config "$config" --instance "$instance" "${up_args[@]}" --heartbeats)
 for _ in $(seq 1 100); do
   if ! kill -0 "$sup" 2>/dev/null; then
     echo "start.sh: dynreg up exited; see $run/supervisor.log:" >&2

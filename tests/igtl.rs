@@ -1,7 +1,10 @@
 //! dynreg-igtl against an OpenIGTLink client that is not dynreg's own code: Python's pyigtl
 //! (0.3.4, installed by scripts/test.sh into target/pydeps). It receives the transforms with
 //! valid CRC-64s and values that agree with the recording; its plan transform is refused
-//! while the gate tracks and accepted once it holds. And a client that never reads stalls
+//! with `[igtl] accept_plans` off (the default), the sender's TCP peer in registration's
+//! log. With it on, a 31 mm move is refused as too large, and a small one is a proposal that
+//! changes nothing until an operator accepts it with `dynreg plan accept` (refused while
+//! tracking), after which the gate holds on the new id. And a client that never reads stalls
 //! nothing: the pipeline keeps its rate and the reading client keeps receiving.
 //!
 //! `DYNREG_PYTHON` and `DYNREG_PYDEPS` override the interpreter and the folder. Without
@@ -42,13 +45,14 @@ fn python(args: &[&str]) -> Vec<serde_json::Value> {
         .collect()
 }
 
-/// A simulated set (null output) with dynreg-igtl on a free port; registered and armed.
-fn start(tag: &str) -> (Set, u16) {
+/// A simulated set (null output) with dynreg-igtl on a free port (`accept_plans` as
+/// given); registered and armed.
+fn start(tag: &str, accept_plans: bool) -> (Set, u16) {
     let port = free_port();
     let mut set = Set::new(tag, |t| {
         t.replace(
             "[igtl]\nenabled = true\n",
-            &format!("[igtl]\nenabled = true\nport = {port}\n"),
+            &format!("[igtl]\nenabled = true\nport = {port}\naccept_plans = {accept_plans}\n"),
         )
     });
     let recording = set.path("recording.mcap").display().to_string();
@@ -92,7 +96,7 @@ fn rows_of(record: &serde_json::Value) -> [f64; 12] {
 
 #[test]
 fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
-    let (mut set, port) = start("igtl");
+    let (mut set, port) = start("igtl", false);
     let port_s = port.to_string();
     let records = python(&[&port_s, "receive", "3"]);
     let summary = records.last().expect("a summary line");
@@ -126,60 +130,42 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
             .all(|r| r["header_version"] == 2)
     );
 
-    // The plan: refused while tracking, and nothing changes ...
+    // The plan: refused with accept_plans off (the default), whatever the gate does; the
+    // sender's TCP peer is named in registration's log; nothing changes.
     let armed = set.registration_in_use();
     let refused = &python(&[&port_s, "plan", "1", "2", "3"])[0];
     assert_eq!(refused["type"], "STATUS");
     assert_eq!(
         refused["error_name"],
-        ReplyCode::Tracking.name(),
+        ReplyCode::PlansNotAccepted.name(),
         "{refused}"
     );
     assert_eq!(
         refused["subcode"].as_u64(),
-        Some(u64::from(ReplyCode::Tracking.code()))
+        Some(u64::from(ReplyCode::PlansNotAccepted.code()))
     );
-    let before = set.registration_in_use();
-    assert_eq!(before, armed, "a refused plan changes no registration");
+    assert!(
+        refused["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("127.0.0.1:"),
+        "the sender is named: {refused}"
+    );
+    assert_eq!(
+        set.registration_in_use(),
+        armed,
+        "a refused plan changes nothing"
+    );
+    let log = set.log("registration");
+    assert!(
+        log.lines().any(|l| l.contains("plans-not-accepted")
+            && l.contains("peer")
+            && l.contains("127.0.0.1:")),
+        "registration logs the refusal with the peer:\n{log}"
+    );
     set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
         s.state == GateState::Tracking.code() && s.registration_id == armed
     });
-    // ... accepted once the gate holds, as a new registration the gate holds on.
-    set.require(
-        ControlService::Gate,
-        ControlOp::Hold,
-        Duration::from_secs(5),
-        &["safety"],
-    );
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
-        s.state == GateState::Holding.code()
-    });
-    // Registration hears the hold from the gate's commands within a few ms.
-    std::thread::sleep(Duration::from_millis(50));
-    let accepted = &python(&[&port_s, "plan", "1", "2", "3"])[0];
-    assert_eq!(
-        accepted["error_name"],
-        ReplyCode::PlanUpdated.name(),
-        "{accepted}"
-    );
-    assert_eq!(accepted["code"].as_u64(), Some(1));
-    let after = set.registration_in_use();
-    assert!(
-        after != 0 && after != before,
-        "a new id: {before:016x} -> {after:016x}"
-    );
-    assert!(set.log("registration").contains("plan-update"));
-    // The gate does not take the moved plan under the old id: re-arming it is refused.
-    set.wait_for_heartbeat(Stage::Registration, Duration::from_secs(5), |s| {
-        s.registration_id == after
-    });
-    let rearm = set.arm_naming(before);
-    assert_eq!(
-        rearm.code,
-        ReplyCode::RegistrationMismatch.code(),
-        "{}",
-        rearm.message
-    );
 
     // Values that agree with the recording: each message's id is the payload's seq.
     set.stop_all();
@@ -235,7 +221,7 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
 
 #[test]
 fn a_client_that_never_reads_stalls_nothing() {
-    let (set, port) = start("igtlslow");
+    let (set, port) = start("igtlslow", false);
     // Connects and never reads a byte.
     let silent = TcpStream::connect(("127.0.0.1", port)).unwrap();
     let from = set.wait_for_heartbeat(Stage::Igtl, Duration::from_secs(5), |_| true);
@@ -254,4 +240,109 @@ fn a_client_that_never_reads_stalls_nothing() {
     });
     assert!(now.samples > from.samples, "the server kept producing");
     drop(silent);
+}
+
+/// `dynreg plan ARGS` against the set; (exit status, stdout).
+fn dynreg_plan(set: &Set, args: &[&str]) -> (bool, String) {
+    let out = Command::new(dynreg_system_tests::bin("dynreg"))
+        .arg("plan")
+        .args(args)
+        .args(["--instance", &set.instance])
+        .output()
+        .expect("dynreg");
+    (
+        out.status.success(),
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ),
+    )
+}
+
+#[test]
+fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
+    let (set, port) = start("igtlprop", true);
+    let port_s = port.to_string();
+    let armed = set.registration_in_use();
+    // The attack of issue 18: a 31 mm move of the implant from the network. Refused.
+    let far = &python(&[&port_s, "plan", "1", "2", "3"])[0];
+    assert_eq!(
+        far["error_name"],
+        ReplyCode::PlanChangeTooLarge.name(),
+        "{far}"
+    );
+    assert_eq!(set.registration_in_use(), armed);
+    // 2 mm: kept as a proposal, used by nothing: the gate tracks the armed id on.
+    let near = &python(&[&port_s, "plan", "2", "30", "-10"])[0];
+    assert_eq!(near["error_name"], ReplyCode::PlanProposed.name(), "{near}");
+    let message = near["message"].as_str().unwrap().to_owned();
+    let id: u32 = message
+        .split_whitespace()
+        .nth(1)
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("no proposal id in {message:?}"));
+    assert_eq!(set.registration_in_use(), armed, "a proposal is not used");
+    let from = set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |_| true);
+    let later = set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+        s.beat > from.beat + 2
+    });
+    assert_eq!(
+        (later.state, later.registration_id),
+        (GateState::Tracking.code(), armed),
+        "the gate tracks the armed registration on"
+    );
+    // The operator reads it: sender and change.
+    let (ok, shown) = dynreg_plan(&set, &["show"]);
+    assert!(ok, "{shown}");
+    assert!(
+        shown.contains(&format!("proposal {id} from 127.0.0.1:"))
+            && shown.contains("moves 2.00 mm"),
+        "{shown}"
+    );
+    assert!(
+        shown.contains("before: implant (0.00, 30.00, -10.00) mm")
+            && shown.contains("after:  implant (2.00, 30.00, -10.00) mm"),
+        "{shown}"
+    );
+    // Accepting while the gate tracks is refused.
+    let (ok, text) = dynreg_plan(&set, &["accept", &id.to_string()]);
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains(ReplyCode::AcceptWhileTracking.name()),
+        "{text}"
+    );
+    assert_eq!(set.registration_in_use(), armed);
+    // Held: accepted, under a new id the gate holds on until it is armed.
+    set.require(
+        ControlService::Gate,
+        ControlOp::Hold,
+        Duration::from_secs(5),
+        &["safety"],
+    );
+    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+        s.state == GateState::Holding.code()
+    });
+    std::thread::sleep(Duration::from_millis(50));
+    let (ok, text) = dynreg_plan(&set, &["accept", &id.to_string()]);
+    assert!(ok, "{text}");
+    assert!(
+        text.contains("arm it with: dynreg arm --registration"),
+        "{text}"
+    );
+    let after = set.registration_in_use();
+    assert!(after != 0 && after != armed, "{armed:016x} -> {after:016x}");
+    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+        dynreg_messages::Reasons(s.reasons).contains(dynreg_messages::Reasons::NOT_REGISTERED)
+    });
+    let rearm = set.arm_naming(armed);
+    assert_eq!(
+        rearm.code,
+        ReplyCode::RegistrationMismatch.code(),
+        "{}",
+        rearm.message
+    );
+    // It is gone: nothing pending.
+    let (ok, shown) = dynreg_plan(&set, &["show"]);
+    assert!(ok && shown.contains("no plan proposal pending"), "{shown}");
 }

@@ -90,7 +90,7 @@ impl PipelineSet {
         };
         let plan = procs::output(
             set.dynreg()
-                .arg("plan")
+                .args(["up", "--dry-run"])
                 .arg("--config")
                 .arg(&options.config)
                 .args(["--instance", instance, "--output", "null", "--heartbeats"]),
@@ -98,7 +98,7 @@ impl PipelineSet {
         let stages = String::from_utf8_lossy(&plan.stdout).trim().to_owned();
         if !plan.status.success() || stages.is_empty() {
             return Err(BenchError::Step(format!(
-                "dynreg plan failed: {}",
+                "dynreg up --dry-run failed: {}",
                 procs::last_line(&plan.stderr)
             )));
         }

@@ -16,6 +16,7 @@ mod instance_args;
 mod kin;
 mod lag;
 mod ops;
+mod plan_cmd;
 mod plot;
 mod request;
 mod status;

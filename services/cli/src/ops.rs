@@ -21,9 +21,10 @@ pub enum OpsCommand {
     /// Stop the set started by `up` (the run folder's supervisor, and any stage it left
     /// behind); exits 1 while any process of the run is still alive.
     Down(DownArgs),
-    /// The stages `up` would start (binary, arguments), in start order; `--heartbeats`
-    /// prints the names `status --wait-for` takes.
-    Plan(supervisor::PlanArgs),
+    /// Treatment-plan proposals from the network (`[igtl] accept_plans`): `show`, `accept
+    /// ID`, `refuse ID`. (The stages `up` would start: `dynreg up --dry-run`.)
+    #[command(subcommand)]
+    Plan(crate::plan_cmd::PlanCommand),
     /// Each stage's pid, liveness, rate, input age and state, and the gate's reasons.
     Status(crate::status::StatusArgs),
     /// Arm the gate with the registration named: Disarmed (or Holding) → Tracking.
@@ -107,7 +108,7 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
     match command {
         OpsCommand::Up(args) => supervisor::up(args),
         OpsCommand::Down(args) => supervisor::down(args.run, Duration::from_secs(args.timeout_s)),
-        OpsCommand::Plan(args) => supervisor::plan(args),
+        OpsCommand::Plan(c) => crate::plan_cmd::run(c),
         OpsCommand::Status(args) => crate::status::run(args),
         OpsCommand::Arm(a) => request::arm(&a.target.instance()?, a.registration),
         OpsCommand::Hold(t) => control(&t, ControlService::Gate, ControlOp::Hold, 0),

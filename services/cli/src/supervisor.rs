@@ -1,4 +1,4 @@
-//! `dynreg up` / `dynreg down` / `dynreg plan`: start the set, supervise it, stop it in
+//! `dynreg up` / `dynreg down` / `dynreg up --dry-run`: start the set, supervise it, stop it in
 //! order. What runs and the rules are `dynreg_supervision`'s (the plan, the restart
 //! policy); this file starts, watches and stops the processes.
 //!
@@ -57,9 +57,19 @@ pub struct UpArgs {
     /// (default: what the configuration says).
     #[arg(last = true)]
     pub acquisition: Vec<String>,
+    /// Start nothing: print the stages `up` would start (binary, arguments), in start order.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// With `--dry-run`: only the names of the stages that send heartbeats, comma-separated
+    /// (what `dynreg status --wait-for` takes).
+    #[arg(long, requires = "dry_run", conflicts_with = "json")]
+    pub heartbeats: bool,
+    /// With `--dry-run`: JSON.
+    #[arg(long, requires = "dry_run")]
+    pub json: bool,
 }
 
-/// What decides the plan: shared by `up` and `plan`.
+/// What decides the stage plan: shared by `up` and `up --dry-run`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SetArgs {
     /// The cell configuration.
@@ -81,23 +91,6 @@ pub struct SetArgs {
     /// Output mode override for `dynreg-denso-output` (`null`, `variable`, `slave`).
     #[arg(long)]
     pub output: Option<String>,
-}
-
-/// `dynreg plan` options.
-#[derive(Debug, Clone, clap::Args)]
-pub struct PlanArgs {
-    #[command(flatten)]
-    pub set: SetArgs,
-    /// The run folder the plan is for (default: `runs/<instance>`, for display only).
-    #[arg(long)]
-    pub run: Option<PathBuf>,
-    /// Print only the names of the stages that send heartbeats, comma-separated (what
-    /// `dynreg status --wait-for` takes).
-    #[arg(long, conflicts_with = "json")]
-    pub heartbeats: bool,
-    /// Print JSON.
-    #[arg(long)]
-    pub json: bool,
 }
 
 impl SetArgs {
@@ -133,8 +126,9 @@ impl SetArgs {
     }
 }
 
-/// `dynreg plan`: the stages `dynreg up` would start, in start order.
-pub fn plan(args: PlanArgs) -> anyhow::Result<ExitCode> {
+/// `dynreg up --dry-run`: the stages `dynreg up` would start, in start order (the run
+/// folder is `--run`, else `runs/<instance>`, for display only).
+fn dry_run(args: &UpArgs) -> anyhow::Result<ExitCode> {
     let instance = Instance::resolve(args.set.instance.as_deref())?;
     let dir = args
         .run
@@ -296,6 +290,9 @@ impl Drop for Set {
 }
 
 pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
+    if args.dry_run {
+        return dry_run(&args);
+    }
     let instance = Instance::resolve(args.set.instance.as_deref())?;
     let config_text = fs::read_to_string(&args.set.config)
         .with_context(|| format!("cannot read {}", args.set.config.display()))?;

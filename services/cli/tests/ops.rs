@@ -254,3 +254,80 @@ fn status_shows_who_holds_each_single_writer() {
     let table = text(&out.stdout);
     assert!(table.contains("<- NOT safety"), "{table}");
 }
+
+#[test]
+fn step_sends_next_prev_and_numbers_to_registration_and_a_refusal_exits_1() {
+    let inst = instance("stp");
+    let ports = Ports::new(inst.clone(), "registration").unwrap();
+    let reg = ports.control_server(ControlService::Registration).unwrap();
+    for (word, arg) in [
+        ("next", dynreg_messages::PLAN_STEP_NEXT),
+        ("prev", dynreg_messages::PLAN_STEP_PREV),
+        ("2", 2),
+    ] {
+        let (out, requests) = with_server(&inst, &["step", word], &reg, |_| ControlReply {
+            accepted: 0,
+            code: ReplyCode::StepWhileTracking.code(),
+            message: Text::new("plan step refused: the gate is tracking"),
+            ..ControlReply::default()
+        });
+        assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+        let r = requests.last().expect("a request reached registration");
+        assert_eq!(
+            (ControlOp::from_code(r.op), r.arg),
+            (Some(ControlOp::PlanStep), arg)
+        );
+        assert!(
+            text(&out.stdout).contains("plan-step: refused (step-while-tracking)"),
+            "{}",
+            text(&out.stdout)
+        );
+    }
+    // Accepted: the new id to arm is printed.
+    let (out, _) = with_server(&inst, &["step", "1"], &reg, |_| ControlReply {
+        accepted: 1,
+        code: ReplyCode::PlanStepSet.code(),
+        registration_id: 0xabc,
+        message: Text::new("registration 0000000000000abc: arm it to feed to step 1"),
+        ..ControlReply::default()
+    });
+    assert!(out.status.success());
+    assert!(
+        text(&out.stdout).contains("arm it with: dynreg arm --registration 0000000000000abc"),
+        "{}",
+        text(&out.stdout)
+    );
+    let bad = Command::new(env!("CARGO_BIN_EXE_dynreg"))
+        .args(["step", "forward"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2), "a usage error");
+}
+
+#[test]
+fn up_dry_run_prints_the_stage_plan_and_its_heartbeats() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/dynreg.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_dynreg"))
+        .args([
+            "up",
+            "--dry-run",
+            "--config",
+            config,
+            "--output",
+            "null",
+            "--heartbeats",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let names = text(&out.stdout);
+    for stage in ["safety", "registration", "acquisition", "denso-output"] {
+        assert!(names.trim().split(',').any(|n| n == stage), "{names}");
+    }
+    // --heartbeats means nothing without --dry-run: refused, nothing starts.
+    let refused = Command::new(env!("CARGO_BIN_EXE_dynreg"))
+        .args(["up", "--heartbeats", "--config", config])
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+}

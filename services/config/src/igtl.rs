@@ -76,6 +76,17 @@ pub struct IgtlConfig {
     pub client_stall_ms: u32,
     /// Device names.
     pub devices: IgtlDevices,
+    /// Whether a plan from the network may become a **proposal** at all. Off (the default):
+    /// registration refuses every plan-update, logging the sender. On: a plan is kept as a
+    /// proposal that is never a target until an operator accepts it at the console
+    /// (`dynreg plan show`, `dynreg plan accept ID`); OpenIGTLink has no authentication.
+    pub accept_plans: bool,
+    /// The largest move of the implant's position a proposal may ask for, mm (0.1..=50):
+    /// farther is refused when it arrives.
+    pub max_plan_change_mm: f64,
+    /// The largest turn of the implant's orientation a proposal may ask for, degrees
+    /// (0.1..=45).
+    pub max_plan_change_deg: f64,
 }
 
 impl Default for IgtlConfig {
@@ -90,6 +101,9 @@ impl Default for IgtlConfig {
             client_queue_kib: 256,
             client_stall_ms: 2000,
             devices: IgtlDevices::default(),
+            accept_plans: false,
+            max_plan_change_mm: 5.0,
+            max_plan_change_deg: 5.0,
         }
     }
 }
@@ -129,6 +143,18 @@ impl IgtlConfig {
             100,
             60_000,
         );
+        check.range(
+            "igtl.max_plan_change_mm",
+            self.max_plan_change_mm,
+            0.1,
+            50.0,
+        );
+        check.range(
+            "igtl.max_plan_change_deg",
+            self.max_plan_change_deg,
+            0.1,
+            45.0,
+        );
         let named = self.devices.named();
         for (i, (key, name)) in named.iter().enumerate() {
             check.require(
@@ -167,6 +193,10 @@ mod tests {
         let c = parse("").unwrap();
         assert_eq!(c, IgtlConfig::default());
         assert!(!c.enabled);
+        assert!(
+            !c.accept_plans,
+            "plans from the network are refused by default"
+        );
         assert_eq!((c.port, c.bind_ip()), (18944, IpAddr::from([127, 0, 0, 1])));
         assert_eq!(c.period_ns(), 16_666_666);
     }
@@ -176,10 +206,12 @@ mod tests {
         let c = parse(
             "enabled = true\nbind = \"0.0.0.0\"\nport = 18945\nrate_hz = 30\nplan_updates = false\n\
              max_clients = 2\nclient_queue_kib = 64\nclient_stall_ms = 500\n\
+             accept_plans = true\nmax_plan_change_mm = 2.5\nmax_plan_change_deg = 3\n\
              [devices]\ntarget = \"T\"\ncommanded = \"C\"\nactual = \"A\"\nstatus = \"S\"\nplan = \"P\"\n",
         )
         .unwrap();
-        assert!(c.enabled && !c.plan_updates);
+        assert!(c.enabled && !c.plan_updates && c.accept_plans);
+        assert_eq!((c.max_plan_change_mm, c.max_plan_change_deg), (2.5, 3.0));
         assert_eq!(c.bind_ip(), IpAddr::from([0, 0, 0, 0]));
         assert_eq!(
             (c.port, c.max_clients, c.client_queue_kib, c.client_stall_ms),
@@ -194,6 +226,8 @@ mod tests {
         assert!(e.contains("igtl.bind") && e.contains("IP address"), "{e}");
         let e = parse("rate_hz = 0").unwrap_err();
         assert!(e.contains("igtl.rate_hz"), "{e}");
+        let e = parse("max_plan_change_mm = 100").unwrap_err();
+        assert!(e.contains("igtl.max_plan_change_mm"), "{e}");
         let e = parse("port = 0").unwrap_err();
         assert!(e.contains("igtl.port"), "{e}");
         let e = parse("[devices]\nplan = \"a-name-longer-than-20\"").unwrap_err();

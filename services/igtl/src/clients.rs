@@ -119,6 +119,11 @@ impl core::fmt::Debug for Clients {
 }
 
 impl Clients {
+    /// The TCP peer of client `id`, while it is connected.
+    pub fn peer(&self, id: ClientId) -> Option<SocketAddr> {
+        self.clients.iter().find(|c| c.id == id).map(|c| c.peer)
+    }
+
     /// Listens on `address` (non-blocking).
     pub fn bind(address: SocketAddr, limits: Limits) -> io::Result<Self> {
         let listener = TcpListener::bind(address)?;

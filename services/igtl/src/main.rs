@@ -12,9 +12,7 @@ use dynreg_igtl::clients::{Clients, DropReason, Limits, Polled};
 use dynreg_igtl::task::{Devices, IgtlTask, Input, Note, Output, PlanAnswer, TaskConfig};
 use dynreg_igtl::wire::{DeviceName, HEADER_SIZE};
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{
-    Command, ControlOp, ControlRequest, Feedback, Health, Stage, StageStatus, Target,
-};
+use dynreg_messages::{Command, Feedback, Health, Stage, StageStatus, Target};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
@@ -176,20 +174,15 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             }
         }
         if let Some(plan) = output.plan_update {
-            let request = ControlRequest {
-                op: ControlOp::PlanUpdate.code(),
-                token: now,
-                pid: std::process::id(),
-                // SAFETY: getuid has no preconditions.
-                uid: unsafe { libc::getuid() },
-                pose: plan.pose,
-                has_pose: 1,
-                ..ControlRequest::default()
-            };
+            let peer = clients.as_ref().and_then(|c| c.peer(plan.client));
+            // SAFETY: getuid has no preconditions.
+            let request = plan.request(peer, std::process::id(), unsafe { libc::getuid() }, now);
+            let peer = peer.map(|p| p.to_string());
             let answer = match control.request(request, PLAN_ANSWER_TIMEOUT) {
                 Ok(reply) => {
                     tracing::info!(
                         client = plan.client,
+                        peer,
                         accepted = reply.accepted != 0,
                         "plan-update: {}",
                         reply.message
@@ -197,7 +190,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
                     PlanAnswer::Reply(reply)
                 }
                 Err(e) => {
-                    tracing::warn!(client = plan.client, "plan-update: {e}");
+                    tracing::warn!(client = plan.client, peer, "plan-update: {e}");
                     PlanAnswer::NoAnswer(e.to_string())
                 }
             };

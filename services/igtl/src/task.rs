@@ -19,16 +19,19 @@
 //!
 //! A TRANSFORM received for the plan device (`ImplantPlan`) is a plan-update request: the
 //! newest one is forwarded to registration at most every [`PLAN_MIN_INTERVAL_NS`]
-//! (3D Slicer sends one per edit while a node is dragged); registration vets it (refused
-//! while the gate tracks, or when not rigid) and its answer goes back to that client as a
-//! STATUS of the plan device. Nothing else a client sends has any effect.
+//! (3D Slicer sends one per edit while a node is dragged), carrying the client's TCP peer
+//! ([`PlanUpdate::request`]). Registration vets it: refused unless `[igtl] accept_plans` is
+//! on, refused beyond `max_plan_change_mm` / `_deg`, otherwise kept as a proposal that no
+//! target uses until an operator accepts it at the console (`dynreg plan accept`). Its
+//! answer goes back to that client as a STATUS of the plan device. Nothing else a client
+//! sends has any effect.
 
 #![allow(non_snake_case)]
 
 use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::{
-    Command, ControlReply, Feedback, GateMode, GateState, PoseRows, Reasons, ReplyCode, Stage,
-    StageStatus, Target, TargetFlags,
+    Command, ControlOp, ControlReply, ControlRequest, Feedback, GateMode, GateState, Peer,
+    PoseRows, Reasons, ReplyCode, Stage, StageStatus, Target, TargetFlags,
 };
 
 use crate::poses::{matrix_from_rows, rows_from_matrix};
@@ -143,6 +146,30 @@ pub struct PlanUpdate {
     pub client: ClientId,
     /// The pose, row-major, mm.
     pub pose: PoseRows,
+}
+
+impl PlanUpdate {
+    /// The plan-update request for registration: the pose, and who sent it (`peer`, the
+    /// client's TCP address when it is still connected; `pid`/`uid` this process's), so
+    /// registration logs, answers and records the sender.
+    pub fn request(
+        &self,
+        peer: Option<std::net::SocketAddr>,
+        pid: u32,
+        uid: u32,
+        token: u64,
+    ) -> ControlRequest {
+        ControlRequest {
+            op: ControlOp::PlanUpdate.code(),
+            token,
+            pid,
+            uid,
+            pose: self.pose,
+            has_pose: 1,
+            peer: peer.map(Peer::of).unwrap_or_default(),
+            ..ControlRequest::default()
+        }
+    }
 }
 
 /// One tick's output.
@@ -368,7 +395,8 @@ impl IgtlTask {
                 let status_code = match code_of {
                     Some(c) if c.is_accepted() => code::OK,
                     Some(ReplyCode::Tracking) => code::NOT_READY,
-                    Some(ReplyCode::NotRigid) => code::INVALID,
+                    Some(ReplyCode::NotRigid | ReplyCode::PlanChangeTooLarge) => code::INVALID,
+                    Some(ReplyCode::PlansNotAccepted) => code::DISABLED,
                     _ => code::UNKNOWN_ERROR,
                 };
                 Status {

@@ -10,6 +10,7 @@
 //! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking);
 //! - [`plan_move`]: a move along the plan (`dynreg step`), fed at `[plan] feed_mm_s`;
 //! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking;
+//! - [`proposal`]: plans from the network are proposals an operator accepts (`dynreg plan`);
 //! - [`predict`], [`loop_delay`], [`compensation`]: the jaw filtered and predicted ahead by
 //!   the loop's measured delay, bounded (docs/tracking.md).
 #![deny(missing_docs)]
@@ -22,6 +23,7 @@ pub mod loop_delay;
 pub mod plan_move;
 pub mod plan_update;
 pub mod predict;
+pub mod proposal;
 pub mod registration;
 pub mod reply;
 pub mod stage;

@@ -62,6 +62,12 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         mm_s: config.plan.feed_mm_s,
         deg_s: config.plan.feed_deg_s,
     });
+    // `[igtl] accept_plans`: plans from the network are proposals (docs/slicer.md).
+    stage.set_plan_policy(dynreg_registration::proposal::Policy {
+        accept: config.igtl.accept_plans,
+        max_mm: config.igtl.max_plan_change_mm,
+        max_deg: config.igtl.max_plan_change_deg,
+    });
     // Which calibration the cell computes with: every file in the log, its id in replies.
     let calibration = CalibrationInUse::of(&config);
     match &calibration {

@@ -1,38 +1,28 @@
 //! `plan-update`: a new plan placement `T_M6_implant` (the implant site in the digitizer's
 //! stylus-tip frame), sent by dynreg-igtl when 3D Slicer pushes the plan transform.
 //!
-//! The rules, checked in this order:
-//! - refused (`tracking`) while the gate is known to track: the target would jump under a
-//!   robot that follows it;
-//! - refused (`not-rigid`) without a pose, or for a pose with a non-finite value or a
-//!   rotation that is not orthonormal within 1e-6 (`pose::from_rows`);
-//! - otherwise the placement replaces the one targets are computed with, and the
-//!   registration in use gets a new id (the captured relation's id mixed with the
-//!   placement's), saved with it. A gate that tracks unheard (registration's view of it is
-//!   older than 100 ms) therefore holds on `not-registered` rather than follow the moved
-//!   plan, and nothing moves until an operator arms the new id. Sending the configured
-//!   placement back restores the original id.
+//! A plan from the network is a proposal ([`crate::proposal`]): refused unless `[igtl]
+//! accept_plans` is on, bounded, kept pending until an operator accepts it. Here:
+//! - [`vet`]: refused (`not-rigid`) without a pose, or for a pose with a non-finite value or
+//!   a rotation that is not orthonormal within 1e-6 (`pose::from_rows`);
+//! - once accepted (refused while the gate tracks), the placement replaces the one targets
+//!   are computed with, and the registration in use gets a new id (the captured relation's
+//!   id mixed with the placement's, [`registration_id`]), saved with it. A gate that tracks
+//!   unheard (registration's view of it is older than 100 ms) therefore holds on
+//!   `not-registered` rather than follow the moved plan, and nothing moves until an
+//!   operator arms the new id. Accepting the configured placement back restores the
+//!   original id.
 
 #![allow(non_snake_case)]
 
 use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::ControlRequest;
 
-use crate::gate_watch::GateView;
 use crate::registration::relation_id;
 use crate::reply::Reply;
 
 /// The placement a `plan-update` request asks for, or the refusal.
-pub fn vet(request: &ControlRequest, gate: GateView) -> Result<Pose, Reply> {
-    if let GateView::Known {
-        registration_id, ..
-    } = gate
-        && gate.is_tracking()
-    {
-        return Err(Reply::Tracking {
-            armed_registration: registration_id,
-        });
-    }
+pub fn vet(request: &ControlRequest) -> Result<Pose, Reply> {
     if request.has_pose == 0 {
         return Err(Reply::NotRigid("the request carries no pose".into()));
     }

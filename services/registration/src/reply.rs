@@ -6,6 +6,8 @@ use std::fmt;
 
 use dynreg_messages::{ControlOp, ControlReply, ModelOrigin, ReplyCode, Text};
 
+use crate::proposal::{Change, Proposal, Sender};
+
 /// What a registration in use is, as the operator is told.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[allow(non_snake_case)]
@@ -151,7 +153,7 @@ pub enum Reply {
     NotRegistered,
     /// `register` refused: the registration could not be saved (not resumable, not used).
     StoreFailed(String),
-    /// `plan-update`: the placement replaced; the registration in use (if any) has a new id.
+    /// `plan-accept`: the placement replaced; the registration in use (if any) has a new id.
     PlanUpdated {
         /// Translation of the new `T_M6_implant`, mm.
         T_M6_implant_mm: [f64; 3],
@@ -159,6 +161,58 @@ pub enum Reply {
         previous: u64,
         /// Its id now (0: none).
         now: u64,
+        /// The proposal accepted and who sent it.
+        proposal: Option<(u32, Sender)>,
+    },
+    /// `plan-update` refused: `[igtl] accept_plans` is off.
+    PlansNotAccepted {
+        /// Who sent it.
+        sender: Sender,
+    },
+    /// `plan-update` (or `plan-accept`) refused: beyond `[igtl] max_plan_change_mm` / `_deg`.
+    PlanChangeTooLarge {
+        /// What it would change.
+        change: Change,
+        /// The bound, mm.
+        max_mm: f64,
+        /// The bound, degrees.
+        max_deg: f64,
+        /// Who sent it.
+        sender: Sender,
+    },
+    /// `plan-update`: kept as the pending proposal; nothing uses it until accepted.
+    PlanProposed {
+        /// The proposal's id (`dynreg plan accept ID`).
+        id: u32,
+        /// What it would change.
+        change: Change,
+        /// Who sent it.
+        sender: Sender,
+    },
+    /// `plan-show`: line `line` (0 the change and the sender, 1 before, 2 after) of the
+    /// pending proposal, or that none is pending.
+    ProposalShown {
+        /// The pending proposal.
+        proposal: Option<Proposal>,
+        /// Which line.
+        line: u32,
+    },
+    /// `plan-refuse`: dropped.
+    ProposalRefused {
+        /// Its id.
+        id: u32,
+    },
+    /// `plan-accept` / `plan-refuse` refused: no proposal with that id is pending.
+    NoSuchProposal {
+        /// The id asked for.
+        asked: u32,
+        /// The one pending, if any.
+        pending: Option<u32>,
+    },
+    /// `plan-accept` refused: the gate is tracking; hold or disarm first.
+    AcceptWhileTracking {
+        /// The registration the gate tracks.
+        armed_registration: u64,
     },
     /// `plan-update` refused: no pose, or not a rigid transform.
     NotRigid(String),
@@ -191,6 +245,13 @@ impl Reply {
             Reply::NotRegistered => ReplyCode::NotRegistered,
             Reply::StoreFailed(_) => ReplyCode::StoreFailed,
             Reply::PlanUpdated { .. } => ReplyCode::PlanUpdated,
+            Reply::PlansNotAccepted { .. } => ReplyCode::PlansNotAccepted,
+            Reply::PlanChangeTooLarge { .. } => ReplyCode::PlanChangeTooLarge,
+            Reply::PlanProposed { .. } => ReplyCode::PlanProposed,
+            Reply::ProposalShown { .. } => ReplyCode::PlanShown,
+            Reply::ProposalRefused { .. } => ReplyCode::ProposalRefused,
+            Reply::NoSuchProposal { .. } => ReplyCode::NoSuchProposal,
+            Reply::AcceptWhileTracking { .. } => ReplyCode::AcceptWhileTracking,
             Reply::NotRigid(_) => ReplyCode::NotRigid,
             Reply::CalibrationMoving(_) => ReplyCode::CalibrationMoving,
             Reply::CalibrationEnded(_) => ReplyCode::CalibrationEnded,
@@ -256,13 +317,81 @@ impl fmt::Display for Reply {
                 T_M6_implant_mm: [x, y, z],
                 previous,
                 now,
+                proposal,
             } => {
                 // The new id first: the message is cut at 120 bytes.
                 if *now != 0 {
                     write!(f, "registration {now:016x} (was {previous:016x}): arm it; ")?;
                 }
-                write!(f, "plan placement T_M6_implant ({x:.2}, {y:.2}, {z:.2}) mm")
+                if let Some((id, sender)) = proposal {
+                    write!(f, "proposal {id} from {sender}: ")?;
+                }
+                write!(f, "T_M6_implant ({x:.2}, {y:.2}, {z:.2}) mm")
             }
+            Reply::PlansNotAccepted { sender } => write!(
+                f,
+                "plan from {sender} refused: [igtl] accept_plans is off"
+            ),
+            Reply::PlanChangeTooLarge {
+                change: c,
+                max_mm,
+                max_deg,
+                sender,
+            } => write!(
+                f,
+                "plan from {sender} refused: moves {:.2} mm, turns {:.2} deg (at most {max_mm} mm, {max_deg} deg)",
+                c.moved_mm, c.turned_deg
+            ),
+            Reply::PlanProposed { id, change: c, sender } => write!(
+                f,
+                "proposal {id} from {sender} kept, not used: moves {:.2} mm, turns {:.2} deg; dynreg plan show",
+                c.moved_mm, c.turned_deg
+            ),
+            Reply::ProposalShown { proposal: None, .. } => f.write_str("no plan proposal pending"),
+            Reply::ProposalShown {
+                proposal: Some(p),
+                line,
+            } => {
+                let c = &p.change;
+                let v = |a: &[f64; 3]| format!("({:.2}, {:.2}, {:.2})", a[0], a[1], a[2]);
+                let u = |a: &[f64; 3]| format!("({:.4}, {:.4}, {:.4})", a[0], a[1], a[2]);
+                match line {
+                    1 => write!(
+                        f,
+                        "proposal {} before: implant {} mm, axis {}",
+                        p.id,
+                        v(&c.before_mm),
+                        u(&c.before_axis)
+                    ),
+                    2 => write!(
+                        f,
+                        "proposal {} after:  implant {} mm, axis {}",
+                        p.id,
+                        v(&c.after_mm),
+                        u(&c.after_axis)
+                    ),
+                    _ => write!(
+                        f,
+                        "proposal {} from {} (pid {} uid {}): moves {:.2} mm, turns {:.2} deg, axis {:.2} deg",
+                        p.id,
+                        p.sender,
+                        p.sender.pid,
+                        p.sender.uid,
+                        c.moved_mm,
+                        c.turned_deg,
+                        c.axis_deg
+                    ),
+                }
+            }
+            Reply::ProposalRefused { id } => write!(f, "proposal {id} refused and dropped"),
+            Reply::NoSuchProposal { asked, pending } => match pending {
+                Some(p) => write!(f, "no proposal {asked}: the pending one is {p}"),
+                None => write!(f, "no proposal {asked}: none is pending"),
+            },
+            Reply::AcceptWhileTracking { armed_registration } => write!(
+                f,
+                "the gate is tracking (registration {armed_registration:016x}): hold or disarm first"
+            ),
             Reply::NotRigid(e) => write!(f, "not a rigid transform: {e}"),
             Reply::CalibrationMoving(a) => write!(
                 f,

@@ -14,6 +14,7 @@ use dynreg_messages::{
 use crate::gate_watch::{GateView, GateWatch};
 use crate::plan_move::{self, Feed, PlanMove};
 use crate::plan_update;
+use crate::proposal::{self, Policy, Proposals, Sender};
 use crate::registration::{Cell, Registration};
 use crate::reply::{MoveSummary, Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
@@ -108,6 +109,8 @@ pub struct RegistrationStage {
     move_interrupted: bool,
     /// Why saving the end of a move failed, for the process's log.
     store_error: Option<String>,
+    /// Plans from the network: the policy and the pending proposal.
+    proposals: Proposals,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -223,6 +226,7 @@ impl RegistrationStage {
             feed: Feed::default(),
             move_interrupted: false,
             store_error: None,
+            proposals: Proposals::default(),
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -248,6 +252,16 @@ impl RegistrationStage {
             }
         }
         Ok(stage)
+    }
+
+    /// Sets how plans from the network are taken (`[igtl] accept_plans`, the bounds).
+    pub fn set_plan_policy(&mut self, policy: Policy) {
+        self.proposals.policy = policy;
+    }
+
+    /// The pending plan proposal, if any.
+    pub fn proposal(&self) -> Option<&proposal::Proposal> {
+        self.proposals.pending()
     }
 
     /// Sets the feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`).
@@ -570,7 +584,19 @@ impl RegistrationStage {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
             Some(ControlOp::PlanStep) => self.select_plan_step(request.arg, now_ns),
-            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request),
+            Some(ControlOp::PlanShow) => Reply::ProposalShown {
+                proposal: self.proposals.pending().copied(),
+                line: request.arg,
+            },
+            Some(ControlOp::PlanAccept) => self.plan_accept(request.arg, now_ns),
+            Some(ControlOp::PlanRefuse) => match self.proposals.drop_id(request.arg) {
+                true => Reply::ProposalRefused { id: request.arg },
+                false => Reply::NoSuchProposal {
+                    asked: request.arg,
+                    pending: self.proposals.pending().map(|p| p.id),
+                },
+            },
             Some(ControlOp::CalibrationPose) => self.calibration_pose(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
@@ -671,11 +697,82 @@ impl RegistrationStage {
 
     /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
     /// gate tracks or when not rigid; the registration in use gets a new id, saved.
-    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
-        let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
+    fn plan_update(&mut self, request: &ControlRequest) -> Reply {
+        let sender = Sender {
+            peer: request.peer,
+            pid: request.pid,
+            uid: request.uid,
+        };
+        let policy = self.proposals.policy;
+        if !policy.accept {
+            return Reply::PlansNotAccepted { sender };
+        }
+        let placement = match plan_update::vet(request) {
             Ok(p) => p,
             Err(refusal) => return refusal,
         };
+        let change = proposal::change(&self.cell.T_M6_implant, &placement);
+        if !change.within(&policy) {
+            return Reply::PlanChangeTooLarge {
+                change,
+                max_mm: policy.max_mm,
+                max_deg: policy.max_deg,
+                sender,
+            };
+        }
+        let p = self.proposals.propose(placement, change, sender);
+        Reply::PlanProposed {
+            id: p.id,
+            change,
+            sender,
+        }
+    }
+
+    /// `plan-accept`: the pending proposal `id` becomes the plan in use (refused while the
+    /// gate tracks; bounded again against the plan in use now).
+    fn plan_accept(&mut self, id: u32, now_ns: u64) -> Reply {
+        let Some(p) = self.proposals.get(id) else {
+            return Reply::NoSuchProposal {
+                asked: id,
+                pending: self.proposals.pending().map(|p| p.id),
+            };
+        };
+        let gate = self.gate.view(now_ns);
+        if let GateView::Known {
+            registration_id, ..
+        } = gate
+            && gate.is_tracking()
+        {
+            return Reply::AcceptWhileTracking {
+                armed_registration: registration_id,
+            };
+        }
+        let policy = self.proposals.policy;
+        let change = proposal::change(&self.cell.T_M6_implant, &p.placement);
+        if !change.within(&policy) {
+            self.proposals.drop_id(id);
+            return Reply::PlanChangeTooLarge {
+                change,
+                max_mm: policy.max_mm,
+                max_deg: policy.max_deg,
+                sender: p.sender,
+            };
+        }
+        let reply = self.apply_placement(p.placement, Some((p.id, p.sender)), now_ns);
+        if reply.is_accepted() {
+            self.proposals.drop_id(id);
+        }
+        reply
+    }
+
+    /// Replaces the placement targets are computed with; the registration in use gets a new
+    /// id, saved.
+    fn apply_placement(
+        &mut self,
+        placement: Pose,
+        proposal: Option<(u32, Sender)>,
+        now_ns: u64,
+    ) -> Reply {
         let over = plan_update::as_override(placement, &self.configured_placement);
         let previous = self.registration_id;
         let mut now = 0;
@@ -714,6 +811,7 @@ impl RegistrationStage {
             T_M6_implant_mm: [t.x, t.y, t.z],
             previous,
             now,
+            proposal,
         }
     }
 

@@ -1,6 +1,7 @@
-//! `plan-update` (the plan from 3D Slicer through dynreg-igtl): refused while the gate
-//! tracks and for a matrix that is not rigid; otherwise the placement `T_M6_implant` moves
-//! the target, the registration gets a new id, and a restart keeps both.
+//! `plan-update` (the plan from 3D Slicer through dynreg-igtl) is a proposal: refused with
+//! `[igtl] accept_plans` off (the sender named), beyond the bound, or for a matrix that is
+//! not rigid; otherwise kept and unused until `plan-accept` (refused while the gate tracks),
+//! which moves the target under a new registration id a restart keeps.
 #![allow(non_snake_case)]
 
 use std::path::Path;
@@ -9,9 +10,10 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::pose;
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{
-    Command, ControlOp, ControlRequest, Feedback, GateState, JointSample, ModelOrigin, PoseRows,
-    ReplyCode,
+    Command, ControlOp, ControlRequest, Feedback, GateState, JointSample, ModelOrigin, Peer,
+    PoseRows, ReplyCode,
 };
+use dynreg_registration::proposal::Policy;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::Reply;
 use dynreg_registration::stage::RegistrationStage;
@@ -39,6 +41,11 @@ fn stage(config: &CellConfig, store: Option<std::path::PathBuf>) -> Registration
         "configured",
     );
     stage.on_model(&model).unwrap();
+    stage.set_plan_policy(Policy {
+        accept: true,
+        max_mm: 5.0,
+        max_deg: 5.0,
+    });
     let q = config.digitizer_home_rad();
     let mut s = JointSample::default();
     s.header.seq = 1;
@@ -63,14 +70,37 @@ fn sample(config: &CellConfig) -> JointSample {
     s
 }
 
+/// The OpenIGTLink client dynreg-igtl names.
+fn peer() -> Peer {
+    Peer::of("127.0.0.1:54321".parse().unwrap())
+}
+
 fn request(op: ControlOp, pose: Option<PoseRows>) -> ControlRequest {
     ControlRequest {
         op: op.code(),
         token: 1,
         pose: pose.unwrap_or_default(),
         has_pose: u32::from(pose.is_some()),
+        peer: peer(),
         ..ControlRequest::default()
     }
+}
+
+fn with_arg(op: ControlOp, arg: u32) -> ControlRequest {
+    ControlRequest {
+        op: op.code(),
+        arg,
+        ..ControlRequest::default()
+    }
+}
+
+/// Proposes `pose` and accepts it at once (as an operator would after `plan show`).
+fn propose_and_accept(s: &mut RegistrationStage, pose: PoseRows, unix_s: u64) -> Reply {
+    let proposed = s.control(&request(ControlOp::PlanUpdate, Some(pose)), NOW, unix_s);
+    let Reply::PlanProposed { id, .. } = proposed else {
+        return proposed;
+    };
+    s.control(&with_arg(ControlOp::PlanAccept, id), NOW, unix_s)
 }
 
 /// The configured placement moved 2 mm along x.
@@ -100,22 +130,127 @@ fn refused_while_the_gate_tracks_and_nothing_changes() {
     };
     let before = s.on_joints(&sample(&config), 2);
     tracking(&mut s, summary.id);
+    // Proposed while tracking: kept, unused.
+    let proposed = s.control(
+        &request(ControlOp::PlanUpdate, Some(moved(&config))),
+        NOW,
+        0,
+    );
+    let Reply::PlanProposed { id, change, sender } = proposed else {
+        panic!("{proposed}")
+    };
+    assert!((change.moved_mm - 2.0).abs() < 1e-9);
+    assert_eq!(sender.peer, peer());
+    assert!(
+        proposed.to_string().contains("127.0.0.1:54321"),
+        "{proposed}"
+    );
+    assert_eq!(s.on_joints(&sample(&config), 3).T_D0_D6, before.T_D0_D6);
+    // Accepting it while the gate tracks is refused.
+    let reply = s.control(&with_arg(ControlOp::PlanAccept, id), NOW, 0);
+    assert_eq!(
+        reply,
+        Reply::AcceptWhileTracking {
+            armed_registration: summary.id
+        }
+    );
+    assert_eq!(reply.code(), ReplyCode::AcceptWhileTracking);
+    assert!(!reply.is_accepted());
+    assert!(s.proposal().is_some(), "still pending");
+    // The target and the registration are as they were.
+    assert_eq!(s.registration_id(), summary.id);
+    assert_eq!(s.on_joints(&sample(&config), 4).T_D0_D6, before.T_D0_D6);
+}
+
+#[test]
+fn off_by_default_a_plan_from_the_network_is_refused_naming_its_sender() {
+    let config = config();
+    let mut s = stage(&config, None);
+    s.set_plan_policy(Policy::default());
+    let placement = s.plan_placement();
     let reply = s.control(
         &request(ControlOp::PlanUpdate, Some(moved(&config))),
         NOW,
         0,
     );
-    assert_eq!(
-        reply,
-        Reply::Tracking {
-            armed_registration: summary.id
-        }
+    assert_eq!(reply.code(), ReplyCode::PlansNotAccepted, "{reply}");
+    assert!(reply.to_string().contains("127.0.0.1:54321"), "{reply}");
+    assert_eq!(s.plan_placement(), placement);
+    assert!(s.proposal().is_none());
+}
+
+#[test]
+fn a_change_beyond_the_bound_is_refused_and_a_proposal_is_unused_until_accepted() {
+    let config = config();
+    let mut s = stage(&config, None);
+    let Reply::Registered(summary) = s.control(&request(ControlOp::Register, None), NOW, 0) else {
+        panic!("register refused")
+    };
+    let before = s.on_joints(&sample(&config), 2);
+    // 31 mm: the move tests/igtl.rs used to see accepted.
+    let mut far = pose::to_rows(&config.cell.T_M6_implant.pose());
+    far[7] += 31.0;
+    let reply = s.control(&request(ControlOp::PlanUpdate, Some(far)), NOW, 0);
+    assert!(
+        matches!(reply, Reply::PlanChangeTooLarge { change, .. } if (change.moved_mm - 31.0).abs() < 1e-9),
+        "{reply}"
     );
-    assert_eq!(reply.code(), ReplyCode::Tracking);
-    assert!(!reply.is_accepted());
-    // The target and the registration are as they were.
+    assert_eq!(reply.code(), ReplyCode::PlanChangeTooLarge);
+    // A turn beyond the bound too.
+    let turned = pose::to_rows(
+        &(config.cell.T_M6_implant.pose()
+            * pose::from_translation_xyz_fixed_deg([0.0; 3], [6.0, 0.0, 0.0])),
+    );
+    let reply = s.control(&request(ControlOp::PlanUpdate, Some(turned)), NOW, 0);
+    assert_eq!(reply.code(), ReplyCode::PlanChangeTooLarge, "{reply}");
+    assert!(s.proposal().is_none());
+    // Within: kept, shown, not used.
+    let Reply::PlanProposed { id, .. } = s.control(
+        &request(ControlOp::PlanUpdate, Some(moved(&config))),
+        NOW,
+        0,
+    ) else {
+        panic!("not proposed")
+    };
+    for k in 0..50 {
+        let t = s.on_joints(&sample(&config), 3 + k);
+        assert_eq!(t.T_D0_D6, before.T_D0_D6, "a proposal moved the target");
+        assert_eq!(t.registration_id, summary.id);
+    }
+    let show = |s: &mut RegistrationStage, line| {
+        s.control(&with_arg(ControlOp::PlanShow, line), NOW, 0)
+            .to_string()
+    };
+    let head = show(&mut s, 0);
+    assert!(
+        head.contains(&format!("proposal {id} from 127.0.0.1:54321"))
+            && head.contains("moves 2.00 mm"),
+        "{head}"
+    );
+    assert!(
+        show(&mut s, 1)
+            .contains("before: implant (0.00, 30.00, -10.00) mm, axis (0.0000, 0.0000, 1.0000)"),
+        "{}",
+        show(&mut s, 1)
+    );
+    assert!(
+        show(&mut s, 2).contains("after:  implant (2.00, 30.00, -10.00) mm"),
+        "{}",
+        show(&mut s, 2)
+    );
+    // Another id is no proposal; refusing drops it.
+    let wrong = s.control(&with_arg(ControlOp::PlanAccept, id + 1), NOW, 0);
+    assert_eq!(wrong.code(), ReplyCode::NoSuchProposal);
+    let refused = s.control(&with_arg(ControlOp::PlanRefuse, id), NOW, 0);
+    assert_eq!(refused.code(), ReplyCode::ProposalRefused);
+    assert!(s.proposal().is_none());
+    assert_eq!(show(&mut s, 0), "no plan proposal pending");
+    assert_eq!(
+        s.control(&with_arg(ControlOp::PlanAccept, id), NOW, 0)
+            .code(),
+        ReplyCode::NoSuchProposal
+    );
     assert_eq!(s.registration_id(), summary.id);
-    assert_eq!(s.on_joints(&sample(&config), 3).T_D0_D6, before.T_D0_D6);
 }
 
 #[test]
@@ -161,11 +296,7 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
         },
         NOW - MS,
     );
-    let reply = s.control(
-        &request(ControlOp::PlanUpdate, Some(moved(&config))),
-        NOW,
-        9999,
-    );
+    let reply = propose_and_accept(&mut s, moved(&config), 9999);
     let Reply::PlanUpdated { previous, now, .. } = reply.clone() else {
         panic!("refused: {reply}")
     };
@@ -200,7 +331,7 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
     assert_eq!(resumed.T_D0_D6, after.T_D0_D6);
     // The configured placement back: the original id again.
     let configured = pose::to_rows(&config.cell.T_M6_implant.pose());
-    let back = s.control(&request(ControlOp::PlanUpdate, Some(configured)), NOW, 0);
+    let back = propose_and_accept(&mut s, configured, 0);
     assert!(
         matches!(back, Reply::PlanUpdated { now, .. } if now == summary.id),
         "{back}"
@@ -211,11 +342,7 @@ fn accepted_when_not_tracking_it_moves_the_target_and_renames_the_registration()
 fn a_plan_before_any_registration_is_taken_and_the_capture_uses_it() {
     let config = config();
     let mut s = stage(&config, None);
-    let reply = s.control(
-        &request(ControlOp::PlanUpdate, Some(moved(&config))),
-        NOW,
-        0,
-    );
+    let reply = propose_and_accept(&mut s, moved(&config), 0);
     assert!(
         matches!(
             reply,
