@@ -145,7 +145,7 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
         Some(u64::from(ReplyCode::PlansNotAccepted.code()))
     );
     assert!(
-        refused["message"]
+        refused["status_message"]
             .as_str()
             .unwrap_or("")
             .contains("127.0.0.1:"),
@@ -276,7 +276,7 @@ fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
     // 2 mm: kept as a proposal, used by nothing: the gate tracks the armed id on.
     let near = &python(&[&port_s, "plan", "2", "30", "-10"])[0];
     assert_eq!(near["error_name"], ReplyCode::PlanProposed.name(), "{near}");
-    let message = near["message"].as_str().unwrap().to_owned();
+    let message = near["status_message"].as_str().unwrap().to_owned();
     let id: u32 = message
         .split_whitespace()
         .nth(1)
@@ -335,7 +335,15 @@ fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
     set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
         dynreg_messages::Reasons(s.reasons).contains(dynreg_messages::Reasons::NOT_REGISTERED)
     });
-    let rearm = set.arm_naming(armed);
+    // (A busy machine may answer no-fresh-target for a moment: asked again.)
+    let mut rearm = set.arm_naming(armed);
+    for _ in 0..50 {
+        if rearm.code != ReplyCode::NoFreshTarget.code() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+        rearm = set.arm_naming(armed);
+    }
     assert_eq!(
         rearm.code,
         ReplyCode::RegistrationMismatch.code(),

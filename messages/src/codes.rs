@@ -225,12 +225,12 @@ wire_enum! {
         PlansNotAccepted = 121 => "plans-not-accepted",
         /// Refused: a proposed plan moves the implant farther than `[igtl]
         /// max_plan_change_mm` / `max_plan_change_deg` from the plan in use.
-        PlanChangeTooLarge = 122 => "plan-change-too-large",
+        PlanChangeTooLarge = 122 => "plan-change-too-big",
         /// Refused: `plan-accept` / `plan-refuse` / `plan-show` of a proposal that is not the
         /// pending one (none pending, or another id).
         NoSuchProposal = 123 => "no-such-proposal",
         /// Refused: a `plan-accept` while the gate tracks (the target would move under it).
-        AcceptWhileTracking = 124 => "accept-while-tracking",
+        AcceptWhileTracking = 124 => "accept-tracking",
         /// Refused: a plan step while registration was restarted in the middle of a move
         /// along the plan: where the drill is on the way is unknown; register again.
         MoveInterrupted = 125 => "move-interrupted",

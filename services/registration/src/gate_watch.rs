@@ -12,7 +12,7 @@
 //! (`dynreg arm --registration ID`). Refusing while unknown would instead make a silent or
 //! restarted gate block registering for no safety gain.
 
-use dynreg_messages::{Command, GateState};
+use dynreg_messages::{Command, GateState, Reasons};
 
 /// How long a command tells the gate's state: 100 ms (50 commands at 500 Hz; the gate also
 /// repeats a hold on its stale-input tick).
@@ -28,6 +28,7 @@ pub struct GateWatch {
 struct Heard {
     state: Option<GateState>,
     registration_id: u64,
+    reasons: Reasons,
     t_ns: u64,
 }
 
@@ -66,8 +67,24 @@ impl GateWatch {
         self.newest = Some(Heard {
             state: GateState::from_code(command.state),
             registration_id: command.registration_id,
+            reasons: Reasons(command.reasons),
             t_ns: now_ns,
         });
+    }
+
+    /// True when the gate is known to be armed and not held by an operator: tracking, or
+    /// holding on a reason it releases by itself (stale input, jaw motion, ...), so it may
+    /// track again at any moment. A move along the plan is selected only otherwise
+    /// (disarmed, faulted, operator-held, or unknown).
+    pub fn armed_unheld(&self, now_ns: u64) -> bool {
+        match self.newest {
+            Some(h) if now_ns.saturating_sub(h.t_ns) < GATE_STATE_FRESH_NS => match h.state {
+                Some(GateState::Tracking) => true,
+                Some(GateState::Holding) => !h.reasons.contains(Reasons::OPERATOR_HOLD),
+                _ => false,
+            },
+            _ => false,
+        }
     }
 
     /// The gate's state at `now_ns`.

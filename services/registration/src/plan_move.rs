@@ -50,7 +50,8 @@ pub const MAX_ADVANCE_NS: u64 = 20_000_000;
 /// The depth of a drill-tip relation: how far below the implant site (the implant frame's
 /// origin, its z pointing out of the jaw) the tip lies, mm; negative above it.
 pub fn depth_mm(T_implant_tool: &Pose) -> f64 {
-    -T_implant_tool.translation.vector.z
+    // +0.0: at the implant site the depth is 0, never "-0.0".
+    0.0 - T_implant_tool.translation.vector.z
 }
 
 /// One move along the plan.

@@ -6,7 +6,7 @@
 //!   (its TCP peer, which dynreg-igtl puts in the request) named in the reply and the log;
 //! - with it on, a plan that moves the implant farther than `max_plan_change_mm` or turns it
 //!   more than `max_plan_change_deg` from the plan in use is refused
-//!   (`plan-change-too-large`); any other is kept as the one pending **proposal**
+//!   (`plan-change-too-big`); any other is kept as the one pending **proposal**
 //!   (`plan-proposed`, a newer one replaces it), and nothing uses it;
 //! - `dynreg plan show` prints the change (the implant's position and axis before and after,
 //!   mm and degrees) and the sender; `dynreg plan accept ID` makes it the plan in use under a

@@ -289,7 +289,7 @@ impl fmt::Display for Reply {
                 step,
             } => write!(
                 f,
-                "plan step {step} refused: the gate is tracking ({armed_registration:016x}): hold first, then arm the new id"
+                "plan step {step} refused: the gate is armed ({armed_registration:016x}) and not held: dynreg hold first"
             ),
             Reply::MoveInterrupted => f.write_str(
                 "registration restarted mid plan move: where the drill is is unknown, register again",

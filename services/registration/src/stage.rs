@@ -840,10 +840,12 @@ impl RegistrationStage {
     /// tracks that id.
     fn select_plan_step(&mut self, step: u32, now_ns: u64) -> Reply {
         let gate = self.gate.view(now_ns);
+        // Tracking, or holding on a reason that clears by itself (it may track again any
+        // moment): the operator holds first.
         if let GateView::Known {
             registration_id, ..
         } = gate
-            && gate.is_tracking()
+            && self.gate.armed_unheld(now_ns)
         {
             return Reply::StepWhileTracking {
                 armed_registration: registration_id,

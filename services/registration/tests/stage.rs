@@ -108,6 +108,14 @@ fn gate_command(state: GateState, registration_id: u64) -> Command {
     }
 }
 
+/// A gate command held by the operator under `registration_id`.
+fn operator_held(registration_id: u64) -> Command {
+    Command {
+        reasons: dynreg_messages::Reasons::OPERATOR_HOLD.bits(),
+        ..gate_command(GateState::Holding, registration_id)
+    }
+}
+
 /// A stage ready to register: a sample and a robot pose received.
 fn ready_stage(config: &CellConfig) -> RegistrationStage {
     let mut stage = stage_with(config, Vec::new(), None);
@@ -274,8 +282,14 @@ fn plan_steps_are_moves_armed_by_id_and_fed_while_the_gate_tracks_them() {
     assert_eq!(refused.code(), ReplyCode::StepWhileTracking);
     assert_eq!(stage.registration_id(), captured);
     assert!(stage.plan_move().is_none());
-    // Held: the step is a move under a new id, named with its depth and distance.
+    // Holding on a reason that clears by itself (stale input, say): still refused.
     stage.on_command(&gate_command(GateState::Holding, captured), NOW);
+    assert_eq!(
+        pick_at(&mut stage, 3, NOW).code(),
+        ReplyCode::StepWhileTracking
+    );
+    // Held by the operator: the step is a move under a new id, with its depth and distance.
+    stage.on_command(&operator_held(captured), NOW);
     let m = match pick_at(&mut stage, 3, NOW) {
         Reply::StepSelected(m) => m,
         other => panic!("{other}"),
@@ -310,7 +324,7 @@ fn plan_steps_are_moves_armed_by_id_and_fed_while_the_gate_tracks_them() {
         (m.distance_mm * 1000.0).round() as u32
     );
     for _ in 0..100 {
-        stage.on_command(&gate_command(GateState::Holding, captured), t);
+        stage.on_command(&operator_held(captured), t);
         let target = next(&mut stage, &mut t, &mut seq);
         assert_eq!(target.T_D0_D6, first.T_D0_D6, "moved while pending");
     }
@@ -352,7 +366,7 @@ fn plan_steps_are_moves_armed_by_id_and_fed_while_the_gate_tracks_them() {
     let end = config.plan.steps[2].T_implant_tool() * config.cell.T_D6_tool.pose().inverse();
     assert!(pose::translation_distance_mm(&prev, &end) < 1e-6);
     // next / prev are relative to the step reached; beyond the plan is refused.
-    stage.on_command(&gate_command(GateState::Holding, m.id), t);
+    stage.on_command(&operator_held(m.id), t);
     assert!(matches!(
         pick_at(&mut stage, dynreg_messages::PLAN_STEP_PREV, t),
         Reply::StepSelected(MoveSummary { step: 2, .. })
