@@ -19,14 +19,16 @@ use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::ControlRequest;
 
 use crate::registration::relation_id;
+#[allow(unused_imports)] // named by the documentation
 use crate::reply::Reply;
 
-/// The placement a `plan-update` request asks for, or the refusal.
-pub fn vet(request: &ControlRequest) -> Result<Pose, Reply> {
+/// The placement a `plan-update` request asks for, or why it is not one (for
+/// [`Reply::NotRigid`]).
+pub fn vet(request: &ControlRequest) -> Result<Pose, String> {
     if request.has_pose == 0 {
-        return Err(Reply::NotRigid("the request carries no pose".into()));
+        return Err("the request carries no pose".into());
     }
-    pose::from_rows(&request.pose).map_err(|e| Reply::NotRigid(e.to_string()))
+    pose::from_rows(&request.pose).map_err(|e| e.to_string())
 }
 
 /// The id of a registration whose relation has id `relation` under `placement` (`None`:

@@ -709,7 +709,7 @@ impl RegistrationStage {
         }
         let placement = match plan_update::vet(request) {
             Ok(p) => p,
-            Err(refusal) => return refusal,
+            Err(why) => return Reply::NotRigid(why),
         };
         let change = proposal::change(&self.cell.T_M6_implant, &placement);
         if !change.within(&policy) {
