@@ -183,9 +183,11 @@ pub struct Target {
     /// Recordings made before this field read it as 0.
     #[serde(default)]
     pub quality: u32,
-    /// Reserved, zero.
+    /// While a move along the plan is pending or under way ([`TargetFlags::PLANNED_MOVE`]):
+    /// how far the drill tip still has to travel relative to the jaw, µm (0 otherwise).
+    /// Recordings made before this field read it as 0.
     #[serde(default)]
-    pub reserved: u32,
+    pub plan_remaining_um: u32,
     /// `T_D0_D6*` computed from the measured jaw pose, before any latency compensation: with
     /// compensation off (or not applied to this sample) equal to `T_D0_D6`. Recordings made
     /// before this field read it as the identity.
@@ -563,7 +565,7 @@ impl Default for Target {
             flags: 0,
             plan_step: 0,
             quality: 0,
-            reserved: 0,
+            plan_remaining_um: 0,
             T_D0_D6_measured: POSE_IDENTITY,
             compensation: 0,
             horizon_us: 0,

@@ -21,9 +21,10 @@ pub enum OpsCommand {
     /// Stop the set started by `up` (the run folder's supervisor, and any stage it left
     /// behind); exits 1 while any process of the run is still alive.
     Down(DownArgs),
-    /// The stages `up` would start (binary, arguments), in start order; `--heartbeats`
-    /// prints the names `status --wait-for` takes.
-    Plan(supervisor::PlanArgs),
+    /// Treatment-plan proposals from the network (`[igtl] accept_plans`): `show`, `accept
+    /// ID`, `refuse ID`. (The stages `up` would start: `dynreg up --dry-run`.)
+    #[command(subcommand)]
+    Plan(crate::plan_cmd::PlanCommand),
     /// Each stage's pid, liveness, rate, input age and state, and the gate's reasons.
     Status(crate::status::StatusArgs),
     /// Arm the gate with the registration named: Disarmed (or Holding) → Tracking.
@@ -38,6 +39,31 @@ pub enum OpsCommand {
     Register(RegisterArgs),
     /// Set the gate mode: `track` or `stop-and-replan`.
     Mode(ModeArgs),
+    /// Move along the treatment plan: `next`, `prev` or a step number (0 = the captured
+    /// relation). Refused while the gate tracks: hold first; the move then runs at
+    /// `[plan] feed_mm_s` once the new registration id is armed (docs/gate.md).
+    Step(StepArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StepArgs {
+    #[command(flatten)]
+    pub target: InstanceArgs,
+    /// `next`, `prev`, or the step number (1 = the first `[[plan.steps]]`).
+    #[arg(value_parser = parse_step)]
+    pub step: u32,
+}
+
+/// `next` | `prev` | a step number, as `ControlOp::PlanStep`'s argument.
+fn parse_step(text: &str) -> Result<u32, String> {
+    match text {
+        "next" => Ok(dynreg_messages::PLAN_STEP_NEXT),
+        "prev" => Ok(dynreg_messages::PLAN_STEP_PREV),
+        n => match n.parse::<u32>() {
+            Ok(k) if k < dynreg_messages::PLAN_STEP_PREV => Ok(k),
+            _ => Err(format!("{n:?}: expected next, prev or a step number")),
+        },
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -82,7 +108,7 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
     match command {
         OpsCommand::Up(args) => supervisor::up(args),
         OpsCommand::Down(args) => supervisor::down(args.run, Duration::from_secs(args.timeout_s)),
-        OpsCommand::Plan(args) => supervisor::plan(args),
+        OpsCommand::Plan(c) => crate::plan_cmd::run(c),
         OpsCommand::Status(args) => crate::status::run(args),
         OpsCommand::Arm(a) => request::arm(&a.target.instance()?, a.registration),
         OpsCommand::Hold(t) => control(&t, ControlService::Gate, ControlOp::Hold, 0),
@@ -93,6 +119,12 @@ pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
             ControlService::Registration,
             ControlOp::Register,
             a.plan_step,
+        ),
+        OpsCommand::Step(a) => control(
+            &a.target,
+            ControlService::Registration,
+            ControlOp::PlanStep,
+            a.step,
         ),
         OpsCommand::Mode(a) => {
             let Some(mode) = GateMode::from_name(&a.mode) else {

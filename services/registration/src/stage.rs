@@ -12,9 +12,11 @@ use dynreg_messages::{
 };
 
 use crate::gate_watch::{GateView, GateWatch};
+use crate::plan_move::{self, Feed, PlanMove};
 use crate::plan_update;
+use crate::proposal::{self, Policy, Proposals, Sender};
 use crate::registration::{Cell, Registration};
-use crate::reply::{Reply, Summary};
+use crate::reply::{MoveSummary, Reply, Summary};
 use crate::store::{self, STORE_VERSION, SavedRegistration, StoreError};
 
 /// Sessions whose digitizer model is kept (two at once is already a fault at the gate).
@@ -105,6 +107,17 @@ pub struct RegistrationStage {
     capture: crate::capture::CaptureWatch,
     /// The jaw pose of the sample being handled, when one was computed.
     sample_implant: Option<Pose>,
+    /// The move along the plan pending or under way (`dynreg step`), if any.
+    plan_move: Option<PlanMove>,
+    /// The feed of such moves.
+    feed: Feed,
+    /// The saved registration was reloaded in the middle of a move: nothing is applied
+    /// until registered again.
+    move_interrupted: bool,
+    /// Why saving the end of a move failed, for the process's log.
+    store_error: Option<String>,
+    /// Plans from the network: the policy and the pending proposal.
+    proposals: Proposals,
 }
 
 /// Why a sample was not turned into a registered target.
@@ -123,6 +136,9 @@ pub enum Refusal {
         /// The cell's.
         current: u64,
     },
+    /// Registration was restarted in the middle of a move along the plan: where the drill
+    /// is on the way is unknown.
+    MoveInterrupted,
     /// The registration was captured with another digitizer model than the session's.
     ModelMismatch {
         /// The registration's model (`None`: a version 1 save, model unknown).
@@ -148,6 +164,7 @@ impl std::fmt::Display for Refusal {
             Refusal::NoModel { session } => {
                 write!(f, "no digitizer model for session {session:016x} yet")
             }
+            Refusal::MoveInterrupted => f.write_str("restarted mid plan move: register again"),
             // Heartbeat details hold 64 bytes: short ids (the log has the whole ones).
             Refusal::ModelMismatch {
                 registered: Some(r),
@@ -236,6 +253,11 @@ impl RegistrationStage {
             calibration_models: Vec::new(),
             capture: crate::capture::CaptureWatch::new(Default::default()),
             sample_implant: None,
+            plan_move: None,
+            feed: Feed::default(),
+            move_interrupted: false,
+            store_error: None,
+            proposals: Proposals::default(),
         };
         if let Some(path) = &stage.store
             && let Some(saved) = store::load(path)?
@@ -253,6 +275,7 @@ impl RegistrationStage {
             stage.registration_cell_id = saved.cell_id;
             stage.reloaded = true;
             stage.captured_unix_s = saved.captured_unix_s;
+            stage.move_interrupted = saved.planned_move_to.is_some();
             if let Some(rows) = &saved.T_M6_implant {
                 let p = pose::from_rows(rows).map_err(|e| StageError::BadMatrix(e.to_string()))?;
                 stage.cell.T_M6_implant = p;
@@ -266,6 +289,56 @@ impl RegistrationStage {
     /// id): no registered target is computed from a session whose model differs from one.
     pub fn set_calibration_models(&mut self, models: Vec<(&'static str, u64)>) {
         self.calibration_models = models;
+    }
+
+    /// Sets how plans from the network are taken (`[igtl] accept_plans`, the bounds).
+    pub fn set_plan_policy(&mut self, policy: Policy) {
+        self.proposals.policy = policy;
+    }
+
+    /// The pending plan proposal, if any.
+    pub fn proposal(&self) -> Option<&proposal::Proposal> {
+        self.proposals.pending()
+    }
+
+    /// Sets the feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`).
+    pub fn set_feed(&mut self, feed: Feed) {
+        self.feed = feed;
+    }
+
+    /// The move along the plan pending or under way, if any.
+    pub fn plan_move(&self) -> Option<&PlanMove> {
+        self.plan_move.as_ref()
+    }
+
+    /// Why saving the end of a move along the plan failed, since the last call.
+    pub fn take_store_error(&mut self) -> Option<String> {
+        self.store_error.take()
+    }
+
+    /// The name of plan step `step` (0: the captured relation).
+    pub fn step_name(&self, step: u32) -> &str {
+        match step {
+            0 => "captured",
+            k => self
+                .plan
+                .get(k as usize - 1)
+                .map_or("?", |(name, _)| name.as_str()),
+        }
+    }
+
+    /// One line for the heartbeat (64 bytes) while a move along the plan is pending or under
+    /// way: the step, its depth, the distance to go.
+    pub fn plan_move_detail(&self) -> Option<String> {
+        let m = self.plan_move.as_ref()?;
+        let depth = plan_move::depth_mm(&m.destination());
+        let what = if m.started() { "to go" } else { "arm it" };
+        Some(format!(
+            "step {} {} depth {depth:.1}mm: {:.1}mm {what}",
+            m.to_step,
+            self.step_name(m.to_step),
+            m.remaining_mm()
+        ))
     }
 
     /// Offers calibration moves (`calibration-pose`) with `motion`.
@@ -428,7 +501,7 @@ impl RegistrationStage {
             target.T_D0_D6_measured = target.T_D0_D6;
             target.registration_id = id;
             target.plan_step = 0;
-            flags.insert(TargetFlags::REGISTERED);
+            flags.insert(TargetFlags::REGISTERED | TargetFlags::CALIBRATION_MOVE);
             target.flags = flags.bits();
             return target;
         }
@@ -447,6 +520,8 @@ impl RegistrationStage {
                 calibrated,
                 current: self.cell_model_id,
             });
+        } else if self.registration.is_some() && self.move_interrupted {
+            self.last_refusal = Some(Refusal::MoveInterrupted);
         } else if self.registration.is_some()
             && self.registration_model_id != Some(self.cell_model_id)
         {
@@ -464,11 +539,12 @@ impl RegistrationStage {
                 registered,
                 current: self.cell_id,
             });
-        } else if let Some(registration) = &self.registration {
-            let relation = match self.plan_step {
-                0 => registration.T_implant_tool,
-                k => self.plan[k as usize - 1].1,
-            };
+        } else if self.registration.is_some() {
+            let relation = self.relation_now(sample.header.timeline.t_sample_ns, t_recv_ns);
+            if let Some(m) = &self.plan_move {
+                flags.insert(TargetFlags::PLANNED_MOVE);
+                target.plan_remaining_um = (m.remaining_mm() * 1000.0).round().max(0.0) as u32;
+            }
             match self.cell.flange_target(&relation, &q[..n]) {
                 Ok(T_D0_D6) => {
                     target.T_D0_D6 = pose::to_rows(&T_D0_D6);
@@ -492,6 +568,63 @@ impl RegistrationStage {
         }
         target.flags = flags.bits();
         target
+    }
+
+    /// The relation of step `step` (0: the captured one).
+    fn step_relation(&self, step: u32) -> Option<Pose> {
+        match step {
+            0 => self.registration.map(|r| r.T_implant_tool),
+            k => self.plan.get(k as usize - 1).map(|(_, p)| *p),
+        }
+    }
+
+    /// The relation targets are computed with for the sample read at `t_sample_ns`: the
+    /// selected step's, or the move's of the moment (advanced while the gate tracks it; at
+    /// its end the step is reached and saved).
+    fn relation_now(&mut self, t_sample_ns: u64, now_ns: u64) -> Pose {
+        let gate = self.gate.view(now_ns);
+        let Some(m) = &mut self.plan_move else {
+            return self
+                .step_relation(self.plan_step)
+                .unwrap_or_else(Pose::identity);
+        };
+        let running = matches!(
+            gate,
+            GateView::Known { registration_id, .. } if registration_id == m.id
+        ) && gate.is_tracking();
+        m.advance(t_sample_ns, running);
+        let relation = m.relation();
+        if m.done() {
+            let (step, id) = (m.to_step, m.id);
+            self.plan_move = None;
+            self.plan_step = step;
+            // The step reached is the registration's now; a failed save leaves the move
+            // recorded as under way, so a restart applies nothing (conservative).
+            if let Err(e) = self.save(id, step, None) {
+                self.store_error = Some(e);
+            }
+        }
+        relation
+    }
+
+    /// Saves the registration in use under `id` with step `plan_step` and the move under way
+    /// (`None`: none). Without a store, nothing (and no error).
+    fn save(&self, id: u64, plan_step: u32, planned_move_to: Option<u32>) -> Result<(), String> {
+        let (Some(path), Some(r)) = (&self.store, &self.registration) else {
+            return Ok(());
+        };
+        let saved = SavedRegistration {
+            version: STORE_VERSION,
+            id,
+            T_implant_tool: pose::to_rows(&r.T_implant_tool),
+            plan_step,
+            captured_unix_s: self.captured_unix_s,
+            digitizer_model_id: self.registration_model_id,
+            T_M6_implant: self.placement.as_ref().map(pose::to_rows),
+            cell_id: self.registration_cell_id,
+            planned_move_to,
+        };
+        store::save(path, &saved).map_err(|e| e.to_string())
     }
 
     /// Keeps the robot's reported pose for the next capture (and the loop's delay).
@@ -523,8 +656,20 @@ impl RegistrationStage {
     pub fn control(&mut self, request: &ControlRequest, now_ns: u64, now_unix_s: u64) -> Reply {
         match ControlOp::from_code(request.op) {
             Some(ControlOp::Register) => self.register(request.arg, now_ns, now_unix_s),
-            Some(ControlOp::PlanStep) => self.select_plan_step(request.arg),
-            Some(ControlOp::PlanUpdate) => self.plan_update(request, now_ns),
+            Some(ControlOp::PlanStep) => self.select_plan_step(request.arg, now_ns),
+            Some(ControlOp::PlanUpdate) => self.plan_update(request),
+            Some(ControlOp::PlanShow) => Reply::ProposalShown {
+                proposal: self.proposals.pending().copied(),
+                line: request.arg,
+            },
+            Some(ControlOp::PlanAccept) => self.plan_accept(request.arg, now_ns),
+            Some(ControlOp::PlanRefuse) => match self.proposals.drop_id(request.arg) {
+                true => Reply::ProposalRefused { id: request.arg },
+                false => Reply::NoSuchProposal {
+                    asked: request.arg,
+                    pending: self.proposals.pending().map(|p| p.id),
+                },
+            },
             Some(ControlOp::CalibrationPose) => self.calibration_pose(request, now_ns),
             Some(ControlOp::Query) => Reply::Report(self.summary()),
             Some(other) => Reply::WrongService(other),
@@ -549,6 +694,10 @@ impl RegistrationStage {
             model_id: self.registration_model_id,
             origin,
             calibration: self.calibration,
+            moving_to: self
+                .plan_move
+                .as_ref()
+                .map(|m| (m.to_step, m.remaining_mm(), m.started())),
         })
     }
 
@@ -592,11 +741,12 @@ impl RegistrationStage {
                 version: STORE_VERSION,
                 id,
                 T_implant_tool: pose::to_rows(&registration.T_implant_tool),
-                plan_step,
+                plan_step: 0,
                 captured_unix_s: now_unix_s,
                 digitizer_model_id: Some(self.cell_model_id),
                 T_M6_implant: self.placement.as_ref().map(pose::to_rows),
                 cell_id: Some(self.cell_id),
+                planned_move_to: None,
             };
             if let Err(e) = store::save(path, &saved) {
                 // Not saved means not resumable: refuse rather than run on an unsaved one.
@@ -607,9 +757,16 @@ impl RegistrationStage {
         self.registration_id = id;
         self.registration_model_id = Some(self.cell_model_id);
         self.registration_cell_id = Some(self.cell_id);
-        self.plan_step = plan_step;
+        // The capture is where the drill is: its relation is the one applied. A plan step
+        // asked for with it is a move along the plan from there, at the feed, once armed.
+        self.plan_step = 0;
+        self.plan_move = None;
+        self.move_interrupted = false;
         self.captured_unix_s = now_unix_s;
         self.reloaded = false;
+        if plan_step != 0 {
+            return self.start_move(plan_step, now_ns, true);
+        }
         match self.summary() {
             Some(s) => Reply::Registered(s),
             None => Reply::NotRegistered,
@@ -618,11 +775,82 @@ impl RegistrationStage {
 
     /// `plan-update` (see [`crate::plan_update`]): a new `T_M6_implant`, refused while the
     /// gate tracks or when not rigid; the registration in use gets a new id, saved.
-    fn plan_update(&mut self, request: &ControlRequest, now_ns: u64) -> Reply {
-        let placement = match plan_update::vet(request, self.gate.view(now_ns)) {
-            Ok(p) => p,
-            Err(refusal) => return refusal,
+    fn plan_update(&mut self, request: &ControlRequest) -> Reply {
+        let sender = Sender {
+            peer: request.peer,
+            pid: request.pid,
+            uid: request.uid,
         };
+        let policy = self.proposals.policy;
+        if !policy.accept {
+            return Reply::PlansNotAccepted { sender };
+        }
+        let placement = match plan_update::vet(request) {
+            Ok(p) => p,
+            Err(why) => return Reply::NotRigid(why),
+        };
+        let change = proposal::change(&self.cell.T_M6_implant, &placement);
+        if !change.within(&policy) {
+            return Reply::PlanChangeTooLarge {
+                change,
+                max_mm: policy.max_mm,
+                max_deg: policy.max_deg,
+                sender,
+            };
+        }
+        let p = self.proposals.propose(placement, change, sender);
+        Reply::PlanProposed {
+            id: p.id,
+            change,
+            sender,
+        }
+    }
+
+    /// `plan-accept`: the pending proposal `id` becomes the plan in use (refused while the
+    /// gate tracks; bounded again against the plan in use now).
+    fn plan_accept(&mut self, id: u32, now_ns: u64) -> Reply {
+        let Some(p) = self.proposals.get(id) else {
+            return Reply::NoSuchProposal {
+                asked: id,
+                pending: self.proposals.pending().map(|p| p.id),
+            };
+        };
+        let gate = self.gate.view(now_ns);
+        if let GateView::Known {
+            registration_id, ..
+        } = gate
+            && gate.is_tracking()
+        {
+            return Reply::AcceptWhileTracking {
+                armed_registration: registration_id,
+            };
+        }
+        let policy = self.proposals.policy;
+        let change = proposal::change(&self.cell.T_M6_implant, &p.placement);
+        if !change.within(&policy) {
+            self.proposals.drop_id(id);
+            return Reply::PlanChangeTooLarge {
+                change,
+                max_mm: policy.max_mm,
+                max_deg: policy.max_deg,
+                sender: p.sender,
+            };
+        }
+        let reply = self.apply_placement(p.placement, Some((p.id, p.sender)), now_ns);
+        if reply.is_accepted() {
+            self.proposals.drop_id(id);
+        }
+        reply
+    }
+
+    /// Replaces the placement targets are computed with; the registration in use gets a new
+    /// id, saved.
+    fn apply_placement(
+        &mut self,
+        placement: Pose,
+        proposal: Option<(u32, Sender)>,
+        now_ns: u64,
+    ) -> Reply {
         let over = plan_update::as_override(placement, &self.configured_placement);
         let previous = self.registration_id;
         let mut now = 0;
@@ -638,6 +866,7 @@ impl RegistrationStage {
                     digitizer_model_id: self.registration_model_id,
                     T_M6_implant: over.as_ref().map(pose::to_rows),
                     cell_id: self.registration_cell_id,
+                    planned_move_to: self.plan_move.map(|m| m.to_step),
                 };
                 // Not saved means a restart would return to the old plan: refuse instead.
                 if let Err(e) = store::save(path, &saved) {
@@ -646,6 +875,13 @@ impl RegistrationStage {
             }
             self.registration_id = now;
         }
+        // A move along the plan pending (or paused) keeps needing an arm: its own new id
+        // (never an id the gate may still be armed with).
+        if let Some(m) = &mut self.plan_move {
+            m.id = plan_move::move_id(now, m.to_step, now_ns);
+            self.registration_id = m.id;
+            now = m.id;
+        }
         self.cell.T_M6_implant = placement;
         self.placement = over;
         let t = placement.translation.vector;
@@ -653,6 +889,7 @@ impl RegistrationStage {
             T_M6_implant_mm: [t.x, t.y, t.z],
             previous,
             now,
+            proposal,
         }
     }
 
@@ -676,21 +913,87 @@ impl RegistrationStage {
         }
     }
 
-    fn select_plan_step(&mut self, step: u32) -> Reply {
+    /// `plan-step` (see [`crate::plan_move`]): refused while the gate tracks; otherwise a
+    /// move along the plan to `step` under a new registration id, pending until the gate
+    /// tracks that id.
+    fn select_plan_step(&mut self, step: u32, now_ns: u64) -> Reply {
+        let gate = self.gate.view(now_ns);
+        // Tracking, or holding on a reason that clears by itself (it may track again any
+        // moment): the operator holds first.
+        if let GateView::Known {
+            registration_id, ..
+        } = gate
+            && self.gate.armed_unheld(now_ns)
+        {
+            return Reply::StepWhileTracking {
+                armed_registration: registration_id,
+                step,
+            };
+        }
         if self.registration.is_none() {
             return Reply::NotRegistered;
         }
+        if self.move_interrupted {
+            return Reply::MoveInterrupted;
+        }
+        // Relative to the step selected last (the one a pending move goes to).
+        let current = self.plan_move.map_or(self.plan_step, |m| m.to_step);
+        let step = match step {
+            dynreg_messages::PLAN_STEP_NEXT => current.saturating_add(1),
+            dynreg_messages::PLAN_STEP_PREV if current == 0 => {
+                return Reply::UnknownPlanStep {
+                    step: 0,
+                    configured: self.plan.len(),
+                };
+            }
+            dynreg_messages::PLAN_STEP_PREV => current - 1,
+            k => k,
+        };
         if step as usize > self.plan.len() {
             return Reply::UnknownPlanStep {
                 step,
                 configured: self.plan.len(),
             };
         }
-        self.plan_step = step;
-        let name = match step {
-            0 => "captured relation".to_owned(),
-            k => self.plan[k as usize - 1].0.clone(),
+        self.start_move(step, now_ns, false)
+    }
+
+    /// Starts a move to `step` (checked to exist) from the relation of the moment, under a
+    /// new id, saved as under way.
+    fn start_move(&mut self, step: u32, now_ns: u64, captured: bool) -> Reply {
+        let Some(to) = self.step_relation(step) else {
+            return Reply::UnknownPlanStep {
+                step,
+                configured: self.plan.len(),
+            };
         };
-        Reply::PlanStepSet { step, name }
+        let from = match &self.plan_move {
+            Some(m) => m.relation(),
+            None => match self.step_relation(self.plan_step) {
+                Some(r) => r,
+                None => return Reply::NotRegistered,
+            },
+        };
+        let previous = self.registration_id;
+        let id = plan_move::move_id(previous, step, now_ns);
+        let m = PlanMove::new(from, to, step, id, self.feed, &self.cell.T_D6_tool);
+        // Saved as under way before it is used: a restart mid-move applies nothing.
+        if let Err(e) = self.save(id, self.plan_step, Some(step)) {
+            return Reply::StoreFailed(e);
+        }
+        self.plan_move = Some(m);
+        self.registration_id = id;
+        Reply::StepSelected(MoveSummary {
+            step,
+            name: self.step_name(step).to_owned(),
+            depth_mm: plan_move::depth_mm(&to),
+            distance_mm: m.distance_mm,
+            angle_deg: m.angle_deg,
+            duration_s: m.duration_s(),
+            feed_mm_s: self.feed.mm_s,
+            id,
+            previous,
+            captured,
+        })
     }
 }

@@ -119,7 +119,8 @@ pub const HOLD_REASONS: Reasons = Reasons(
         | Reasons::OUTPUT_LOST.0
         | Reasons::OUTPUT_REFUSED.0
         | Reasons::DEGRADED_SAMPLE.0
-        | Reasons::NOT_LIVE_SOURCE.0,
+        | Reasons::NOT_LIVE_SOURCE.0
+        | Reasons::PLAN_JUMP.0,
 );
 
 /// Reasons the robot checks give.
@@ -220,6 +221,10 @@ struct PrevSample {
     t_ns: u64,
     q: [f64; MAX_JOINTS],
     flange: Pose,
+    /// The registration the target carried, and its tool-in-implant relation
+    /// (`T_D0_implant⁻¹ · T_D0_D6_measured`; `None`: unregistered or a calibration move).
+    registration_id: u64,
+    relation: Option<Pose>,
 }
 
 /// The newest valid target.
@@ -300,6 +305,8 @@ pub struct Gate {
     /// What arming needs besides the gate's own rules: a passing commissioning record for
     /// the configured cell ([`Gate::set_commissioning`]); `None` = not checked.
     commissioning: Option<ArmPermit>,
+    /// The last relation jump: (mm, deg, allowed mm) for the summary.
+    last_plan_jump: Option<(f64, f64, f64)>,
 }
 
 impl Gate {
@@ -364,6 +371,7 @@ impl Gate {
             disarmed_by: None,
             last_source: 0,
             commissioning: None,
+            last_plan_jump: None,
         })
     }
 
@@ -373,6 +381,16 @@ impl Gate {
     /// it from the configuration at start; a gate without one (library tests) does not check.
     pub fn set_commissioning(&mut self, permit: ArmPermit) {
         self.commissioning = Some(permit);
+    }
+
+    /// Sets the feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`): the tool-in-
+    /// implant relation of the targets may change no faster (the `plan-jump` rule). Both must
+    /// be positive and finite; others are ignored (the defaults stay).
+    pub fn set_plan_feed(&mut self, feed_mm_s: f64, feed_deg_s: f64) {
+        if feed_mm_s.is_finite() && feed_mm_s > 0.0 && feed_deg_s.is_finite() && feed_deg_s > 0.0 {
+            self.p.plan_feed_mm_s = feed_mm_s;
+            self.p.plan_feed_rad_s = feed_deg_s.to_radians();
+        }
     }
 
     // ------------------------------------------------------------------ queries
@@ -529,6 +547,14 @@ impl Gate {
             }
             if self.reasons.contains(Reasons::DEGRADED_SAMPLE) {
                 let _ = write!(s, "; sample {}", self.last_degraded);
+            }
+            if self.reasons.contains(Reasons::PLAN_JUMP)
+                && let Some((mm, deg, allowed)) = self.last_plan_jump
+            {
+                let _ = write!(
+                    s,
+                    "; plan jump {mm:.3} mm {deg:.3} deg (feed allows {allowed:.3} mm): arm again"
+                );
             }
             match self.output.lost {
                 Some(Lost::Silent) => {

@@ -44,6 +44,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         .map_err(|e| Failure::new(ExitReason::Config, e))?;
     gate.allow_synthetic(config.output.simulated_controller());
     gate.set_commissioning(ArmPermit::from_cell(&config));
+    gate.set_plan_feed(config.plan.feed_mm_s, config.plan.feed_deg_s);
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("safety", 30);
