@@ -347,7 +347,10 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
 fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
     let mut set = Set::new("p250", |t| {
         let changed = t.replacen("period_us = 2000", "period_us = 250", 1);
-        assert_ne!(changed, t, "the configuration sets [acquisition] period_us = 2000");
+        assert_ne!(
+            changed, t,
+            "the configuration sets [acquisition] period_us = 2000"
+        );
         changed
     });
     let recording = set.path("recording.mcap").display().to_string();
@@ -356,7 +359,11 @@ fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
     set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
     set.start("safety", "dynreg-safety", &[]);
     set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start("acquisition", "dynreg-acquisition", &["--source", "sim", "--profile", "slow-drift"]);
+    set.start(
+        "acquisition",
+        "dynreg-acquisition",
+        &["--source", "sim", "--profile", "slow-drift"],
+    );
     set.register();
     set.arm();
     set.wait_for_samples(Stage::Output, 4000, Duration::from_secs(30));
@@ -364,8 +371,16 @@ fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
     let report = lag_json(&set);
     let sessions = report["sessions"].as_array().expect("sessions");
     assert_eq!(sessions.len(), 1, "{report:#}");
-    let period = sessions[0]["period_us"].as_f64().expect("the session's period");
-    assert!((period - 250.0).abs() < 1.0, "sampled every {period} µs:\n{report:#}");
+    let period = sessions[0]["period_us"]
+        .as_f64()
+        .expect("the session's period");
+    assert!(
+        (period - 250.0).abs() < 1.0,
+        "sampled every {period} µs:\n{report:#}"
+    );
     let feedback = report["samples"]["feedback"].as_u64().unwrap_or(0);
-    assert!(feedback >= 4000, "{feedback} feedback recorded:\n{report:#}");
+    assert!(
+        feedback >= 4000,
+        "{feedback} feedback recorded:\n{report:#}"
+    );
 }

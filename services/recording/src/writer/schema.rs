@@ -207,6 +207,9 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Command", "p_denso") => {
             format!("The same pose as DENSO P: X, Y, Z (mm), RX, RY, RZ (deg).{float_note}")
         }
+        ("dynreg.Target", "plan_remaining_um") => {
+            "While a move along the plan is under way: the distance still to feed, um (0 = none).".into()
+        }
         ("dynreg.Command", "fig") => "DENSO figure of the chosen IK branch.".into(),
         ("dynreg.Command", "q_robot_rad") => {
             format!("Robot joints of the IK solution, rad, controller convention.{float_note}")
