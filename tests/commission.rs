@@ -17,7 +17,7 @@ use dynreg_config::commissioning::{
 use dynreg_messages::service::ControlService;
 use dynreg_messages::{ControlOp, ReplyCode, Stage};
 use dynreg_sim_rc8::call_log;
-use dynreg_system_tests::{Set, bin, repo};
+use dynreg_system_tests::{Set, commission_robot, dynreg_cli, point_config_at, repo};
 
 /// The shipped start pose has J1 = J4 = J6 = 0 and the drill straight down: a wrong sign of
 /// those joints, or the other angle convention, would not show. The bench procedure jogs
@@ -37,36 +37,6 @@ fn real(text: String) -> String {
 }
 
 /// Points the set's configuration at `address` (the controller the test started).
-fn point_at(config: &Path, address: &str) {
-    let text = std::fs::read_to_string(config).unwrap();
-    let from = "address = \"127.0.0.1:5007\"";
-    assert!(text.contains(from));
-    std::fs::write(
-        config,
-        text.replace(from, &format!("address = \"{address}\"")),
-    )
-    .unwrap();
-}
-
-/// Runs `dynreg args...`; its exit code and everything it printed.
-fn dynreg(args: &[&str]) -> (i32, String) {
-    let out = Command::new(bin("dynreg"))
-        .args(args)
-        .output()
-        .expect("run dynreg");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.code().unwrap_or(-1), text)
-}
-
-fn commission_robot(config: &Path) -> (i32, String) {
-    let c = config.display().to_string();
-    dynreg(&["commission", "robot", "--config", &c])
-}
-
 fn section(config: &Path, robot: bool) -> Section {
     let cell = CellConfig::load(config).unwrap();
     let record = commissioning::load(&cell.commissioning_path())
@@ -92,7 +62,7 @@ fn controller(set: &mut Set, extra: &[&str]) -> (String, PathBuf) {
     let mut args = vec!["--call-log", calls_s.as_str()];
     args.extend_from_slice(extra);
     let address = set.start_sim_rc8(&args);
-    point_at(&set.config, &address);
+    point_config_at(&set.config, &address);
     (address, calls)
 }
 
@@ -186,7 +156,7 @@ fn status_says(set: &Set, want: &str) -> String {
     let config = set.config.display().to_string();
     let until = Instant::now() + Duration::from_secs(20);
     loop {
-        let (_, out) = dynreg(&["status", "--instance", &set.instance, "--config", &config]);
+        let (_, out) = dynreg_cli(&["status", "--instance", &set.instance, "--config", &config]);
         let line = out
             .lines()
             .find(|l| l.starts_with("commissioned:"))
@@ -202,8 +172,24 @@ fn status_says(set: &Set, want: &str) -> String {
 
 #[test]
 fn a_real_controller_is_armed_only_after_the_check_passed() {
-    let mut set = Set::new("cmarm", |t| real(informative(t)));
+    // A real controller and a live source (the emulated MicroScribe): the cell needs both
+    // checks, and a synthetic source would be refused by the gate whatever the record says.
+    let mut set = Set::new("cmarm", |t| {
+        real(informative(t)).replace("source = \"sim\"", "source = \"microscribe\"")
+    });
     let (address, _) = controller(&mut set, &[]);
+    let port = arm(&mut set);
+    let config = set.config.display().to_string();
+    // The digitizer check first: it needs the serial line the acquisition will hold.
+    let (code, out) = dynreg_cli(&[
+        "commission",
+        "digitizer",
+        "--config",
+        &config,
+        "--port",
+        &port,
+    ]);
+    assert_eq!(code, 0, "{out}\n{}", set.log("microscribe-emu"));
     set.start(
         "denso-output",
         "dynreg-denso-output",
@@ -211,7 +197,11 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     );
     set.start("safety", "dynreg-safety", &[]);
     set.start("registration", "dynreg-registration", &[]);
-    set.start("acquisition", "dynreg-acquisition", &[]);
+    set.start(
+        "acquisition",
+        "dynreg-acquisition",
+        &["--source", "microscribe", "--port", &port],
+    );
     set.wait_until_up(
         &[
             Stage::Output,
@@ -223,17 +213,12 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     );
     let id = set.register().registration_id;
 
-    // No record: refused by the gate itself, typed.
+    // The robot not checked: refused by the gate itself, typed.
     let reply = set.arm_naming(id);
     assert_eq!(reply.accepted, 0, "{}", reply.message);
     assert_eq!(
         reply.code,
         ReplyCode::NotCommissioned.code(),
-        "{}",
-        reply.message
-    );
-    assert!(
-        reply.message.as_str().contains("no commissioning record"),
         "{}",
         reply.message
     );
@@ -300,7 +285,7 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     });
     let port = arm(&mut set);
     let config = set.config.display().to_string();
-    let (code, out) = dynreg(&[
+    let (code, out) = dynreg_cli(&[
         "commission",
         "digitizer",
         "--config",
@@ -331,7 +316,7 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     )
     .unwrap();
     let other_s = other.display().to_string();
-    let (code, out) = dynreg(&[
+    let (code, out) = dynreg_cli(&[
         "commission",
         "digitizer",
         "--config",

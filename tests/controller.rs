@@ -13,7 +13,7 @@ use dynreg_messages::{Command, ControlOp, GateState, Reasons, ReplyCode, Source}
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
-use dynreg_system_tests::{Set, repo};
+use dynreg_system_tests::{Set, commission_robot, point_config_at, repo};
 
 /// Every command seen so far, and a way to wait on them.
 struct Watch {
@@ -221,9 +221,14 @@ fn a_servo_error_in_slave_mode_faults_until_reset_and_nothing_moves_meanwhile() 
 
 #[test]
 fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
-    // The controller is called real: only live data may move it.
+    // The controller is called real: only live data may move it, and only once the cell is
+    // commissioned (at a home pose that can show a wrong sign, docs/commissioning.md).
     let mut set = Set::new("replayswap", |t| {
         t.replace("controller = \"simulated\"", "controller = \"real\"")
+            .replace(
+                "home_deg = [0.0, 30.0, 125.0, 0.0, 25.0, 0.0]",
+                "home_deg = [10.0, 30.0, 120.0, 15.0, 30.0, 20.0]",
+            )
     });
     let shipped = std::fs::read_to_string(&set.config).unwrap();
     assert!(shipped.contains("controller = \"real\""), "the key moved");
@@ -251,6 +256,9 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     }
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
+    point_config_at(&set.config, &address);
+    let (code, out) = commission_robot(&set.config);
+    assert_eq!(code, 0, "the robot check: {out}");
     let recording = set.path("recording.mcap");
     let recording_s = recording.display().to_string();
     set.start("recorder", "dynreg-recorder", &["--out", &recording_s]);

@@ -53,6 +53,21 @@ fn rows(text: &str) -> Vec<Row<'_>> {
         .collect()
 }
 
+/// True for a span that names a file of the tree (a topic such as `<i>/requests` is not one).
+fn is_path(span: &str) -> bool {
+    [
+        "services/",
+        "tests/",
+        "messages/",
+        "scripts/",
+        "config/",
+        "docs/",
+        "examples/",
+    ]
+    .iter()
+    .any(|top| span.starts_with(top))
+}
+
 /// True when `file` defines a function `name` (a test, or a proptest case).
 fn defines(file: &Path, name: &str) -> bool {
     let text = std::fs::read_to_string(file).unwrap_or_default();
@@ -103,10 +118,7 @@ fn every_hazard_names_tests_that_exist_and_files_that_exist() {
                 ));
             }
         }
-        for m in spans(row.mitigation)
-            .into_iter()
-            .filter(|m| m.contains('/'))
-        {
+        for m in spans(row.mitigation).into_iter().filter(|m| is_path(m)) {
             if !root.join(m).exists() {
                 problems.push(format!(
                     "line {}: {} mitigation names {m}, which does not exist",
@@ -133,4 +145,5 @@ fn the_checker_catches_a_missing_test() {
     let parsed = rows(row);
     assert_eq!(spans(parsed[0].tests), vec!["tests/hazards.rs::x"]);
     assert_eq!(spans(parsed[0].mitigation), vec!["services/nope.rs"]);
+    assert!(is_path("services/nope.rs") && !is_path("<i>/requests"));
 }

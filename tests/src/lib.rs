@@ -659,3 +659,37 @@ pub fn python() -> Command {
     command.env("PYTHONPATH", pydeps);
     command
 }
+
+/// Points `config`'s `[output] address` (the shipped `127.0.0.1:5007`) at `address`: the
+/// controller a test started on a free port. Before the stages start: the commissioning
+/// record's hash covers the address.
+pub fn point_config_at(config: &Path, address: &str) {
+    let text = std::fs::read_to_string(config).unwrap();
+    let from = "address = \"127.0.0.1:5007\"";
+    assert!(text.contains(from), "the shipped controller address moved");
+    std::fs::write(
+        config,
+        text.replace(from, &format!("address = \"{address}\"")),
+    )
+    .unwrap();
+}
+
+/// Runs `dynreg args...`; its exit code and everything it printed.
+pub fn dynreg_cli(args: &[&str]) -> (i32, String) {
+    let out = Command::new(bin("dynreg"))
+        .args(args)
+        .output()
+        .expect("run dynreg");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+/// `dynreg commission robot --config CONFIG`: its exit code and output.
+pub fn commission_robot(config: &Path) -> (i32, String) {
+    let c = config.display().to_string();
+    dynreg_cli(&["commission", "robot", "--config", &c])
+}

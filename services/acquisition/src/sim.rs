@@ -61,13 +61,26 @@ impl SampleSource for SimSource {
 
     fn next_sample(&mut self) -> Result<Option<JointSample>, SourceError> {
         let tick = self.clock.wait_next();
-        // Profile time is the deadline, not the wake-up time: the motion stays exact even
-        // when the process is woken late.
-        let t_s = (tick.deadline_ns - self.start_ns) as f64 * 1e-9;
-        let reading = self.generator.joints_at(t_s).map_err(|e| {
-            SourceError::Failed(format!("simulated digitizer at t = {t_s:.3} s: {e}"))
-        })?;
-        self.last_truth = Some((tick.deadline_ns, reading.q_rad, reading.n));
+        // Profile time is the deadline, not the wake-up time: the motion stays exact when the
+        // process is woken a little late. But the pose must be true at its stamp: woken more
+        // than half a period late, or stopped during the solve (a host stall), the deadline's
+        // pose would carry a much later stamp and the next sample would show the stall's
+        // motion within one period. Then the joints are solved again at the read time.
+        let mut t_pose = tick.deadline_ns;
+        let mut solves = 0;
+        let (reading, t_read) = loop {
+            let t_s = t_pose.saturating_sub(self.start_ns) as f64 * 1e-9;
+            let reading = self.generator.joints_at(t_s).map_err(|e| {
+                SourceError::Failed(format!("simulated digitizer at t = {t_s:.3} s: {e}"))
+            })?;
+            let t_read = now_ns();
+            solves += 1;
+            if t_read.saturating_sub(t_pose) <= self.clock.period_ns() / 2 || solves == 3 {
+                break (reading, t_read);
+            }
+            t_pose = t_read;
+        };
+        self.last_truth = Some((t_pose, reading.q_rad, reading.n));
         // What an encoder reports is its count: the angle is the quantised one.
         let mut sample = JointSample {
             n_joints: reading.n as u32,
@@ -76,7 +89,7 @@ impl SampleSource for SimSource {
             ..JointSample::default()
         };
         // The simulated encoder read completes now, after the joint solve.
-        sample.header.timeline.t_sample_ns = now_ns();
+        sample.header.timeline.t_sample_ns = t_read;
         Ok(Some(sample))
     }
 

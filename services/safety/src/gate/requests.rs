@@ -117,6 +117,14 @@ impl Gate {
         {
             return GateReply::NotCommissioned(why);
         }
+        // A synthetic source is refused whatever the freshness of its last sample: the
+        // refusal an operator sees names the cause that persists, not a passing stall.
+        if self.last_source != 0 && !self.source_trackable(self.last_source) {
+            return GateReply::NotLiveSource {
+                source: self.last_source,
+                output_mode: self.output_mode,
+            };
+        }
         let age = self.input_age_ns(now_ns);
         let Some(latest) = self.latest.filter(|_| age < self.p.hold_after_ns) else {
             return if age == u64::MAX {
