@@ -7,7 +7,6 @@
 //! table the arm does not have).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;

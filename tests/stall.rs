@@ -46,10 +46,10 @@ fn a_0_6_s_stall_of_the_acquisition_holds_then_tracks_again_without_an_operator(
     let ports = Ports::new(set.instance(), "stalltest").unwrap();
     let sub = ports.subscriber::<Command>(Topic::Command, 8192).unwrap();
     let mut commands: Vec<Command> = Vec::new();
-    let mut wait = |commands: &mut Vec<Command>,
-                    limit: Duration,
-                    what: &str,
-                    cond: &dyn Fn(&[Command]) -> bool| {
+    let wait = |commands: &mut Vec<Command>,
+                limit: Duration,
+                what: &str,
+                cond: &dyn Fn(&[Command]) -> bool| {
         let deadline = Instant::now() + limit;
         loop {
             sub.drain(|c| commands.push(*c)).unwrap();
