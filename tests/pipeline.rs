@@ -12,7 +12,12 @@ use dynreg_system_tests::{HostWitness, Set, bin};
 /// Starts output (null sink), safety, registration (with a store) and the recorder; then a
 /// simulated acquisition with `profile`; registers and arms.
 fn start_tracking(tag: &str, profile: &str) -> Set {
-    let mut set = Set::new(tag, |t| t);
+    start_tracking_with(tag, profile, |t| t)
+}
+
+/// [`start_tracking`] with the configuration edited by `edit`.
+fn start_tracking_with(tag: &str, profile: &str, edit: impl FnOnce(String) -> String) -> Set {
+    let mut set = Set::new(tag, edit);
     let recording = set.path("recording.mcap").display().to_string();
     let store = set.path("registration.json").display().to_string();
     set.start("recorder", "dynreg-recorder", &["--out", &recording]);
@@ -345,7 +350,7 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
 /// key refuses the new period), arms, and samples at 4 kHz end to end.
 #[test]
 fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
-    let mut set = Set::new("p250", |t| {
+    let mut set = start_tracking_with("p250", "slow-drift", |t| {
         let changed = t.replacen("period_us = 2000", "period_us = 250", 1);
         assert_ne!(
             changed, t,
@@ -353,19 +358,6 @@ fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
         );
         changed
     });
-    let recording = set.path("recording.mcap").display().to_string();
-    let store = set.path("registration.json").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "slow-drift"],
-    );
-    set.register();
-    set.arm();
     set.wait_for_samples(Stage::Output, 4000, Duration::from_secs(30));
     set.stop_all();
     let report = lag_json(&set);
