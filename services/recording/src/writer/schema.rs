@@ -58,8 +58,10 @@ fn schema_of(type_name: &str, path: &str, value: &Value) -> Value {
                 .unwrap_or_else(|| json!({}));
             json!({ "type": "array", "items": item, "minItems": items.len(), "maxItems": items.len() })
         }
-        Value::Number(n) if n.is_f64() => json!({ "type": "number" }),
-        Value::Number(n) if n.is_u64() => json!({ "type": "integer", "minimum": 0 }),
+        // A non-finite float is recorded as null (`json::encode_into`).
+        Value::Number(n) if n.is_f64() => json!({ "type": ["number", "null"] }),
+        // The schema is derived from a default value, whose 0 says nothing of the field's
+        // sign (encoder counts, FIG and HRESULTs go negative): no bound below.
         Value::Number(_) => json!({ "type": "integer" }),
         Value::String(_) => json!({ "type": "string" }),
         Value::Bool(_) => json!({ "type": "boolean" }),
@@ -421,11 +423,90 @@ mod tests {
                 assert_eq!(schema["maxItems"], a.len(), "{at}");
                 walk(&schema["items"], &a[0], &format!("{at}[]"));
             }
-            Value::Number(n) if n.is_f64() => assert_eq!(schema["type"], "number", "{at}"),
+            Value::Number(n) if n.is_f64() => {
+                assert_eq!(schema["type"], json!(["number", "null"]), "{at}")
+            }
             Value::Number(_) => assert_eq!(schema["type"], "integer", "{at}"),
             Value::String(_) => assert_eq!(schema["type"], "string", "{at}"),
             other => panic!("{at}: unexpected {other}"),
         }
+    }
+
+    /// A small validator for the keywords the builder emits (type, minimum, items, lengths,
+    /// properties, required): what a standard validator would say of `value`.
+    fn validates(schema: &Value, value: &Value) -> Result<(), String> {
+        let types: Vec<&str> = match &schema["type"] {
+            Value::String(t) => vec![t.as_str()],
+            Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+            _ => vec![],
+        };
+        let kind = match value {
+            Value::Null => "null",
+            Value::Bool(_) => "boolean",
+            Value::Number(n) if n.is_f64() => "number",
+            Value::Number(_) => "integer",
+            Value::String(_) => "string",
+            Value::Array(_) => "array",
+            Value::Object(_) => "object",
+        };
+        let ok = types.is_empty()
+            || types.contains(&kind)
+            || (kind == "integer" && types.contains(&"number"));
+        if !ok {
+            return Err(format!("{value} is not {types:?}"));
+        }
+        if let (Some(min), Some(v)) = (schema["minimum"].as_f64(), value.as_f64())
+            && v < min
+        {
+            return Err(format!("{v} is below the minimum {min}"));
+        }
+        match value {
+            Value::Array(items) => {
+                for item in items {
+                    validates(&schema["items"], item)?;
+                }
+                if schema["maxItems"]
+                    .as_u64()
+                    .is_some_and(|m| items.len() as u64 > m)
+                {
+                    return Err("too many items".into());
+                }
+            }
+            Value::Object(fields) => {
+                for (k, v) in fields {
+                    validates(&schema["properties"][k], v).map_err(|e| format!("{k}: {e}"))?;
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn negative_counts_and_non_finite_values_validate_against_their_schema() {
+        let mut sample = JointSample {
+            counts: [-1234; dynreg_messages::MAX_JOINTS],
+            ..JointSample::default()
+        };
+        sample.q_rad[0] = f64::NAN;
+        let mut bytes = Vec::new();
+        super::super::json::encode_into(&sample, &mut bytes).unwrap();
+        let value: Value = serde_json::from_slice(&bytes).unwrap();
+        assert!(value["q_rad"][0].is_null(), "a NaN is recorded as null");
+        let schema: Value = serde_json::from_slice(&schema_bytes::<JointSample>()).unwrap();
+        validates(&schema, &value).unwrap();
+        let feedback = Feedback {
+            hresult: -2147467259,
+            ..Feedback::default()
+        };
+        let mut bytes = Vec::new();
+        super::super::json::encode_into(&feedback, &mut bytes).unwrap();
+        let value: Value = serde_json::from_slice(&bytes).unwrap();
+        let schema: Value = serde_json::from_slice(&schema_bytes::<Feedback>()).unwrap();
+        validates(&schema, &value).unwrap();
+        // The validator is not a yes-machine.
+        assert!(validates(&json!({"type": "integer", "minimum": 0}), &json!(-1)).is_err());
+        assert!(validates(&json!({"type": "number"}), &Value::Null).is_err());
     }
 
     #[test]
