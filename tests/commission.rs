@@ -180,14 +180,7 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     let port = arm(&mut set);
     let config = set.config.display().to_string();
     // The digitizer check first: it needs the serial line the acquisition will hold.
-    let (code, out) = dynreg_cli(&[
-        "commission",
-        "digitizer",
-        "--config",
-        &config,
-        "--port",
-        &port,
-    ]);
+    let (code, out) = commission_digitizer(&config, &port);
     assert_eq!(code, 0, "{out}\n{}", set.log("microscribe-emu"));
     set.start(
         "denso-output",
@@ -253,26 +246,23 @@ fn the_shipped_configuration_names_the_simulated_controller() {
 }
 
 /// Starts the emulated MicroScribe answering from the shipped configuration; its pty link.
+/// `dynreg commission digitizer --config CONFIG --port PORT`: its exit code and output.
+fn commission_digitizer(config: &str, port: &str) -> (i32, String) {
+    dynreg_cli(&[
+        "commission",
+        "digitizer",
+        "--config",
+        config,
+        "--port",
+        port,
+    ])
+}
+
 fn arm(set: &mut Set) -> String {
-    let link = set.path("arm");
-    let link_s = link.display().to_string();
     let shipped = repo().join("config/dynreg.toml").display().to_string();
-    set.start_with(
-        "microscribe-emu",
-        "dynreg-microscribe-emu",
-        &["--config", &shipped, "--link", &link_s],
-        false,
-    );
-    let until = Instant::now() + Duration::from_secs(10);
-    while !link.exists() {
-        assert!(
-            Instant::now() < until,
-            "the emulator made no pty link:\n{}",
-            set.log("microscribe-emu")
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    link_s
+    set.start_microscribe_emu(&["--config", &shipped])
+        .display()
+        .to_string()
 }
 
 const NOMINAL_ELBOW: &str = "alpha_deg = -0.04\na_mm = 260.50";
@@ -284,14 +274,7 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     });
     let port = arm(&mut set);
     let config = set.config.display().to_string();
-    let (code, out) = dynreg_cli(&[
-        "commission",
-        "digitizer",
-        "--config",
-        &config,
-        "--port",
-        &port,
-    ]);
+    let (code, out) = commission_digitizer(&config, &port);
     assert_eq!(code, 0, "{out}\n{}", set.log("microscribe-emu"));
     assert!(out.contains("digitizer: pass"), "{out}");
     let s = section(&set.config, false);
@@ -315,14 +298,7 @@ fn the_digitizer_check_passes_on_the_arms_own_table_and_fails_on_another() {
     )
     .unwrap();
     let other_s = other.display().to_string();
-    let (code, out) = dynreg_cli(&[
-        "commission",
-        "digitizer",
-        "--config",
-        &other_s,
-        "--port",
-        &port,
-    ]);
+    let (code, out) = commission_digitizer(&other_s, &port);
     assert_eq!(code, 1, "{out}");
     assert!(out.contains("fail  dh[2]"), "{out}");
     assert!(out.contains("[[digitizer.dh]]"), "{out}");

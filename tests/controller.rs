@@ -232,28 +232,17 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     });
     let shipped = std::fs::read_to_string(&set.config).unwrap();
     assert!(shipped.contains("controller = \"real\""), "the key moved");
-    let link = set.path("arm");
-    let link_s = link.display().to_string();
     let config_s = set.config.display().to_string();
     let profile = repo().join("config/profiles/still.toml");
-    set.start_with(
-        "microscribe-emu",
-        "dynreg-microscribe-emu",
-        &[
+    let link_s = set
+        .start_microscribe_emu(&[
             "--config",
             &config_s,
             "--profile",
             &profile.display().to_string(),
-            "--link",
-            &link_s,
-        ],
-        false,
-    );
-    let until = Instant::now() + Duration::from_secs(10);
-    while !link.exists() {
-        assert!(Instant::now() < until, "no pty link");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+        ])
+        .display()
+        .to_string();
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     point_config_at(&set.config, &address);

@@ -2,7 +2,7 @@
 //! over HCI, registration computing every target with the arm's own DH table (read at
 //! connect), unless the configuration pins the nominal one.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use dynreg_config::CellConfig;
 use dynreg_messages::model::{chain_from_model, model_from_chain};
@@ -42,31 +42,17 @@ fn run_with_emulator(tag: &str, pin_table: bool) -> (Recording, CellConfig) {
     );
     let arm_config = set.path("arm.toml");
     std::fs::write(&arm_config, shipped.replace(NOMINAL_ELBOW, ARM_ELBOW)).unwrap();
-    let link = set.path("arm");
-    let (arm_config_s, link_s) = (arm_config.display().to_string(), link.display().to_string());
+    let arm_config_s = arm_config.display().to_string();
     let profile = repo().join("config/profiles/slow-drift.toml");
-    set.start_with(
-        "microscribe-emu",
-        "dynreg-microscribe-emu",
-        &[
+    let link_s = set
+        .start_microscribe_emu(&[
             "--config",
             &arm_config_s,
             "--profile",
             &profile.display().to_string(),
-            "--link",
-            &link_s,
-        ],
-        false,
-    );
-    let until = Instant::now() + Duration::from_secs(10);
-    while !link.exists() {
-        assert!(
-            Instant::now() < until,
-            "the emulator made no pty link:\n{}",
-            set.log("microscribe-emu")
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+        ])
+        .display()
+        .to_string();
     let recording = set.path("recording.mcap").display().to_string();
     set.start("recorder", "dynreg-recorder", &["--out", &recording]);
     set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);

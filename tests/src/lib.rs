@@ -147,6 +147,27 @@ impl Set {
         self.children.push((name.to_owned(), child));
     }
 
+    /// Starts `dynreg-microscribe-emu` (as `microscribe-emu`) with `args` (its `--config`,
+    /// `--profile`) and its pseudo-terminal's link at `<dir>/arm`, and waits until the link
+    /// exists; returns the link, the port an acquisition opens.
+    pub fn start_microscribe_emu(&mut self, args: &[&str]) -> PathBuf {
+        let link = self.path("arm");
+        let link_s = link.display().to_string();
+        let mut all = args.to_vec();
+        all.extend(["--link", link_s.as_str()]);
+        self.start_with("microscribe-emu", "dynreg-microscribe-emu", &all, false);
+        let until = Instant::now() + Duration::from_secs(10);
+        while !link.exists() {
+            assert!(
+                Instant::now() < until,
+                "the emulator made no pty link:\n{}",
+                self.log("microscribe-emu")
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        link
+    }
+
     /// Starts the simulated controller (as `sim-rc8`) on a free loopback port with
     /// `extra` arguments (`--no-program`, `--motion-log FILE`), and waits until it listens;
     /// returns its address.

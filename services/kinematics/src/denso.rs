@@ -91,7 +91,13 @@ pub fn rotation_from_angles(rxyz: [f64; 3], convention: AngleConvention) -> Rota
 
 /// The P value of flange pose `p` (mm, [`DENSO_P_ANGLE_CONVENTION`]) with figure `fig`.
 pub fn pose_to_denso_p(p: &Pose, fig: i32) -> DensoP {
-    let a = angles_from_rotation(&p.rotation.to_rotation_matrix(), DENSO_P_ANGLE_CONVENTION);
+    pose_to_denso_p_in(p, fig, DENSO_P_ANGLE_CONVENTION)
+}
+
+/// [`pose_to_denso_p`] in angle convention `convention`: for a controller that reads the
+/// angles another way (the simulated one's commissioning mode, `dynreg commission robot`).
+pub fn pose_to_denso_p_in(p: &Pose, fig: i32, convention: AngleConvention) -> DensoP {
+    let a = angles_from_rotation(&p.rotation.to_rotation_matrix(), convention);
     let t = &p.translation.vector;
     DensoP {
         x_mm: t[0],
@@ -106,6 +112,14 @@ pub fn pose_to_denso_p(p: &Pose, fig: i32) -> DensoP {
 
 /// The flange pose of a P value (its FIG is not part of the pose). Refuses non-finite fields.
 pub fn denso_p_to_pose(p: &DensoP) -> Result<Pose, KinematicsError> {
+    denso_p_to_pose_in(p, DENSO_P_ANGLE_CONVENTION)
+}
+
+/// [`denso_p_to_pose`] in angle convention `convention`.
+pub fn denso_p_to_pose_in(
+    p: &DensoP,
+    convention: AngleConvention,
+) -> Result<Pose, KinematicsError> {
     let fields = [
         ("x_mm", p.x_mm),
         ("y_mm", p.y_mm),
@@ -125,7 +139,7 @@ pub fn denso_p_to_pose(p: &DensoP) -> Result<Pose, KinematicsError> {
             p.ry_deg.to_radians(),
             p.rz_deg.to_radians(),
         ],
-        DENSO_P_ANGLE_CONVENTION,
+        convention,
     );
     Ok(Pose::from_parts(
         Translation3::new(p.x_mm, p.y_mm, p.z_mm),

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use dynreg_bcap::server::{Handler, Reply};
 use dynreg_bcap::{FunctionId, Hresult, Transport, Variant};
-use dynreg_kinematics::denso::{DensoP, angles_from_rotation, rotation_from_angles};
+use dynreg_kinematics::denso::{DensoP, denso_p_to_pose_in, pose_to_denso_p_in};
 use dynreg_kinematics::{Pose, RobotIk};
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
@@ -328,40 +328,12 @@ impl Controller {
 
     /// The P value of flange pose `pose` with `fig`, in the controller's angle convention.
     fn p_of_pose(&self, pose: &Pose, fig: i32) -> DensoP {
-        let a = angles_from_rotation(
-            &pose.rotation.to_rotation_matrix(),
-            self.convention.p_angles,
-        );
-        let t = &pose.translation.vector;
-        DensoP {
-            x_mm: t[0],
-            y_mm: t[1],
-            z_mm: t[2],
-            rx_deg: a[0].to_degrees(),
-            ry_deg: a[1].to_degrees(),
-            rz_deg: a[2].to_degrees(),
-            fig,
-        }
+        pose_to_denso_p_in(pose, fig, self.convention.p_angles)
     }
 
     /// The flange pose of a P value in the controller's angle convention, or E_INVALIDARG.
     fn pose_of_p(&self, p: &DensoP) -> Result<Pose, Hresult> {
-        let v = [p.x_mm, p.y_mm, p.z_mm, p.rx_deg, p.ry_deg, p.rz_deg];
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(Hresult::E_INVALIDARG);
-        }
-        let r = rotation_from_angles(
-            [
-                p.rx_deg.to_radians(),
-                p.ry_deg.to_radians(),
-                p.rz_deg.to_radians(),
-            ],
-            self.convention.p_angles,
-        );
-        Ok(Pose::from_parts(
-            Translation3::new(p.x_mm, p.y_mm, p.z_mm),
-            UnitQuaternion::from_rotation_matrix(&r),
-        ))
+        denso_p_to_pose_in(p, self.convention.p_angles).map_err(|_| Hresult::E_INVALIDARG)
     }
 
     /// The joints `q` (the arm's, in the configured chain's convention) as this controller

@@ -119,7 +119,7 @@ impl Gate {
         }
         // A synthetic source is refused whatever the freshness of its last sample: the
         // refusal an operator sees names the cause that persists, not a passing stall.
-        if self.last_source != 0 && !self.source_trackable(self.last_source) {
+        if self.latest.is_some() && !self.source_trackable(self.last_source) {
             return GateReply::NotLiveSource {
                 source: self.last_source,
                 output_mode: self.output_mode,
@@ -135,12 +135,6 @@ impl Gate {
         };
         if !latest.registered {
             return GateReply::NotRegistered;
-        }
-        if !self.source_trackable(self.last_source) {
-            return GateReply::NotLiveSource {
-                source: self.last_source,
-                output_mode: self.output_mode,
-            };
         }
         if requested != 0 && requested != latest.registration_id {
             return GateReply::RegistrationMismatch {
