@@ -282,6 +282,11 @@ pub struct Feedback {
     /// joints read back); −1 when unknown. Recordings made before this field read −1.
     #[serde(default = "fig_unknown")]
     pub fig_actual: i32,
+    /// When the output published this feedback (monotonic ns). The gate times the output's
+    /// silence from here, not from when it next looked: it reads feedback only when a target
+    /// wakes it. 0 in recordings made before this field (the gate then uses its arrival).
+    #[serde(default)]
+    pub t_published_ns: u64,
 }
 
 fn fig_unknown() -> i32 {
@@ -527,7 +532,7 @@ const _: () = {
     assert!(size_of::<Target>() == 96 + 96 + 96 + 64 + 16 + 8 + 96 + 8);
     assert!(size_of::<Truth>() == 96 + 16 + 96 + 64 && align_of::<Truth>() == 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
-    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96 + 8);
+    assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96 + 8 + 8);
     assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
     assert!(size_of::<ControlRequest>() == 32 + 96 + 8 + 24);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
@@ -610,6 +615,7 @@ impl Default for Feedback {
             T_D0_D6_reference: POSE_IDENTITY,
             joints_valid: 0,
             fig_actual: -1,
+            t_published_ns: 0,
         }
     }
 }

@@ -145,6 +145,7 @@ fn rust_layouts() -> BTreeMap<&'static str, Layout> {
                 T_D0_D6_reference: "f64[12]",
                 joints_valid: "u32",
                 fig_actual: "i32",
+                t_published_ns: "u64",
             }),
         ),
     ])

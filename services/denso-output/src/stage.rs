@@ -755,6 +755,7 @@ impl OutputStage {
             fb.reference_valid = 1;
             fb.T_D0_D6_reference = pose::to_rows(p);
         }
+        fb.t_published_ns = now;
         self.last_feedback_ns = now;
         out.feedback.push(fb);
     }

@@ -467,3 +467,45 @@ fn a_silence_no_decision_saw_still_reseats_when_the_output_is_back() {
     let (mm, _) = dist(&pose_of(&d.command.T_D0_D6), &reference);
     assert!(mm <= cfg.max_step_mm, "{mm} mm from the reference");
 }
+
+#[test]
+fn the_outputs_silence_is_timed_from_when_it_published_not_from_when_the_gate_read() {
+    let cfg = config();
+    let timeout = (cfg.output_timeout_ms * 1e6) as u64;
+    let robot_report = |rig: &Rig, t_published_ns: u64| Feedback {
+        status: OutputStatus::Ok.code(),
+        pose_valid: 1,
+        T_D0_D6_actual: to_rows(&rig.robot),
+        t_feedback_ns: t_published_ns,
+        t_published_ns,
+        ..Feedback::default()
+    };
+
+    // Published 1.8 ms before the gate read it (it reads feedback when a target wakes it).
+    let mut rig = Rig::tracking(&cfg);
+    rig.mute = true;
+    let published = rig.now + 200_000;
+    let fb = robot_report(&rig, published);
+    rig.gate.on_feedback(&fb, published + 1_800_000);
+    assert_eq!(rig.gate.output_deadline_ns(), Some(published + timeout));
+
+    // A stamp from the future counts as the moment it was read, never later.
+    let mut rig = Rig::tracking(&cfg);
+    rig.mute = true;
+    let fb = robot_report(&rig, rig.now + 50 * MS);
+    rig.gate.on_feedback(&fb, rig.now);
+    assert_eq!(rig.gate.output_deadline_ns(), Some(rig.now + timeout));
+
+    // A stamp older than the one before it does not move the deadline back.
+    let newer = rig.now;
+    let fb = robot_report(&rig, newer - 5 * MS);
+    rig.gate.on_feedback(&fb, newer + MS);
+    assert_eq!(rig.gate.output_deadline_ns(), Some(newer + timeout));
+
+    // A recording's feedback without the stamp (0) is timed from its arrival.
+    let mut rig = Rig::tracking(&cfg);
+    rig.mute = true;
+    let fb = robot_report(&rig, 0);
+    rig.gate.on_feedback(&fb, rig.now);
+    assert_eq!(rig.gate.output_deadline_ns(), Some(rig.now + timeout));
+}

@@ -254,6 +254,9 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Feedback", "fig_actual") => {
             "The arm's DENSO FIG read back with the actual pose; -1 when unknown.".into()
         }
+        ("dynreg.Feedback", "t_published_ns") => {
+            "When the output published this feedback (monotonic ns; 0 = unknown).".into()
+        }
         ("dynreg.Feedback", "T_D0_D6_reference") => format!(
             "The pose the output measures the next command's step from (last sent, or the actual pose after a reconnect). {pose}{float_note}"
         ),

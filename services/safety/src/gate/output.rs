@@ -108,17 +108,25 @@ impl Gate {
     pub fn on_feedback(&mut self, fb: &Feedback, now_ns: u64) {
         let status = OutputStatus::from_code(fb.status);
         let ok = status == Some(OutputStatus::Ok);
+        // Feedback is read when a target wakes the gate, up to a period after it was
+        // published: its silence is timed from the publication. A stamp from the future
+        // counts as now; one from the past only brings the deadline closer.
+        let arrival = match fb.t_published_ns {
+            0 => now_ns,
+            t => t.min(now_ns),
+        };
         // A silence no decision saw (no target, no tick in it) is a loss all the same.
         let gap = self
             .output
             .arrival_ns
-            .is_some_and(|t| now_ns.saturating_sub(t) >= self.p.output_timeout_ns);
+            .is_some_and(|t| arrival.saturating_sub(t) >= self.p.output_timeout_ns);
         self.output_mode = fb.output_mode;
         let w = &mut self.output;
         if self.armed && gap {
             w.lost = Some(Lost::Silent);
         }
-        w.arrival_ns = Some(now_ns);
+        // Never moved back: feedback read out of order cannot make the output look silent.
+        w.arrival_ns = Some(w.arrival_ns.map_or(arrival, |t| t.max(arrival)));
         w.status = fb.status;
         match status {
             Some(OutputStatus::Ok) => w.fault = false,
