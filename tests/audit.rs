@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use dynreg_messages::service::ControlService;
-use dynreg_messages::{ControlOp, ReplyCode, RequestRecord, Stage};
+use dynreg_messages::{ControlOp, ProcessKind, ReplyCode, RequestRecord};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
@@ -14,7 +14,7 @@ fn every_request_and_its_reply_is_in_the_recording_with_pid_and_uid() {
     let mut set = Set::new("audit", |t| t);
     let recording = set.start_closed_loop(&["--source", "sim", "--profile", "slow-drift"]);
     // The recorder's subscribers are open before the first request is served.
-    set.wait_until_up(&[Stage::Recorder], Duration::from_secs(15));
+    set.wait_until_up(&[ProcessKind::Recorder], Duration::from_secs(15));
     let registered = set.register();
     assert_eq!(registered.code, ReplyCode::Registered.code());
     // A refused one: arming another registration than the one captured.

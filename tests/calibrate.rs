@@ -14,7 +14,7 @@ use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::{
     from_translation_xyz_fixed_deg, rotation_distance_rad, translation_distance_mm,
 };
-use dynreg_messages::{GateState, Stage};
+use dynreg_messages::{GateState, ProcessKind};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, bin};
 use nalgebra::Point3;
@@ -53,15 +53,15 @@ fn calibrate_base_recovers_the_true_digitizer_base_through_the_gate() {
     set.start_closed_loop(&["--source", "sim", "--true-T-D0-M0", &true_arg]);
     set.wait_until_up(
         &[
-            Stage::Acquisition,
-            Stage::Registration,
-            Stage::Safety,
-            Stage::Output,
+            ProcessKind::Acquisition,
+            ProcessKind::Registration,
+            ProcessKind::Safety,
+            ProcessKind::Output,
         ],
         Duration::from_secs(20),
     );
     // The robot's pose is read back before the command asks for a move.
-    set.wait_for_samples(Stage::Output, 100, Duration::from_secs(20));
+    set.wait_for_samples(ProcessKind::Output, 100, Duration::from_secs(20));
 
     let out = set.path("base.toml");
     let log = std::fs::File::create(set.path("calibrate.log")).unwrap();

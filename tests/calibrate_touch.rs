@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use dynreg_calibration::pointer::Pointer;
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::{from_translation_xyz_fixed_deg, rotation_distance_rad};
-use dynreg_messages::Stage;
+use dynreg_messages::ProcessKind;
 use dynreg_system_tests::{Set, bin};
 use nalgebra::{Point3, Vector3};
 
@@ -91,8 +91,8 @@ fn calibrate_pivot_stylus_recovers_the_true_tip_live() {
             &csv(&[true_tip.x, true_tip.y, true_tip.z]),
         ],
     );
-    set.wait_until_up(&[Stage::Acquisition], Duration::from_secs(20));
-    set.wait_for_samples(Stage::Acquisition, 100, Duration::from_secs(20));
+    set.wait_until_up(&[ProcessKind::Acquisition], Duration::from_secs(20));
+    set.wait_for_samples(ProcessKind::Acquisition, 100, Duration::from_secs(20));
 
     let out = set.path("stylus.toml");
     let out_s = out.display().to_string();

@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use dynreg_analysis::tracking::Tracking;
-use dynreg_messages::Stage;
+use dynreg_messages::ProcessKind;
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
@@ -36,7 +36,7 @@ fn run(mode: &str, seconds: u64) -> (f64, f64) {
     set.arm();
     // `seconds` of 500 Hz commands reached the output after arming.
     set.wait_for_samples(
-        Stage::Output,
+        ProcessKind::Output,
         seconds * 500,
         Duration::from_secs(10 + 5 * seconds),
     );

@@ -14,7 +14,7 @@ use dynreg_config::commissioning::{
     self, ArmPermit, Permit, Section, Verdict, digitizer_hash, hash_text, robot_hash,
 };
 use dynreg_messages::service::ControlService;
-use dynreg_messages::{ControlOp, ReplyCode, Stage};
+use dynreg_messages::{ControlOp, ProcessKind, ReplyCode};
 use dynreg_sim_rc8::call_log;
 use dynreg_system_tests::{Set, commission_robot, dynreg_cli, point_config_at, repo};
 
@@ -196,10 +196,10 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     );
     set.wait_until_up(
         &[
-            Stage::Output,
-            Stage::Safety,
-            Stage::Registration,
-            Stage::Acquisition,
+            ProcessKind::Output,
+            ProcessKind::Safety,
+            ProcessKind::Registration,
+            ProcessKind::Acquisition,
         ],
         Duration::from_secs(30),
     );

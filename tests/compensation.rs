@@ -7,7 +7,7 @@
 use std::time::Duration;
 
 use dynreg_kinematics::pose::{self, rotation_distance_rad, translation_distance_mm};
-use dynreg_messages::{CompensationFlags, GateState, Reasons, Stage, TargetFlags};
+use dynreg_messages::{CompensationFlags, GateState, ProcessKind, Reasons, TargetFlags};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
@@ -41,7 +41,7 @@ fn predicted_targets_stay_bounded_and_a_jerk_still_holds_the_gate() {
     set.register();
     set.arm();
     // Past the jerk at 3 s and the hold's 300 ms settling: 5 s of commands after arming.
-    set.wait_for_samples(Stage::Output, 2500, Duration::from_secs(60));
+    set.wait_for_samples(ProcessKind::Output, 2500, Duration::from_secs(60));
     set.stop_all();
 
     let rec = Recording::read(&set.path("recording.mcap")).expect("recording");

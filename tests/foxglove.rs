@@ -6,7 +6,7 @@
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
-use dynreg_messages::Stage;
+use dynreg_messages::ProcessKind;
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, free_port, wait_for_tcp};
 use tungstenite::client::IntoClientRequest;
@@ -54,7 +54,10 @@ fn a_websocket_client_receives_the_cell_s_frames_from_a_running_set() {
         "dynreg-acquisition",
         &["--source", "sim", "--profile", "slow-drift"],
     );
-    set.wait_until_up(&[Stage::Recorder, Stage::Foxglove], Duration::from_secs(20));
+    set.wait_until_up(
+        &[ProcessKind::Recorder, ProcessKind::Foxglove],
+        Duration::from_secs(20),
+    );
     let address = format!("127.0.0.1:{port}");
     assert!(
         wait_for_tcp(&address, Duration::from_secs(10)),
@@ -115,13 +118,13 @@ fn a_websocket_client_receives_the_cell_s_frames_from_a_running_set() {
     let pid = set.pid("foxglove").expect("dynreg-foxglove runs") as i32;
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(pid, libc::SIGSTOP) };
-    let before = set.wait_for_heartbeat(Stage::Output, Duration::from_secs(10), |_| true);
-    let after = set.wait_for_samples(Stage::Output, 1000, Duration::from_secs(20));
+    let before = set.wait_for_heartbeat(ProcessKind::Output, Duration::from_secs(10), |_| true);
+    let after = set.wait_for_samples(ProcessKind::Output, 1000, Duration::from_secs(20));
     // SAFETY: as above.
     unsafe { libc::kill(pid, libc::SIGCONT) };
     assert!(after.samples >= before.samples + 1000);
     // And it resumes serving.
-    let resumed = set.wait_for_heartbeat(Stage::Foxglove, Duration::from_secs(10), |_| true);
+    let resumed = set.wait_for_heartbeat(ProcessKind::Foxglove, Duration::from_secs(10), |_| true);
     assert_eq!(resumed.pid, pid as u32);
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut more = 0;

@@ -16,7 +16,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use dynreg_messages::service::ControlService;
-use dynreg_messages::{ControlOp, GateState, ReplyCode, Stage};
+use dynreg_messages::{ControlOp, GateState, ProcessKind, ReplyCode};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, free_port, repo, wait_for_tcp};
 
@@ -163,7 +163,7 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
             && l.contains("127.0.0.1:")),
         "registration logs the refusal with the peer:\n{log}"
     );
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         s.state == GateState::Tracking.code() && s.registration_id == armed
     });
 
@@ -224,18 +224,18 @@ fn a_client_that_never_reads_stalls_nothing() {
     let (set, port) = start("igtlslow", false);
     // Connects and never reads a byte.
     let silent = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    let from = set.wait_for_heartbeat(Stage::Igtl, Duration::from_secs(5), |_| true);
+    let from = set.wait_for_heartbeat(ProcessKind::Igtl, Duration::from_secs(5), |_| true);
     // The pipeline goes on (3 s of samples through to the output) while the server keeps
     // queueing for a client that takes nothing. (Its dropping once the socket buffers and
     // the queue are full is services/igtl/tests/clients.rs, on a mock clock.)
-    set.wait_for_samples(Stage::Output, 1500, Duration::from_secs(30));
+    set.wait_for_samples(ProcessKind::Output, 1500, Duration::from_secs(30));
     let records = python(&[&port.to_string(), "receive", "2"]);
     let targets = records
         .iter()
         .filter(|r| r["device"] == "ImplantTarget")
         .count();
     assert!(targets > 20, "the reading client still receives: {targets}");
-    let now = set.wait_for_heartbeat(Stage::Igtl, Duration::from_secs(5), |s| {
+    let now = set.wait_for_heartbeat(ProcessKind::Igtl, Duration::from_secs(5), |s| {
         s.beat > from.beat + 5
     });
     assert!(now.samples > from.samples, "the server kept producing");
@@ -283,8 +283,8 @@ fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
         .and_then(|w| w.parse().ok())
         .unwrap_or_else(|| panic!("no proposal id in {message:?}"));
     assert_eq!(set.registration_in_use(), armed, "a proposal is not used");
-    let from = set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |_| true);
-    let later = set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    let from = set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |_| true);
+    let later = set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         s.beat > from.beat + 2
     });
     assert_eq!(
@@ -320,7 +320,7 @@ fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
         Duration::from_secs(5),
         &["safety"],
     );
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         s.state == GateState::Holding.code()
     });
     std::thread::sleep(Duration::from_millis(50));
@@ -332,7 +332,7 @@ fn with_accept_plans_a_network_plan_is_a_bounded_proposal_until_accepted() {
     );
     let after = set.registration_in_use();
     assert!(after != 0 && after != armed, "{armed:016x} -> {after:016x}");
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         dynreg_messages::Reasons(s.reasons).contains(dynreg_messages::Reasons::NOT_REGISTERED)
     });
     // (A busy machine may answer no-fresh-target for a moment: asked again.)

@@ -286,7 +286,10 @@ fn a_second_command_publisher_cannot_open_and_a_second_gate_exits() {
     start_output(&mut set, &address);
     start_safety(&mut set);
     // The gate opens its publisher before its heartbeat: wait for the heartbeat.
-    set.wait_until_up(&[dynreg_messages::Stage::Safety], Duration::from_secs(10));
+    set.wait_until_up(
+        &[dynreg_messages::ProcessKind::Safety],
+        Duration::from_secs(10),
+    );
     let ports = Ports::new(set.instance(), "onepubtest").unwrap();
     match ports.publisher::<Command>(Topic::Command) {
         Err(PortsError::Taken { port, holders, .. }) => {

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use dynreg_config::CellConfig;
 use dynreg_messages::model::{chain_from_model, model_from_chain};
-use dynreg_messages::{GateState, ModelOrigin, Source, Stage, TargetFlags};
+use dynreg_messages::{GateState, ModelOrigin, ProcessKind, Source, TargetFlags};
 use dynreg_recording::read::Recording;
 use dynreg_registration::registration::Cell;
 use dynreg_system_tests::{Set, repo};
@@ -66,7 +66,7 @@ fn run_with_emulator(tag: &str, pin_table: bool) -> (Recording, CellConfig) {
     set.register();
     set.arm();
     // Two seconds' worth of commands reached the output after arming.
-    set.wait_for_samples(Stage::Output, 1000, Duration::from_secs(20));
+    set.wait_for_samples(ProcessKind::Output, 1000, Duration::from_secs(20));
     set.stop_all();
     let config = CellConfig::load(&set.config).unwrap();
     let recording = Recording::read(&set.path("recording.mcap")).expect("recording");

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use dynreg_messages::qos::SAMPLE_PERIOD_NS;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, HeaderFlags, Reasons, Stage, Target};
+use dynreg_messages::{Command, GateState, HeaderFlags, ProcessKind, Reasons, Target};
 use dynreg_runtime::{Ports, TopicSubscriber};
 use dynreg_system_tests::{HostWitness, Set, bin};
 
@@ -105,7 +105,7 @@ fn state(c: &Command) -> GateState {
 fn the_chain_delivers_every_sample_at_500_hz_without_loss() {
     let mut set = start_tracking("chain", "slow-drift");
     // Four seconds' worth: 2000 commands reached the output after arming.
-    set.wait_for_samples(Stage::Output, 2000, Duration::from_secs(30));
+    set.wait_for_samples(ProcessKind::Output, 2000, Duration::from_secs(30));
     set.stop_all();
 
     let report = lag_json(&set);
@@ -358,7 +358,7 @@ fn a_set_at_250_us_with_only_the_period_changed_starts_and_tracks() {
         );
         changed
     });
-    set.wait_for_samples(Stage::Output, 4000, Duration::from_secs(30));
+    set.wait_for_samples(ProcessKind::Output, 4000, Duration::from_secs(30));
     set.stop_all();
     let report = lag_json(&set);
     let sessions = report["sessions"].as_array().expect("sessions");

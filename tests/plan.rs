@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
-    Command, ControlOp, GateState, Reasons, ReplyCode, Stage, Target, TargetFlags,
+    Command, ControlOp, GateState, ProcessKind, Reasons, ReplyCode, Target, TargetFlags,
 };
 use dynreg_runtime::Ports;
 use dynreg_system_tests::Set;
@@ -51,7 +51,7 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
     let commands = ports.subscriber::<Command>(Topic::Command, 8192).unwrap();
     set.register();
     let captured = set.arm().registration_id;
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         s.state == GateState::Tracking.code() && s.registration_id == captured
     });
     // Registration hears the gate track from its commands within a few ms.
@@ -80,7 +80,7 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
         Duration::from_secs(5),
         &["safety"],
     );
-    set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         s.state == GateState::Holding.code()
     });
     std::thread::sleep(Duration::from_millis(100));
@@ -104,12 +104,12 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
         "{text}"
     );
     // The registration's heartbeat (dynreg status) names the step and the distance.
-    let beat = set.wait_for_heartbeat(Stage::Registration, Duration::from_secs(5), |s| {
+    let beat = set.wait_for_heartbeat(ProcessKind::Registration, Duration::from_secs(5), |s| {
         s.detail.as_str().contains("step 2 entry")
     });
     assert!(beat.detail.as_str().contains("arm it"), "{}", beat.detail);
     // Unarmed, nothing moves: the gate holds on the new id.
-    let held = set.wait_for_heartbeat(Stage::Safety, Duration::from_secs(5), |s| {
+    let held = set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |s| {
         Reasons(s.reasons).contains(Reasons::NOT_REGISTERED)
     });
     assert_eq!(held.state, GateState::Holding.code());

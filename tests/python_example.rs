@@ -12,7 +12,7 @@ use std::mem::{offset_of, size_of};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use dynreg_messages::{Command, GateState, JointSample, Stage};
+use dynreg_messages::{Command, GateState, JointSample, ProcessKind};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, python, repo};
 
@@ -145,10 +145,10 @@ fn follow_py_prints_what_the_set_recorded() {
     );
     set.wait_until_up(
         &[
-            Stage::Recorder,
-            Stage::Output,
-            Stage::Safety,
-            Stage::Registration,
+            ProcessKind::Recorder,
+            ProcessKind::Output,
+            ProcessKind::Safety,
+            ProcessKind::Registration,
         ],
         Duration::from_secs(20),
     );

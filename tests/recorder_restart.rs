@@ -7,8 +7,7 @@ use std::path::Path;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use dynreg_messages::Stage;
-use dynreg_supervision::StageKind;
+use dynreg_messages::ProcessKind;
 use dynreg_system_tests::{Set, bin, run_processes};
 
 /// `[recorder] flush_interval_ms` of the repository's configuration (its default).
@@ -45,7 +44,7 @@ impl Drop for Up {
 fn recorder_pid(run: &Path) -> Option<u32> {
     run_processes(run)
         .into_iter()
-        .find(|(kind, _)| *kind == Some(StageKind::Recorder))
+        .find(|(kind, _)| *kind == Some(ProcessKind::Recorder))
         .map(|(_, pid)| pid)
 }
 
@@ -82,7 +81,7 @@ fn a_killed_recorder_continues_in_the_next_segment_and_lag_reports_exactly_the_g
     set.arm();
 
     // The first recorder has recorded for a while (more than a flush interval's worth).
-    let first = set.wait_for_heartbeat(Stage::Recorder, Duration::from_secs(20), |s| {
+    let first = set.wait_for_heartbeat(ProcessKind::Recorder, Duration::from_secs(20), |s| {
         s.samples > 2_000
     });
     let old_pid = recorder_pid(&run).expect("the recorder's pid file");
@@ -99,7 +98,7 @@ fn a_killed_recorder_continues_in_the_next_segment_and_lag_reports_exactly_the_g
         &up_log,
         || segment.exists(),
     );
-    let second = set.wait_for_heartbeat(Stage::Recorder, Duration::from_secs(20), |s| {
+    let second = set.wait_for_heartbeat(ProcessKind::Recorder, Duration::from_secs(20), |s| {
         s.pid != old_pid && s.samples > 1_000
     });
     assert_ne!(second.pid, old_pid);
@@ -208,7 +207,7 @@ fn an_unwritable_recording_folder_is_a_fault_the_operator_sees_not_a_restart_loo
     );
     // Other stages keep running; the recorder is not started again: 500 more samples of
     // the acquisition (1 s) span several restart back-offs (200 ms, 400 ms).
-    set.wait_for_samples(Stage::Acquisition, 500, Duration::from_secs(20));
+    set.wait_for_samples(ProcessKind::Acquisition, 500, Duration::from_secs(20));
     let text = std::fs::read_to_string(&events).unwrap();
     let recorder_starts = text
         .lines()

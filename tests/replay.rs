@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dynreg_messages::{Stage, TargetFlags};
+use dynreg_messages::{ProcessKind, TargetFlags};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::Set;
 
@@ -48,7 +48,7 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     );
     original.register();
     // Two seconds of registered targets: 1000 samples handled after the capture.
-    original.wait_for_samples(Stage::Registration, 1000, Duration::from_secs(20));
+    original.wait_for_samples(ProcessKind::Registration, 1000, Duration::from_secs(20));
     original.stop_all();
     drop(original);
     let before = registered_targets(&first_path);
@@ -69,7 +69,7 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     );
     // Their subscribers are open before the first replayed sample is published.
     replay.wait_until_up(
-        &[Stage::Recorder, Stage::Registration],
+        &[ProcessKind::Recorder, ProcessKind::Registration],
         Duration::from_secs(10),
     );
     replay.start(
@@ -86,7 +86,7 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     // Registration has handled every replayed sample (the recorder drains what it was sent
     // when it stops, last).
     let original_joints = Recording::read(&first_path).unwrap().joints.len();
-    replay.wait_for_heartbeat(Stage::Registration, Duration::from_secs(10), |s| {
+    replay.wait_for_heartbeat(ProcessKind::Registration, Duration::from_secs(10), |s| {
         s.samples >= original_joints as u64
     });
     replay.stop_all();

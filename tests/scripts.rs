@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use dynreg_messages::{ModelOrigin, Source, Stage};
+use dynreg_messages::{ModelOrigin, ProcessKind, Source};
 use dynreg_recording::read::Recording;
 use dynreg_system_tests::{Set, bin_dir, repo};
 
@@ -51,12 +51,12 @@ impl Drop for Supervised {
 /// (the recording must hold more than 100 targets of each session).
 fn wait_for_session(set: &Set, source: Source) {
     let limit = Duration::from_secs(20);
-    let acquisition = set.wait_for_heartbeat(Stage::Acquisition, limit, |s| {
+    let acquisition = set.wait_for_heartbeat(ProcessKind::Acquisition, limit, |s| {
         s.mode == source.code() && s.samples > 0
     });
     let session = acquisition.session;
-    let seen = set.wait_for_heartbeat(Stage::Registration, limit, |s| s.session == session);
-    set.wait_for_heartbeat(Stage::Registration, limit, |s| {
+    let seen = set.wait_for_heartbeat(ProcessKind::Registration, limit, |s| s.session == session);
+    set.wait_for_heartbeat(ProcessKind::Registration, limit, |s| {
         s.session == session && s.samples >= seen.samples + 200
     });
 }
@@ -205,7 +205,11 @@ fn any_source_swaps_for_any_other_while_the_rest_keeps_running() {
         assert!(n > 100, "session {session:016x}: {n} targets");
     }
     // The rest kept running: one registration, one gate, one output process throughout.
-    for stage in [Stage::Registration, Stage::Safety, Stage::Output] {
+    for stage in [
+        ProcessKind::Registration,
+        ProcessKind::Safety,
+        ProcessKind::Output,
+    ] {
         let mut pids: Vec<u32> = recording
             .status
             .iter()

@@ -288,8 +288,9 @@ impl ReplyCode {
 }
 
 wire_enum! {
-    /// Which process a heartbeat comes from.
-    Stage {
+    /// Which process of a set: a heartbeat's sender, a process of the plan, a fault's
+    /// victim. Its start order, binary and priority are in `process.rs`.
+    ProcessKind {
         /// `dynreg-acquisition`.
         Acquisition = 1 => "acquisition",
         /// `dynreg-registration`.
@@ -304,6 +305,9 @@ wire_enum! {
         Igtl = 8 => "igtl",
         /// `dynreg-foxglove`: the live view for the Foxglove app.
         Foxglove = 9 => "foxglove",
+        /// `dynreg-sim-rc8`: the simulated controller (no heartbeat: its liveness is its
+        /// process).
+        SimRc8 = 10 => "sim-rc8",
     }
 }
 

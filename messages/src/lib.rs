@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 mod codes;
 pub mod model;
+mod process;
 pub mod qos;
 pub mod service;
 mod text;

@@ -10,9 +10,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dynreg_messages::service::{ControlService, Instance, Topic};
-use dynreg_messages::{ControlOp, ControlReply, ControlRequest, Stage, StageStatus};
+use dynreg_messages::{ControlOp, ControlReply, ControlRequest, ProcessKind, StageStatus};
 use dynreg_runtime::Ports;
-use dynreg_supervision::StageKind;
 
 /// The folder of the workspace's binaries for the profile the tests were built with.
 pub fn bin_dir() -> PathBuf {
@@ -107,7 +106,7 @@ impl Set {
 
     /// Starts the plan's stage `kind` (its binary, named as `dynreg up` names it) with
     /// `--config`, `--instance` and `args`.
-    pub fn start_stage(&mut self, kind: StageKind, args: &[&str]) {
+    pub fn start_stage(&mut self, kind: ProcessKind, args: &[&str]) {
         self.start(kind.name(), kind.binary(), args)
     }
 
@@ -300,7 +299,7 @@ impl Set {
     /// it handled: this is how a test waits for a stage to be ready or to have done work.
     pub fn wait_for_heartbeat(
         &self,
-        stage: Stage,
+        stage: ProcessKind,
         timeout: Duration,
         done: impl Fn(&StageStatus) -> bool,
     ) -> StageStatus {
@@ -336,14 +335,14 @@ impl Set {
     /// Waits until `stage` has handled `n` samples more than its next heartbeat counts (the
     /// run lasts that long, whatever the host's speed), and returns the heartbeat that
     /// showed it.
-    pub fn wait_for_samples(&self, stage: Stage, n: u64, timeout: Duration) -> StageStatus {
+    pub fn wait_for_samples(&self, stage: ProcessKind, n: u64, timeout: Duration) -> StageStatus {
         let from = self.wait_for_heartbeat(stage, timeout, |_| true).samples;
         self.wait_for_heartbeat(stage, timeout, |s| s.samples >= from + n)
     }
 
     /// Waits for the first heartbeat of each of `stages` (see [`Set::wait_for_heartbeat`]):
     /// their ports are open, so nothing published from now on misses their subscribers.
-    pub fn wait_until_up(&self, stages: &[Stage], timeout: Duration) {
+    pub fn wait_until_up(&self, stages: &[ProcessKind], timeout: Duration) {
         for &stage in stages {
             self.wait_for_heartbeat(stage, timeout, |_| true);
         }
@@ -523,7 +522,7 @@ impl Set {
     /// Stops every child in the plan's stop order (acquisition first, recorder last), then
     /// any other.
     pub fn stop_all(&mut self) {
-        for kind in StageKind::stop_order() {
+        for kind in ProcessKind::stop_order() {
             self.stop(kind.name());
         }
         let rest: Vec<String> = self.children.iter().map(|(n, _)| n.clone()).collect();
@@ -544,14 +543,14 @@ impl Drop for Set {
 
 /// The processes a supervised run folder names: the supervisor (`None`) and each stage
 /// of `pids/`, with their pids (read once: after a kill the files are what is left).
-pub fn run_processes(run: &Path) -> Vec<(Option<StageKind>, u32)> {
+pub fn run_processes(run: &Path) -> Vec<(Option<ProcessKind>, u32)> {
     let dir = dynreg_supervision::RunDir::new(run);
     let mut out = Vec::new();
     if let Some(sup) = dir.supervisor().expect("supervisor.pid") {
         out.push((None, sup.pid));
     }
     for p in dir.stages().expect("pids/") {
-        out.push((StageKind::from_name(&p.name), p.pid));
+        out.push((ProcessKind::from_name(&p.name), p.pid));
     }
     out
 }
@@ -560,12 +559,12 @@ pub fn run_processes(run: &Path) -> Vec<(Option<StageKind>, u32)> {
 /// or a zombie nobody reaps: an orphan's parent here may not reap it); how long that took,
 /// or the ones still running at `timeout`.
 pub fn wait_until_exited(
-    processes: &[(Option<StageKind>, u32)],
+    processes: &[(Option<ProcessKind>, u32)],
     timeout: Duration,
-) -> Result<Duration, Vec<(Option<StageKind>, u32)>> {
+) -> Result<Duration, Vec<(Option<ProcessKind>, u32)>> {
     let start = Instant::now();
     loop {
-        let running: Vec<(Option<StageKind>, u32)> = processes
+        let running: Vec<(Option<ProcessKind>, u32)> = processes
             .iter()
             .filter(|(kind, pid)| {
                 let binary = kind.map_or(dynreg_supervision::process::SUPERVISOR_BINARY, |k| {

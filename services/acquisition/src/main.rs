@@ -13,7 +13,7 @@ use dynreg_config::CellConfig;
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{
-    DigitizerModel, Health, JointSample, ModelOrigin, SampleQuality, Source, Stage, Truth,
+    DigitizerModel, Health, JointSample, ModelOrigin, ProcessKind, SampleQuality, Source, Truth,
 };
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
@@ -197,7 +197,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let instance = args.stage.instance()?;
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("acquisition", 20);
-    let ports = Ports::new(instance, Stage::Acquisition.name())?;
+    let ports = Ports::new(instance, ProcessKind::Acquisition.name())?;
     let mut source = open_source(&args, &config, &ports)?;
     let publisher = ports.publisher::<JointSample>(Topic::Joints)?;
     let model_publisher = ports.publisher::<DigitizerModel>(Topic::Digitizer)?;
@@ -208,7 +208,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         ModelOrigin::Configured,
         "configured",
     );
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Acquisition)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Acquisition)?;
     let mut stamper = Stamper::new(source.kind());
     heartbeat.status_mut().mode = source.kind().code();
     heartbeat.status_mut().session = stamper.session();

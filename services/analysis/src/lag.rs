@@ -14,7 +14,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use dynreg_messages::{HeaderFlags, ModelOrigin, Source, Stage, StageStatus, Timeline};
+use dynreg_messages::{HeaderFlags, ModelOrigin, ProcessKind, Source, StageStatus, Timeline};
 use dynreg_recording::writer::{GAPS_METADATA, GapReport};
 use serde::Serialize;
 
@@ -651,14 +651,14 @@ impl LagAnalyzer {
                         acc.last = *st;
                     }
                 }
-                if Stage::from_code(st.stage) == Some(Stage::Acquisition)
+                if ProcessKind::from_code(st.stage) == Some(ProcessKind::Acquisition)
                     && st.period_ns != 0
                     && st.session != 0
                     && self.periods.insert(st.session, st.period_ns).is_none()
                 {
                     self.settle_deadlines(Some(st.session));
                 }
-                if Stage::from_code(st.stage) == Some(Stage::Acquisition) {
+                if ProcessKind::from_code(st.stage) == Some(ProcessKind::Acquisition) {
                     // Heartbeats carry a running count: the last (largest) one per process
                     // and session is its total.
                     let late = self
@@ -940,7 +940,7 @@ impl LagAnalyzer {
                 let over_ns = acc.last.t_ns - acc.first.t_ns;
                 let cpu_ns = acc.last.cpu_ns.saturating_sub(acc.first.cpu_ns);
                 ProcessCpu {
-                    stage: Stage::from_code(*stage)
+                    stage: ProcessKind::from_code(*stage)
                         .map_or("unknown", |v| v.name())
                         .to_owned(),
                     pid: *pid,

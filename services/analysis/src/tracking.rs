@@ -30,7 +30,9 @@
 
 use std::collections::HashMap;
 
-use dynreg_messages::{CompensationFlags, HeaderFlags, PoseRows, Stage, TargetFlags, TruthKind};
+use dynreg_messages::{
+    CompensationFlags, HeaderFlags, PoseRows, ProcessKind, TargetFlags, TruthKind,
+};
 use dynreg_recording::writer::ARM_METADATA;
 
 use dynreg_recording::read::Recording;
@@ -336,7 +338,7 @@ pub fn recorded_period_ns(recording: &Recording) -> Option<u64> {
         .status
         .iter()
         .map(|s| &s.payload)
-        .find(|s| s.stage == Stage::Acquisition.code() && s.period_ns != 0)
+        .find(|s| s.stage == ProcessKind::Acquisition.code() && s.period_ns != 0)
         .map(|s| s.period_ns)
 }
 

@@ -13,7 +13,7 @@ use dynreg_analysis::synthetic::{
 };
 use dynreg_analysis::tracking::{TrackedPoint, Tracking, e2e_lags_us};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Feedback, HeaderFlags, OutputStatus, Source, Stage, StageStatus};
+use dynreg_messages::{Feedback, HeaderFlags, OutputStatus, ProcessKind, Source, StageStatus};
 use dynreg_recording::read::{ReadError, Recording, Tail};
 use dynreg_recording::replay::JointStream;
 use dynreg_recording::writer::{ClockAnchor, RecordCompression, Recorder, RecorderOptions};
@@ -105,9 +105,9 @@ fn write_scenario(path: &Path, finish: bool) -> Option<Recorder> {
     for beat in 1..=5 {
         status.beat = beat;
         status.stage = if beat % 2 == 0 {
-            Stage::Acquisition.code()
+            ProcessKind::Acquisition.code()
         } else {
-            Stage::Safety.code()
+            ProcessKind::Safety.code()
         };
         status.pid = 100;
         status.session = SESSION_A;
@@ -131,7 +131,7 @@ fn write_scenario(path: &Path, finish: bool) -> Option<Recorder> {
         record_sample(&mut rec, SESSION_B, Source::Replay, &s).unwrap();
     }
     let mut status_b = StageStatus {
-        stage: Stage::Acquisition.code(),
+        stage: ProcessKind::Acquisition.code(),
         pid: 200,
         session: SESSION_B,
         late_periods: 2,

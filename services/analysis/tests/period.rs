@@ -6,7 +6,7 @@ use std::path::Path;
 
 use dynreg_analysis::lag::{ASSUMED_PERIOD_NS, LagOptions, LagReport, PeriodSource, analyze_file};
 use dynreg_analysis::synthetic::{TYPICAL_HOPS_NS, record_sample, uniform_run};
-use dynreg_messages::{Source, Stage, StageStatus};
+use dynreg_messages::{ProcessKind, Source, StageStatus};
 use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions};
 
 const KHZ_SESSION: u64 = 0x1000;
@@ -31,7 +31,7 @@ fn write_khz(rec: &mut Recorder, heartbeat_period_ns: u64) {
         record_sample(rec, KHZ_SESSION, Source::Sim, &s).unwrap();
         if i == 100 {
             let beat = StageStatus {
-                stage: Stage::Acquisition.code(),
+                stage: ProcessKind::Acquisition.code(),
                 pid: 77,
                 beat: 1,
                 session: KHZ_SESSION,

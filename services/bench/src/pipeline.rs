@@ -6,18 +6,19 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use dynreg_supervision::{RunDir, StageKind};
+use dynreg_messages::ProcessKind;
+use dynreg_supervision::RunDir;
 
 use crate::error::{BenchError, io};
 use crate::procs;
 
 /// The pipeline's stages with a pid file, in pipeline order (the recorder last).
-pub const STAGES: [StageKind; 5] = [
-    StageKind::Acquisition,
-    StageKind::Registration,
-    StageKind::Safety,
-    StageKind::Output,
-    StageKind::Recorder,
+pub const STAGES: [ProcessKind; 5] = [
+    ProcessKind::Acquisition,
+    ProcessKind::Registration,
+    ProcessKind::Safety,
+    ProcessKind::Output,
+    ProcessKind::Recorder,
 ];
 
 /// What every set of a run is started with.
@@ -160,7 +161,7 @@ impl PipelineSet {
     }
 
     /// The pid of a stage now (from its pid file).
-    pub fn pid(&self, stage: StageKind) -> Option<u32> {
+    pub fn pid(&self, stage: ProcessKind) -> Option<u32> {
         procs::read_pid(&RunDir::new(&self.run_dir).pid_file(stage))
     }
 

@@ -10,8 +10,8 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use dynreg_messages::ProcessKind;
 use dynreg_runtime::clock::now_ns;
-use dynreg_supervision::StageKind;
 
 use crate::baseline::{self, UdpChain};
 use crate::error::{BenchError, io};
@@ -364,13 +364,13 @@ impl Runner {
         // The gate restarts disarmed: it goes after the stages whose "first sent" needs an
         // armed gate, and the recorder last (its restart starts a new segment).
         let order = [
-            StageKind::Acquisition,
-            StageKind::Registration,
-            StageKind::Output,
-            StageKind::Safety,
-            StageKind::Recorder,
+            ProcessKind::Acquisition,
+            ProcessKind::Registration,
+            ProcessKind::Output,
+            ProcessKind::Safety,
+            ProcessKind::Recorder,
         ];
-        let mut kills: Vec<(StageKind, u64)> = Vec::new();
+        let mut kills: Vec<(ProcessKind, u64)> = Vec::new();
         for kind in order {
             let Some(old) = set.pid(kind) else {
                 say(&format!("  {}: no pid file, not killed", kind.name()));
@@ -386,7 +386,7 @@ impl Runner {
             if !back {
                 say(&format!("  {} was not restarted within 15 s", kind.name()));
             }
-            if kind == StageKind::Safety {
+            if kind == ProcessKind::Safety {
                 // Re-armed so that the stages after it run tracking again.
                 crate::procs::wait_until(Duration::from_secs(5), || set.arm(&registration));
             }
@@ -402,7 +402,7 @@ impl Runner {
             .map(|(kind, t_kill)| {
                 let name = kind.name();
                 let backoff_ms = restart_backoffs_ms(&events, name).first().copied();
-                let (first, first_sent, note) = if kind == StageKind::Recorder {
+                let (first, first_sent, note) = if kind == ProcessKind::Recorder {
                     let first = run
                         .segment_first_joint_log_ns
                         .get(1)
@@ -423,7 +423,7 @@ impl Runner {
                         .trace
                         .first_through_after(t_kill, true)
                         .map(|a| ms(t_kill, a.t_end_ns));
-                    let note = (kind == StageKind::Safety).then(|| {
+                    let note = (kind == ProcessKind::Safety).then(|| {
                         "restarts disarmed; first sent after the runner re-armed it".to_owned()
                     });
                     (first, sent, note)

@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 use anyhow::bail;
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
-    Command, Feedback, GateMode, GateState, Health, OutputMode, OutputStatus, Reasons,
-    SampleQuality, Source, Stage, StageStatus, Target,
+    Command, Feedback, GateMode, GateState, Health, OutputMode, OutputStatus, ProcessKind, Reasons,
+    SampleQuality, Source, StageStatus, Target,
 };
 use dynreg_runtime::ports::Svc;
 use dynreg_runtime::ports::{ipc_config, node_name};
@@ -224,7 +224,7 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
         .map(|d| std::fs::read_to_string(d.join("events.log")).unwrap_or_default())
         .unwrap_or_default();
     let mut stages = Vec::new();
-    let newest_beat = |stage: Stage| {
+    let newest_beat = |stage: ProcessKind| {
         heard
             .iter()
             .filter(|(s, _)| s.stage == stage.code())
@@ -234,7 +234,7 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
     };
     let mut registration_to_arm = None;
     let mut gate_armed_with = None;
-    for stage in Stage::ALL {
+    for stage in ProcessKind::ALL {
         let node = nodes
             .iter()
             .find(|(n, _, alive)| n == stage.name() && *alive);
@@ -244,10 +244,10 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
             && b.registration_id != 0
         {
             match stage {
-                Stage::Registration => {
+                ProcessKind::Registration => {
                     registration_to_arm = Some(registration_text(b.registration_id))
                 }
-                Stage::Safety
+                ProcessKind::Safety
                     if matches!(
                         GateState::from_code(b.state),
                         Some(GateState::Tracking | GateState::Holding)
@@ -293,7 +293,7 @@ fn commissioned(config: &Path) -> String {
 
 /// The holders of every port that admits one, against the stage that should hold it.
 fn writers(ports: &Ports, instance: &Instance) -> anyhow::Result<Vec<Writer>> {
-    let judge = |service: &str, expected: Stage, holders: Vec<PortHolder>| {
+    let judge = |service: &str, expected: ProcessKind, holders: Vec<PortHolder>| {
         let want = node_name(instance, expected.name());
         let ok = holders.is_empty()
             || (holders.len() == 1 && holders[0].node.as_deref() == Some(want.as_str()));
@@ -307,27 +307,27 @@ fn writers(ports: &Ports, instance: &Instance) -> anyhow::Result<Vec<Writer>> {
     Ok(vec![
         judge(
             Topic::Target.suffix(),
-            Stage::Registration,
+            ProcessKind::Registration,
             ports.publishers::<Target>(Topic::Target)?,
         ),
         judge(
             Topic::Command.suffix(),
-            Stage::Safety,
+            ProcessKind::Safety,
             ports.publishers::<Command>(Topic::Command)?,
         ),
         judge(
             Topic::Feedback.suffix(),
-            Stage::Output,
+            ProcessKind::Output,
             ports.publishers::<Feedback>(Topic::Feedback)?,
         ),
         judge(
             ControlService::Gate.suffix(),
-            Stage::Safety,
+            ProcessKind::Safety,
             ports.servers(ControlService::Gate)?,
         ),
         judge(
             ControlService::Registration.suffix(),
-            Stage::Registration,
+            ProcessKind::Registration,
             ports.servers(ControlService::Registration)?,
         ),
     ])
@@ -364,7 +364,7 @@ fn last_error(log: &Path) -> Option<String> {
 }
 
 fn stage_view(
-    stage: Stage,
+    stage: ProcessKind,
     beat: Option<&(StageStatus, StageStatus)>,
     pid: Option<u32>,
     alive: bool,
@@ -392,14 +392,14 @@ fn stage_view(
         };
     };
     let (state, reasons) = match stage {
-        Stage::Safety => (
+        ProcessKind::Safety => (
             GateState::from_code(b.state).map_or("?".into(), |s| {
                 let mode = GateMode::from_code(b.mode).map_or("?", |m| m.name());
                 format!("{s} ({mode})")
             }),
             Reasons(b.reasons).names(),
         ),
-        Stage::Output => (
+        ProcessKind::Output => (
             format!(
                 "{} {}",
                 OutputMode::from_code(b.mode).map_or("?", |m| m.name()),
@@ -407,7 +407,7 @@ fn stage_view(
             ),
             Vec::new(),
         ),
-        Stage::Acquisition => (
+        ProcessKind::Acquisition => (
             Source::from_code(b.mode).map_or("?", |s| s.name()).into(),
             SampleQuality(b.reasons).names(),
         ),

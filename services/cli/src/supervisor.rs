@@ -29,14 +29,14 @@ use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, bail};
 use dynreg_messages::service::{Instance, Topic};
-use dynreg_messages::{OutputMode, Stage, StageStatus, qos};
+use dynreg_messages::{OutputMode, ProcessKind, StageStatus, qos};
 use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
 use dynreg_runtime::signals::Shutdown;
 use dynreg_runtime::{PolledSubscriber, Ports, now_ns};
 use dynreg_supervision::exits::{PidFd, wait_any_exit};
 use dynreg_supervision::{
     AfterExit, Exit, Plan, PlanOptions, PlannedStage, RestartPolicy, RunDir, RunProcess,
-    SimRc8Choice, StageKind, StageLife, Watch,
+    SimRc8Choice, StageLife, Watch,
 };
 
 /// `dynreg up` options.
@@ -147,15 +147,15 @@ fn dry_run(args: &UpArgs) -> anyhow::Result<ExitCode> {
                     "stage": s.kind.name(),
                     "binary": s.kind.binary(),
                     "args": s.args,
-                    "heartbeat": s.kind.heartbeat().is_some(),
+                    "heartbeat": s.kind.has_heartbeat(),
                     "realtime_priority": s.kind.realtime_priority(),
                     "source_args": s.kind.takes_source_args(),
                 })
             })
             .collect();
-        let stop: Vec<&str> = StageKind::stop_order()
+        let stop: Vec<&str> = ProcessKind::stop_order()
             .filter(|k| plan.get(*k).is_some())
-            .map(StageKind::name)
+            .map(ProcessKind::name)
             .collect();
         println!(
             "{}",
@@ -270,7 +270,7 @@ struct Set {
 
 impl Set {
     fn stop_all(&mut self) {
-        for kind in StageKind::stop_order() {
+        for kind in ProcessKind::stop_order() {
             if let Some(i) = self.stages.iter().position(|s| s.planned.kind == kind) {
                 let grace = self.stop_grace;
                 stop_stage(&mut self.run, &mut self.stages[i], grace);
@@ -358,7 +358,7 @@ pub fn up(args: UpArgs) -> anyhow::Result<ExitCode> {
             child: None,
             exit_fd: None,
             started: Instant::now(),
-            life: StageLife::new(policy, planned.kind.heartbeat().is_some()),
+            life: StageLife::new(policy, planned.kind.has_heartbeat()),
             ever_started: false,
         })
         .collect();
@@ -410,14 +410,10 @@ fn supervise(
             }
         }
         status.drain(|beat| {
-            let Some(stage) = Stage::from_code(beat.stage) else {
+            let Some(stage) = ProcessKind::from_code(beat.stage) else {
                 return;
             };
-            if let Some(s) = set
-                .stages
-                .iter_mut()
-                .find(|s| s.planned.kind.heartbeat() == Some(stage))
-            {
+            if let Some(s) = set.stages.iter_mut().find(|s| s.planned.kind == stage) {
                 s.life.heartbeat(beat.pid, now);
             }
         })?;
@@ -740,7 +736,7 @@ pub fn down(run: Option<PathBuf>, timeout: Duration) -> anyhow::Result<ExitCode>
         );
         for p in &orphans {
             signal(p.pid, libc::SIGTERM);
-            let binary = StageKind::from_name(&p.name).map_or("", StageKind::binary);
+            let binary = ProcessKind::from_name(&p.name).map_or("", ProcessKind::binary);
             wait_gone(p, binary, deadline);
         }
     }

@@ -13,7 +13,7 @@ use dynreg_denso_output::stage::{Event, OutputSettings, OutputStage, StageOutput
 use dynreg_kinematics::denso::pose_to_denso_p;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, Stage, qos};
+use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, ProcessKind, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, Pacing, paced_loop};
 use dynreg_runtime::{
@@ -87,10 +87,10 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("denso-output", 25);
-    let ports = Ports::new(instance, Stage::Output.name())?;
+    let ports = Ports::new(instance, ProcessKind::Output.name())?;
     let commands = ports.subscriber::<Command>(Topic::Command, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let feedback = ports.publisher::<Feedback>(Topic::Feedback)?;
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Output)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Output)?;
     heartbeat.status_mut().mode = mode.code();
     let mut out = StageOutput::with_capacity(qos::STAGE_SUBSCRIBER_BUFFER + 4);
     stage.start(link.as_mut(), &now_ns, &mut out);

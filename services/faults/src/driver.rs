@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use dynreg_config::CellConfig;
+use dynreg_messages::ProcessKind;
 use dynreg_messages::service::{ControlService, Instance};
 use dynreg_messages::{ControlOp, GateState, ReplyCode};
 use dynreg_runtime::now_ns;
-use dynreg_supervision::StageKind;
 
 use crate::read;
 use crate::schedule::{self, FaultKind, Process, STOP_MS};
@@ -250,12 +250,12 @@ fn arm_first(set: &mut Set) -> anyhow::Result<()> {
 fn inject(set: &mut Set, kind: FaultKind) -> anyhow::Result<Injection> {
     set.poll()?;
     let stage = |p: Process| match p {
-        Process::Acquisition => Some(StageKind::Acquisition),
-        Process::Registration => Some(StageKind::Registration),
-        Process::Safety => Some(StageKind::Safety),
-        Process::Output => Some(StageKind::Output),
-        Process::Recorder => Some(StageKind::Recorder),
-        Process::Controller => Some(StageKind::SimRc8),
+        Process::Acquisition => Some(ProcessKind::Acquisition),
+        Process::Registration => Some(ProcessKind::Registration),
+        Process::Safety => Some(ProcessKind::Safety),
+        Process::Output => Some(ProcessKind::Output),
+        Process::Recorder => Some(ProcessKind::Recorder),
+        Process::Controller => Some(ProcessKind::SimRc8),
         Process::Supervisor => None,
     };
     let pid_of = |set: &Set, p: Process| {

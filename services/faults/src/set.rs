@@ -13,18 +13,18 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
-    Command, ControlOp, ControlReply, ControlRequest, GateState, Stage, StageStatus,
+    Command, ControlOp, ControlReply, ControlRequest, GateState, ProcessKind, StageStatus,
 };
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
-use dynreg_supervision::{RunDir, StageKind};
+use dynreg_supervision::RunDir;
 
 /// The stages with a heartbeat in a set with the simulated controller.
-const HEARTBEATS: [Stage; 5] = [
-    Stage::Recorder,
-    Stage::Output,
-    Stage::Safety,
-    Stage::Registration,
-    Stage::Acquisition,
+const HEARTBEATS: [ProcessKind; 5] = [
+    ProcessKind::Recorder,
+    ProcessKind::Output,
+    ProcessKind::Safety,
+    ProcessKind::Registration,
+    ProcessKind::Acquisition,
 ];
 
 /// Where the set's files go and which binaries run it.
@@ -182,7 +182,7 @@ impl Set {
         let deadline = Instant::now() + timeout;
         loop {
             self.poll()?;
-            let missing: Vec<Stage> = HEARTBEATS
+            let missing: Vec<ProcessKind> = HEARTBEATS
                 .into_iter()
                 .filter(|s| self.beats.get(&s.code()).is_none_or(|b| b.1 <= since_ns))
                 .collect();
@@ -252,7 +252,7 @@ impl Set {
     }
 
     /// The pid of a process of the run (`None`: the supervisor) from its pid file.
-    pub fn pid(&self, stage: Option<StageKind>) -> Option<u32> {
+    pub fn pid(&self, stage: Option<ProcessKind>) -> Option<u32> {
         let run = RunDir::new(&self.files.run);
         match stage {
             None => run.supervisor().ok().flatten().map(|p| p.pid),

@@ -4,7 +4,7 @@ use std::net::IpAddr;
 use std::time::Duration;
 
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, Health, Stage, Target, qos};
+use dynreg_messages::{Command, Feedback, Health, ProcessKind, Target, qos};
 use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::ClockAnchor;
 use dynreg_runtime::args::StageArgs;
@@ -36,12 +36,12 @@ pub fn run(args: &StageArgs, listen: &Listen) -> Result<ExitReason, Failure> {
     let bind = listen.bind.unwrap_or_else(|| cell.foxglove.bind_ip());
     let port = listen.port.unwrap_or(cell.foxglove.port);
     let shutdown = Shutdown::install()?;
-    let ports = Ports::new(instance.clone(), Stage::Foxglove.name())?;
+    let ports = Ports::new(instance.clone(), ProcessKind::Foxglove.name())?;
     let buffer = qos::STAGE_SUBSCRIBER_BUFFER;
     let target = ports.polled_subscriber::<Target>(Topic::Target, buffer)?;
     let command = ports.polled_subscriber::<Command>(Topic::Command, buffer)?;
     let feedback = ports.polled_subscriber::<Feedback>(Topic::Feedback, buffer)?;
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Foxglove)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Foxglove)?;
     // A port in use is the configuration's to fix: exit 2, which the supervisor does not
     // restart; the set runs on without the view.
     let server = LiveServer::start(&instance, bind, port)

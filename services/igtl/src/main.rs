@@ -12,7 +12,7 @@ use dynreg_igtl::clients::{Clients, DropReason, Limits, Polled};
 use dynreg_igtl::task::{Devices, IgtlTask, Input, Note, Output, PlanAnswer, TaskConfig};
 use dynreg_igtl::wire::{DeviceName, HEADER_SIZE};
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, Feedback, Health, Stage, StageStatus, Target};
+use dynreg_messages::{Command, Feedback, Health, ProcessKind, StageStatus, Target};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
@@ -77,14 +77,14 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     };
 
     let shutdown = Shutdown::install()?;
-    let ports = Ports::new(instance, Stage::Igtl.name())?;
+    let ports = Ports::new(instance, ProcessKind::Igtl.name())?;
     // Polled, never waited on: the pipeline's publishers wake no one for this process.
     let targets = ports.polled_subscriber::<Target>(Topic::Target, 64)?;
     let commands = ports.polled_subscriber::<Command>(Topic::Command, 64)?;
     let feedback = ports.polled_subscriber::<Feedback>(Topic::Feedback, 64)?;
     let status = ports.polled_subscriber::<StageStatus>(Topic::Status, 64)?;
     let control = ports.control_client(ControlService::Registration)?;
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Igtl)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Igtl)?;
 
     let mut clients: Option<Clients> = None;
     let mut bind_error = String::new();

@@ -31,7 +31,7 @@
 use dynreg_kinematics::{Pose, pose};
 use dynreg_messages::{
     Command, ControlOp, ControlReply, ControlRequest, Feedback, GateMode, GateState, Peer,
-    PoseRows, Reasons, ReplyCode, Stage, StageStatus, Target, TargetFlags,
+    PoseRows, ProcessKind, Reasons, ReplyCode, StageStatus, Target, TargetFlags,
 };
 
 use crate::poses::{matrix_from_rows, rows_from_matrix};
@@ -312,7 +312,7 @@ impl IgtlTask {
             }
         }
         for h in input.heartbeats {
-            if h.stage == Stage::Safety.code() {
+            if h.stage == ProcessKind::Safety.code() {
                 self.from_heartbeats = Some(HeardGate {
                     state: GateState::from_code(h.state),
                     mode: GateMode::from_code(h.mode),

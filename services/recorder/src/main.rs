@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use dynreg_messages::{Health, Stage};
+use dynreg_messages::{Health, ProcessKind};
 use dynreg_recorder::frames::FrameRecorder;
 use dynreg_recorder::inputs::{Inputs, StepError};
 use dynreg_recorder::stop::{FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, process_alive};
@@ -53,7 +53,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         }
     };
     let shutdown = Shutdown::install()?;
-    let ports = Ports::new(instance.clone(), Stage::Recorder.name())?;
+    let ports = Ports::new(instance.clone(), ProcessKind::Recorder.name())?;
     let inputs = Inputs::open(&ports)?;
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
@@ -92,7 +92,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         calibration,
         ..options
     };
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Recorder)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Recorder)?;
     let created = if args.overwrite {
         Recorder::create(&args.out, options)
     } else {

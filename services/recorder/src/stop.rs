@@ -38,7 +38,7 @@ pub struct StageWatch {
 pub struct Awaited {
     /// Its pid.
     pub pid: u32,
-    /// Its [`dynreg_messages::Stage`] code.
+    /// Its [`dynreg_messages::ProcessKind`] code.
     pub stage: u32,
 }
 

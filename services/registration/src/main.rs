@@ -10,8 +10,8 @@ use dynreg_config::wake::WakeMode;
 use dynreg_kinematics::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
-    Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Stage, Target,
-    qos,
+    Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, ProcessKind,
+    Target, qos,
 };
 use dynreg_registration::calibration::CalibrationInUse;
 use dynreg_registration::calibration_pose::{CalibrationMotion, MoveLimits};
@@ -122,7 +122,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("registration", 20);
-    let ports = Ports::new(instance, Stage::Registration.name())?;
+    let ports = Ports::new(instance, ProcessKind::Registration.name())?;
     let joints = ports.subscriber::<JointSample>(Topic::Joints, qos::STAGE_SUBSCRIBER_BUFFER)?;
     // Paced by the joints alone: the feedback and the session's model are read on each
     // wake-up (acquisition sends a model before the session's first sample), so they cost no
@@ -136,7 +136,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let commands = ports.polled_subscriber::<Command>(Topic::Command, 64)?;
     let targets = ports.publisher::<Target>(Topic::Target)?;
     let control = ports.control_server(ControlService::Registration)?;
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Registration)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Registration)?;
     tracing::info!("running");
 
     // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.

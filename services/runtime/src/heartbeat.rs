@@ -1,7 +1,7 @@
 //! The stage heartbeat on `dynreg/status`, with the rate measured over the last second.
 
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Health, Stage, StageStatus, Text, qos};
+use dynreg_messages::{Health, ProcessKind, StageStatus, Text, qos};
 
 use crate::ports::{Ports, PortsError, TopicPublisher};
 
@@ -50,7 +50,7 @@ impl RateWindow {
 
 impl Heartbeat {
     /// A heartbeat for `stage` from this process.
-    pub fn new(ports: &Ports, stage: Stage) -> Result<Self, PortsError> {
+    pub fn new(ports: &Ports, stage: ProcessKind) -> Result<Self, PortsError> {
         let publisher = ports.publisher::<StageStatus>(Topic::Status)?;
         let status = StageStatus {
             stage: stage.code(),

@@ -9,7 +9,9 @@ use dynreg_config::commissioning::ArmPermit;
 use dynreg_config::wake::WakeMode;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, ControlOp, Feedback, GateState, Health, Stage, Target, Text, qos};
+use dynreg_messages::{
+    Command, ControlOp, Feedback, GateState, Health, ProcessKind, Target, Text, qos,
+};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
@@ -48,7 +50,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
 
     let shutdown = Shutdown::install()?;
     dynreg_runtime::realtime::request("safety", 30);
-    let ports = Ports::new(instance, Stage::Safety.name())?;
+    let ports = Ports::new(instance, ProcessKind::Safety.name())?;
     let targets = ports.subscriber::<Target>(Topic::Target, qos::STAGE_SUBSCRIBER_BUFFER)?;
     // Paced by the targets: the output's feedback is read on every wake-up, and its
     // timeout is a deadline of the loop (`next_deadline_ns`), so it needs no wake-up.
@@ -56,7 +58,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
         ports.polled_subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let commands = ports.publisher::<Command>(Topic::Command)?;
     let control = ports.control_server(ControlService::Gate)?;
-    let mut heartbeat = Heartbeat::new(&ports, Stage::Safety)?;
+    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Safety)?;
     tracing::info!(state = %gate.state(), mode = %gate.mode(), "running");
 
     // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.

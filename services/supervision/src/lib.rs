@@ -17,6 +17,6 @@ pub mod plan;
 pub mod policy;
 pub mod process;
 
-pub use plan::{Plan, PlanOptions, PlannedStage, SimRc8Choice, StageKind};
+pub use plan::{Plan, PlanOptions, PlannedStage, SimRc8Choice};
 pub use policy::{AfterExit, Exit, RestartPolicy, StageLife, Watch};
 pub use process::{ProcessState, RunDir, RunProcess};

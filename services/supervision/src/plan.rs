@@ -6,128 +6,7 @@ use std::path::{Path, PathBuf};
 
 use dynreg_config::output::OutputConfig;
 use dynreg_messages::service::Instance;
-use dynreg_messages::{OutputMode, Stage};
-
-/// One kind of process of a set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum StageKind {
-    /// `dynreg-recorder`: every topic into the run's MCAP file.
-    Recorder,
-    /// `dynreg-sim-rc8`: the simulated controller (when the output talks to loopback).
-    SimRc8,
-    /// `dynreg-denso-output`: commands to the controller.
-    Output,
-    /// `dynreg-safety`: the gate.
-    Safety,
-    /// `dynreg-registration`: joints to targets.
-    Registration,
-    /// `dynreg-acquisition`: the digitizer (or its simulation, or a replay).
-    Acquisition,
-    /// `dynreg-igtl`: the OpenIGTLink server for 3D Slicer (`[igtl] enabled`), off the hot
-    /// path: started after the pipeline, stopped first.
-    Igtl,
-    /// `dynreg-foxglove`: the live view for the Foxglove app (`[foxglove] enabled`), off
-    /// the hot path like the OpenIGTLink server.
-    Foxglove,
-}
-
-impl StageKind {
-    /// The start order: the recorder first (it records everything that follows), the
-    /// controller before the output that connects to it, then downstream first so that every
-    /// stage's consumer is listening before its first sample, the acquisition last of the
-    /// pipeline; then the viewers.
-    pub const START_ORDER: [StageKind; 8] = [
-        StageKind::Recorder,
-        StageKind::SimRc8,
-        StageKind::Output,
-        StageKind::Safety,
-        StageKind::Registration,
-        StageKind::Acquisition,
-        StageKind::Igtl,
-        StageKind::Foxglove,
-    ];
-
-    /// The stop order, the start order reversed: upstream first, so the gate sees its input
-    /// end and holds while the output still runs and sends that hold; the recorder last, so
-    /// it records the stop.
-    pub fn stop_order() -> impl Iterator<Item = StageKind> {
-        Self::START_ORDER.into_iter().rev()
-    }
-
-    /// The name in the run folder (`logs/<name>.log`, `pids/<name>.pid`), in
-    /// `events.log`, and (for stages with a heartbeat) in `dynreg status`.
-    pub fn name(self) -> &'static str {
-        match self {
-            StageKind::Recorder => "recorder",
-            StageKind::SimRc8 => "sim-rc8",
-            StageKind::Output => "denso-output",
-            StageKind::Safety => "safety",
-            StageKind::Registration => "registration",
-            StageKind::Acquisition => "acquisition",
-            StageKind::Igtl => "igtl",
-            StageKind::Foxglove => "foxglove",
-        }
-    }
-
-    /// The kind named `name` (as [`StageKind::name`] spells it).
-    pub fn from_name(name: &str) -> Option<StageKind> {
-        Self::START_ORDER.into_iter().find(|k| k.name() == name)
-    }
-
-    /// The executable's file name.
-    pub fn binary(self) -> &'static str {
-        match self {
-            StageKind::Recorder => "dynreg-recorder",
-            StageKind::SimRc8 => "dynreg-sim-rc8",
-            StageKind::Output => "dynreg-denso-output",
-            StageKind::Safety => "dynreg-safety",
-            StageKind::Registration => "dynreg-registration",
-            StageKind::Acquisition => "dynreg-acquisition",
-            StageKind::Igtl => "dynreg-igtl",
-            StageKind::Foxglove => "dynreg-foxglove",
-        }
-    }
-
-    /// The stage its heartbeats on `<instance>/status` name; `None` for the simulated
-    /// controller, which has none (its liveness is its process).
-    pub fn heartbeat(self) -> Option<Stage> {
-        match self {
-            StageKind::Recorder => Some(Stage::Recorder),
-            StageKind::SimRc8 => None,
-            StageKind::Output => Some(Stage::Output),
-            StageKind::Safety => Some(Stage::Safety),
-            StageKind::Registration => Some(Stage::Registration),
-            StageKind::Acquisition => Some(Stage::Acquisition),
-            StageKind::Igtl => Some(Stage::Igtl),
-            StageKind::Foxglove => Some(Stage::Foxglove),
-        }
-    }
-
-    /// The `SCHED_FIFO` priority the stage asks for with `DYNREG_REALTIME=1`; the
-    /// supervisor hands it over in `DYNREG_RT_PRIORITY` (see `dynreg_runtime::realtime`).
-    /// The gate above the output above the pipeline's ends; no real-time for the recorder
-    /// and the simulated controller.
-    pub fn realtime_priority(self) -> Option<i32> {
-        match self {
-            StageKind::Safety => Some(30),
-            StageKind::Output => Some(25),
-            StageKind::Registration | StageKind::Acquisition => Some(20),
-            StageKind::Recorder | StageKind::SimRc8 | StageKind::Igtl | StageKind::Foxglove => None,
-        }
-    }
-
-    /// True for the acquisition: its source arguments come from the run folder's
-    /// `acquisition.args`, read at every start (rewriting the file swaps the source).
-    pub fn takes_source_args(self) -> bool {
-        self == StageKind::Acquisition
-    }
-}
-
-impl core::fmt::Display for StageKind {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+use dynreg_messages::{OutputMode, ProcessKind};
 
 /// Whether to run the simulated controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -180,7 +59,7 @@ pub struct PlanOptions {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedStage {
     /// What it is.
-    pub kind: StageKind,
+    pub kind: ProcessKind,
     /// Its arguments (the acquisition's source arguments come on top, from
     /// `acquisition.args`).
     pub args: Vec<String>,
@@ -227,11 +106,11 @@ impl Plan {
             SimRc8Choice::Auto => mode != OutputMode::Null && is_loopback(&output.address),
         };
         let mut stages = Vec::new();
-        for kind in StageKind::START_ORDER {
+        for kind in ProcessKind::START_ORDER {
             let mut args = common();
             let mut listens_on = None;
             match kind {
-                StageKind::Recorder => {
+                ProcessKind::Recorder => {
                     if options.no_record {
                         continue;
                     }
@@ -241,7 +120,7 @@ impl Plan {
                         .unwrap_or_else(|| options.run_dir.join("recording.mcap"));
                     args.extend(["--out".to_owned(), record.display().to_string()]);
                 }
-                StageKind::SimRc8 => {
+                ProcessKind::SimRc8 => {
                     if !sim_rc8 {
                         continue;
                     }
@@ -275,23 +154,23 @@ impl Plan {
                     ]);
                     listens_on = Some(listen);
                 }
-                StageKind::Output => {
+                ProcessKind::Output => {
                     if let Some(m) = options.output {
                         args.extend(["--mode".to_owned(), m.name().to_owned()]);
                     }
                 }
-                StageKind::Safety | StageKind::Acquisition => {}
-                StageKind::Igtl => {
+                ProcessKind::Safety | ProcessKind::Acquisition => {}
+                ProcessKind::Igtl => {
                     if !options.igtl {
                         continue;
                     }
                 }
-                StageKind::Foxglove => {
+                ProcessKind::Foxglove => {
                     if !options.foxglove {
                         continue;
                     }
                 }
-                StageKind::Registration => {
+                ProcessKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
                         options
@@ -320,7 +199,7 @@ impl Plan {
     }
 
     /// The stage of `kind`, if the plan runs one.
-    pub fn get(&self, kind: StageKind) -> Option<&PlannedStage> {
+    pub fn get(&self, kind: ProcessKind) -> Option<&PlannedStage> {
         self.stages.iter().find(|s| s.kind == kind)
     }
 
@@ -332,7 +211,7 @@ impl Plan {
     /// The planned stages that send heartbeats, in start order (what `dynreg status
     /// --wait-for` waits for).
     pub fn with_heartbeat(&self) -> impl Iterator<Item = &PlannedStage> {
-        self.stages.iter().filter(|s| s.kind.heartbeat().is_some())
+        self.stages.iter().filter(|s| s.kind.has_heartbeat())
     }
 }
 
@@ -364,15 +243,15 @@ mod tests {
         }
     }
 
-    fn kinds(plan: &Plan) -> Vec<StageKind> {
+    fn kinds(plan: &Plan) -> Vec<ProcessKind> {
         plan.stages().iter().map(|s| s.kind).collect()
     }
 
     #[test]
     fn a_loopback_controller_gets_the_simulated_one_before_the_output() {
         let plan = Plan::new(&output(OutputMode::Variable, "127.0.0.1:5007"), &options());
-        assert_eq!(kinds(&plan), StageKind::START_ORDER);
-        let sim = plan.get(StageKind::SimRc8).unwrap();
+        assert_eq!(kinds(&plan), ProcessKind::START_ORDER);
+        let sim = plan.get(ProcessKind::SimRc8).unwrap();
         assert_eq!(sim.listens_on.as_deref(), Some("127.0.0.1:5007"));
         assert!(!sim.args.contains(&"--no-program".to_owned()));
         assert_eq!(
@@ -393,19 +272,19 @@ mod tests {
     #[test]
     fn a_remote_or_null_output_runs_no_simulated_controller() {
         let remote = Plan::new(&output(OutputMode::Slave, "10.0.0.5:5007"), &options());
-        assert!(remote.get(StageKind::SimRc8).is_none());
+        assert!(remote.get(ProcessKind::SimRc8).is_none());
         let null = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &options());
-        assert!(null.get(StageKind::SimRc8).is_none());
+        assert!(null.get(ProcessKind::SimRc8).is_none());
         // --output overrides the configured mode, both ways.
         let o = PlanOptions {
             output: Some(OutputMode::Null),
             ..options()
         };
         let plan = Plan::new(&output(OutputMode::Variable, "127.0.0.1:5007"), &o);
-        assert!(plan.get(StageKind::SimRc8).is_none());
+        assert!(plan.get(ProcessKind::SimRc8).is_none());
         assert_eq!(plan.output_mode(), OutputMode::Null);
         assert!(
-            plan.get(StageKind::Output)
+            plan.get(ProcessKind::Output)
                 .unwrap()
                 .args
                 .ends_with(&["--mode".to_owned(), "null".to_owned()])
@@ -415,13 +294,13 @@ mod tests {
             ..options()
         };
         let plan = Plan::new(&output(OutputMode::Slave, "10.0.0.5:5007"), &yes);
-        assert!(plan.get(StageKind::SimRc8).is_some());
+        assert!(plan.get(ProcessKind::SimRc8).is_some());
     }
 
     #[test]
     fn slave_mode_runs_the_simulated_controller_without_its_program() {
         let plan = Plan::new(&output(OutputMode::Slave, "localhost:5010"), &options());
-        let sim = plan.get(StageKind::SimRc8).unwrap();
+        let sim = plan.get(ProcessKind::SimRc8).unwrap();
         assert!(sim.args.contains(&"--no-program".to_owned()));
         assert_eq!(sim.listens_on.as_deref(), Some("127.0.0.1:5010"));
     }
@@ -429,7 +308,11 @@ mod tests {
     #[test]
     fn every_stage_gets_the_configuration_and_the_instance_and_its_own_files() {
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &options());
-        for stage in plan.stages().iter().filter(|s| s.kind != StageKind::SimRc8) {
+        for stage in plan
+            .stages()
+            .iter()
+            .filter(|s| s.kind != ProcessKind::SimRc8)
+        {
             assert_eq!(
                 stage.args[..4],
                 ["--config", "/cell/dynreg.toml", "--instance", "bench"],
@@ -437,12 +320,12 @@ mod tests {
                 stage.kind
             );
         }
-        let rec = &plan.get(StageKind::Recorder).unwrap().args;
+        let rec = &plan.get(ProcessKind::Recorder).unwrap().args;
         assert_eq!(rec[4..], ["--out", "/runs/r1/recording.mcap"]);
-        let reg = &plan.get(StageKind::Registration).unwrap().args;
+        let reg = &plan.get(ProcessKind::Registration).unwrap().args;
         assert_eq!(reg[4..], ["--store", "/runs/r1/registration.json"]);
         assert_eq!(
-            plan.get(StageKind::Output).unwrap().args.len(),
+            plan.get(ProcessKind::Output).unwrap().args.len(),
             4,
             "no --mode without an override"
         );
@@ -451,25 +334,25 @@ mod tests {
             ..options()
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_record);
-        assert!(plan.get(StageKind::Recorder).is_none());
+        assert!(plan.get(ProcessKind::Recorder).is_none());
         let no_igtl = PlanOptions {
             igtl: false,
             ..options()
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_igtl);
-        assert!(plan.get(StageKind::Igtl).is_none());
+        assert!(plan.get(ProcessKind::Igtl).is_none());
         let no_foxglove = PlanOptions {
             foxglove: false,
             ..options()
         };
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_foxglove);
-        assert!(plan.get(StageKind::Foxglove).is_none());
-        assert!(plan.get(StageKind::Igtl).is_some());
+        assert!(plan.get(ProcessKind::Foxglove).is_none());
+        assert!(plan.get(ProcessKind::Igtl).is_some());
     }
 
     #[test]
     fn the_stop_order_is_upstream_first_and_the_recorder_last() {
-        let stop: Vec<&str> = StageKind::stop_order().map(StageKind::name).collect();
+        let stop: Vec<&str> = ProcessKind::stop_order().map(ProcessKind::name).collect();
         assert_eq!(
             stop,
             [
@@ -483,11 +366,11 @@ mod tests {
                 "recorder"
             ]
         );
-        for kind in StageKind::START_ORDER {
-            assert_eq!(StageKind::from_name(kind.name()), Some(kind));
+        for kind in ProcessKind::START_ORDER {
+            assert_eq!(ProcessKind::from_name(kind.name()), Some(kind));
             assert!(kind.binary().starts_with("dynreg-"));
         }
-        assert_eq!(StageKind::from_name("supervisor"), None);
+        assert_eq!(ProcessKind::from_name("supervisor"), None);
     }
 
     #[test]
@@ -506,11 +389,6 @@ mod tests {
                 "foxglove"
             ]
         );
-        for kind in StageKind::START_ORDER {
-            if let Some(stage) = kind.heartbeat() {
-                assert_eq!(stage.name(), kind.name(), "status and the run folder agree");
-            }
-        }
     }
 
     #[test]
@@ -518,7 +396,7 @@ mod tests {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
         let cell = dynreg_config::CellConfig::load(&file).unwrap();
         let plan = Plan::new(&cell.output, &options());
-        assert_eq!(kinds(&plan), StageKind::START_ORDER);
+        assert_eq!(kinds(&plan), ProcessKind::START_ORDER);
         assert_eq!(plan.output_mode(), OutputMode::Variable);
     }
 }

@@ -7,7 +7,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use crate::plan::StageKind;
+use dynreg_messages::ProcessKind;
 
 /// The supervisor's executable.
 pub const SUPERVISOR_BINARY: &str = "dynreg";
@@ -105,7 +105,7 @@ impl RunDir {
     }
 
     /// `pids/<stage>.pid`.
-    pub fn pid_file(&self, kind: StageKind) -> PathBuf {
+    pub fn pid_file(&self, kind: ProcessKind) -> PathBuf {
         self.dir.join("pids").join(format!("{}.pid", kind.name()))
     }
 
@@ -117,7 +117,7 @@ impl RunDir {
     /// The stages the `pids/` files name, in stop order.
     pub fn stages(&self) -> Result<Vec<RunProcess>, String> {
         let mut out = Vec::new();
-        for kind in StageKind::stop_order() {
+        for kind in ProcessKind::stop_order() {
             if let Some(p) = read_process(kind.name(), kind.binary(), &self.pid_file(kind))? {
                 out.push(p);
             }
@@ -186,13 +186,13 @@ mod tests {
             matches!(sup.state, ProcessState::Other { .. }),
             "not dynreg"
         );
-        fs::write(run.pid_file(StageKind::Safety), "4194303000\n").unwrap();
-        fs::write(run.pid_file(StageKind::Acquisition), "4194303001\n").unwrap();
+        fs::write(run.pid_file(ProcessKind::Safety), "4194303000\n").unwrap();
+        fs::write(run.pid_file(ProcessKind::Acquisition), "4194303001\n").unwrap();
         let stages = run.stages().unwrap();
         let names: Vec<&str> = stages.iter().map(|p| p.name.as_str()).collect();
         assert_eq!(names, ["acquisition", "safety"], "stop order");
         assert!(stages.iter().all(|p| p.state == ProcessState::Gone));
-        fs::write(run.pid_file(StageKind::Output), "soon").unwrap();
+        fs::write(run.pid_file(ProcessKind::Output), "soon").unwrap();
         assert!(run.stages().unwrap_err().contains("not a pid"));
         fs::remove_dir_all(&dir).unwrap();
     }

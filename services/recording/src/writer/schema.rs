@@ -8,7 +8,7 @@
 
 use dynreg_messages::{
     ControlOp, GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputRefusal,
-    OutputStatus, Reasons, ReplyCode, SampleQuality, Source, Stage, TargetFlags,
+    OutputStatus, ProcessKind, Reasons, ReplyCode, SampleQuality, Source, TargetFlags,
 };
 use serde_json::{Map, Value, json};
 
@@ -260,7 +260,7 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ("dynreg.Feedback", "T_D0_D6_reference") => format!(
             "The pose the output measures the next command's step from (last sent, or the actual pose after a reconnect). {pose}{float_note}"
         ),
-        ("dynreg.StageStatus", "stage") => format!("Stage code: {}.", code_list!(Stage)),
+        ("dynreg.StageStatus", "stage") => format!("ProcessKind code: {}.", code_list!(ProcessKind)),
         ("dynreg.StageStatus", "pid") => "The process id.".into(),
         ("dynreg.StageStatus", "t_ns") => "When this heartbeat was sent (monotonic ns).".into(),
         ("dynreg.StageStatus", "beat") => "Heartbeat counter of this process.".into(),
