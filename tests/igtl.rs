@@ -24,19 +24,24 @@ const HOW: &str =
     "python3 -m pip install --target target/pydeps pyigtl==0.3.4 (scripts/test.sh does it)";
 
 fn python(args: &[&str]) -> Vec<serde_json::Value> {
+    python_script("igtl_client.py", args)
+}
+
+/// Runs `tests/python/<script>` with `args`; its JSON lines.
+fn python_script(script: &str, args: &[&str]) -> Vec<serde_json::Value> {
     let exe = std::env::var("DYNREG_PYTHON").unwrap_or_else(|_| "python3".into());
     let pydeps = std::env::var("DYNREG_PYDEPS")
         .map(PathBuf::from)
         .unwrap_or_else(|_| repo().join("target/pydeps"));
     let out = Command::new(exe)
         .env("PYTHONPATH", pydeps)
-        .arg(repo().join("tests/python/igtl_client.py"))
+        .arg(repo().join("tests/python").join(script))
         .args(args)
         .output()
         .unwrap_or_else(|e| panic!("cannot run python3 ({e}); {HOW}"));
     assert!(
         out.status.success(),
-        "igtl_client.py {args:?} failed ({HOW}): {}",
+        "{script} {args:?} failed ({HOW}): {}",
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout)
@@ -107,8 +112,12 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
         Some(0),
         "every CRC-64 valid: {summary}"
     );
+    // The messages of version 2 (those with the message id the recording is matched by).
     let of = |device: &str| -> Vec<&serde_json::Value> {
-        records.iter().filter(|r| r["device"] == device).collect()
+        records
+            .iter()
+            .filter(|r| r["device"] == device && r["header_version"] == 2)
+            .collect()
     };
     let targets = of("ImplantTarget");
     let commanded = of("DrillCommanded");
@@ -124,10 +133,44 @@ fn pyigtl_receives_the_cell_with_valid_crcs_and_its_plan_is_vetted() {
             .any(|s| s["error_name"] == "tracking" && s["code"] == 1),
         "{status:?}"
     );
+    // pyigtl said it speaks header version 2 (a GET_STATUS): what came before the server read
+    // that is version 1, everything after it version 2.
+    let messages = &records[..records.len() - 1];
+    let first_v2 = messages
+        .iter()
+        .position(|r| r["header_version"] == 2)
+        .expect("version 2 after the client's GET_STATUS");
     assert!(
-        records[..records.len() - 1]
+        messages[..first_v2]
             .iter()
-            .all(|r| r["header_version"] == 2)
+            .all(|r| r["header_version"] == 1)
+            && messages[first_v2..]
+                .iter()
+                .all(|r| r["header_version"] == 2),
+        "versions: {:?}",
+        messages
+            .iter()
+            .map(|r| &r["header_version"])
+            .collect::<Vec<_>>()
+    );
+
+    // A client of the OpenIGTLink library before version 3 (header version 1 only, never
+    // sends): written from the specification, it gets every device in version 1, CRCs valid.
+    let v1 = python_script("igtl_v1_client.py", &[&port.to_string(), "2"]);
+    let summary = v1.last().expect("a summary line");
+    assert_eq!(summary["other_version"].as_u64(), Some(0), "{summary}");
+    assert_eq!(summary["crc_bad"].as_u64(), Some(0), "{summary}");
+    for device in ["ImplantTarget", "DrillCommanded", "DrillActual"] {
+        let n = v1
+            .iter()
+            .filter(|r| r["device"] == device && r["type"] == "TRANSFORM" && r["body_size"] == 48)
+            .count();
+        assert!(n > 20, "{device}: {n} TRANSFORMs of 48 bytes; {summary}");
+    }
+    assert!(
+        v1.iter()
+            .any(|r| r["device"] == "GateStatus" && r["error_name"] == "tracking"),
+        "{summary}"
     );
 
     // The plan: refused with accept_plans off (the default), whatever the gate does; the

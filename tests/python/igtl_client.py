@@ -1,6 +1,7 @@
 """An OpenIGTLink client that is not dynreg's own code (pyigtl 0.3.4) against dynreg-igtl.
 
-    igtl_client.py PORT receive SECONDS   -> one JSON line per message received
+    igtl_client.py PORT receive SECONDS   -> says it speaks header version 2 (a GET_STATUS),
+                                             then one JSON line per message received
     igtl_client.py PORT plan X Y Z        -> sends the plan (T_M6_implant, identity rotation,
                                              translation in mm) as device ImplantPlan and
                                              prints the STATUS the server answers with
@@ -81,8 +82,23 @@ def emit(message):
     print(json.dumps(record), flush=True)
 
 
+class GetStatusMessage(igtl_messages.MessageBase):
+    """GET_STATUS (no content) in header version 2: tells the server this client speaks
+    version 2 (until a client does, dynreg-igtl sends it version 1)."""
+
+    def __init__(self, device_name=None):
+        igtl_messages.MessageBase.__init__(self, device_name=device_name)
+        self._message_type = "GET_STATUS"
+        self.header_version = 2
+        self._valid_message = True
+
+    def _pack_content(self):
+        return b""
+
+
 def receive(port, seconds):
     client = connect(port)
+    client.send_message(GetStatusMessage(device_name="GateStatus"), wait=True)
     end = time.time() + seconds
     while time.time() < end:
         for message in client.get_latest_messages():

@@ -8,6 +8,7 @@ use std::collections::VecDeque;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 
+use crate::frame::Frame;
 use crate::task::ClientId;
 use crate::wire::{DecodeError, HEADER_SIZE, Message, decode, decode_header};
 
@@ -97,6 +98,8 @@ struct Client {
     front_sent: usize,
     last_progress_ns: u64,
     inbox: Vec<u8>,
+    /// The header version it gets: 1 until it sends a message of version 2 ([`Frame`]).
+    version: u16,
 }
 
 /// The listener and every connected client.
@@ -187,6 +190,7 @@ impl Clients {
                         front_sent: 0,
                         last_progress_ns: now_ns,
                         inbox: Vec::new(),
+                        version: 1,
                     });
                     self.counters.accepted += 1;
                     polled.accepted.push((id, peer));
@@ -215,19 +219,24 @@ impl Clients {
         }
     }
 
-    /// Queues `frame` for every client.
-    pub fn broadcast(&mut self, frame: &[u8]) {
+    /// Queues `frame` for every client, in the header version each speaks.
+    pub fn broadcast(&mut self, frame: &Frame) {
         let limit = self.limits.queue_bytes;
         for c in &mut self.clients {
-            self.counters.dropped_frames += enqueue(c, frame, limit);
+            self.counters.dropped_frames += enqueue(c, frame.for_version(c.version), limit);
         }
     }
 
+    /// The header version client `id` is sent (`None` when it is gone).
+    pub fn version_of(&self, id: ClientId) -> Option<u16> {
+        self.clients.iter().find(|c| c.id == id).map(|c| c.version)
+    }
+
     /// Queues `frame` for client `id` (nothing when it is gone).
-    pub fn send_to(&mut self, id: ClientId, frame: &[u8]) {
+    pub fn send_to(&mut self, id: ClientId, frame: &Frame) {
         let limit = self.limits.queue_bytes;
         if let Some(c) = self.clients.iter_mut().find(|c| c.id == id) {
-            self.counters.dropped_frames += enqueue(c, frame, limit);
+            self.counters.dropped_frames += enqueue(c, frame.for_version(c.version), limit);
         }
     }
 
@@ -252,6 +261,10 @@ impl Clients {
 /// Queues a frame, dropping the oldest unstarted ones to make room; how many were dropped
 /// (the new one included when it alone is larger than the queue).
 fn enqueue(c: &mut Client, frame: &[u8], limit: usize) -> u64 {
+    // An empty frame is no message (and its write would read as a closed socket).
+    if frame.is_empty() {
+        return 0;
+    }
     let mut dropped = 0;
     // Never the front frame once started.
     let keep = usize::from(c.front_sent > 0);
@@ -322,15 +335,18 @@ fn read_client(
             Ok((message, used)) => {
                 at += used;
                 n += 1;
+                // The client speaks version 2: from now on it is sent version 2.
+                c.version = c.version.max(message.version.min(2));
                 out.push((c.id, message));
             }
             Err(DecodeError::Incomplete { .. }) => break,
             Err(e) if e.is_framing() => return Err(DropReason::Garbage(e)),
             Err(e) => {
                 // Whole and CRC-checked: its size is known, skip it.
-                let size = decode_header(&c.inbox[at..], max_body)
-                    .map(|h| HEADER_SIZE + h.body_size as usize)
-                    .map_err(DropReason::Garbage)?;
+                let header =
+                    decode_header(&c.inbox[at..], max_body).map_err(DropReason::Garbage)?;
+                c.version = c.version.max(header.version.min(2));
+                let size = HEADER_SIZE + header.body_size as usize;
                 at += size;
                 skipped.push((c.id, e));
             }

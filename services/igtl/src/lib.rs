@@ -6,6 +6,8 @@
 //!
 //! - [`crc`]: OpenIGTLink's CRC-64 (ECMA-182);
 //! - [`wire`]: the header, TRANSFORM and STATUS, encoder and decoder with typed errors;
+//! - [`frame`]: an outgoing message in header version 1 and 2 (a client gets version 1
+//!   until it sends version 2 itself);
 //! - [`poses`]: dynreg's poses as OpenIGTLink matrices;
 //! - [`status`]: the gate's state as a STATUS;
 //! - [`task`]: the server's logic, a pure task (`new(config)`, `process(input, output)`);
@@ -18,6 +20,7 @@
 
 pub mod clients;
 pub mod crc;
+pub mod frame;
 pub mod poses;
 pub mod status;
 pub mod task;

@@ -34,9 +34,10 @@ use dynreg_messages::{
     PoseRows, ProcessKind, Reasons, ReplyCode, StageStatus, Target, TargetFlags,
 };
 
+use crate::frame::Frame;
 use crate::poses::{matrix_from_rows, rows_from_matrix};
 use crate::status::{GateKnown, code, gate_status};
-use crate::wire::{Content, DeviceName, Message, Name, Status, encode, timestamp_from_unix_ns};
+use crate::wire::{Content, DeviceName, Message, Name, Status, timestamp_from_unix_ns};
 
 /// A connected client, as the socket layer numbers them.
 pub type ClientId = u64;
@@ -176,9 +177,9 @@ impl PlanUpdate {
 #[derive(Debug, Clone, Default)]
 pub struct Output {
     /// Frames for every client.
-    pub broadcast: Vec<Vec<u8>>,
+    pub broadcast: Vec<Frame>,
     /// Frames for one client.
-    pub to_client: Vec<(ClientId, Vec<u8>)>,
+    pub to_client: Vec<(ClientId, Frame)>,
     /// A plan-update to forward to registration now.
     pub plan_update: Option<PlanUpdate>,
     /// What happened, for the log.
@@ -368,6 +369,11 @@ impl IgtlTask {
                         pose: rows_from_matrix(m),
                     });
                 }
+                // A client's question for the state (the standard query): answered at the
+                // next status, to it alone.
+                Content::Other { type_name, .. } if type_name.as_str() == "GET_STATUS" => {
+                    self.status_to_new.push(*client);
+                }
                 other => output.notes.push(Note::Ignored {
                     client: *client,
                     why: Ignored::NotAPlan {
@@ -388,7 +394,7 @@ impl IgtlTask {
     }
 
     /// The STATUS frame (of the plan device) that tells the client registration's answer.
-    pub fn plan_answer(&self, answer: &PlanAnswer, unix_ns: u64) -> Vec<u8> {
+    pub fn plan_answer(&self, answer: &PlanAnswer, unix_ns: u64) -> Frame {
         let status = match answer {
             PlanAnswer::Reply(reply) => {
                 let code_of = ReplyCode::from_code(reply.code);
@@ -421,7 +427,7 @@ impl IgtlTask {
             message_id: 0,
             content: Content::Status(status),
         };
-        encode(&message).unwrap_or_default()
+        frame(&message)
     }
 
     fn stream(&mut self, input: &Input<'_>, output: &mut Output) {
@@ -504,10 +510,8 @@ impl IgtlTask {
             message_id: seq as u32,
             content: Content::Transform(matrix_from_rows(&rows)),
         };
-        if let Ok(frame) = encode(&message) {
-            output.broadcast.push(frame);
-            self.messages_sent += 1;
-        }
+        output.broadcast.push(frame(&message));
+        self.messages_sent += 1;
     }
 
     fn gate_known(&self, now_ns: u64) -> GateKnown {
@@ -556,12 +560,12 @@ impl IgtlTask {
         }
     }
 
-    fn frame_status(&self, status: &Status, unix_ns: u64) -> Vec<u8> {
+    fn frame_status(&self, status: &Status, unix_ns: u64) -> Frame {
         frame_of(&self.config.devices.status, status, unix_ns)
     }
 }
 
-fn frame_of(device: &DeviceName, status: &Status, unix_ns: u64) -> Vec<u8> {
+fn frame_of(device: &DeviceName, status: &Status, unix_ns: u64) -> Frame {
     let message = Message {
         version: 2,
         device: device.clone(),
@@ -569,7 +573,14 @@ fn frame_of(device: &DeviceName, status: &Status, unix_ns: u64) -> Vec<u8> {
         message_id: 0,
         content: Content::Status(status.clone()),
     };
-    encode(&message).unwrap_or_default()
+    frame(&message)
+}
+
+/// `message` in both header versions. Only a content the encoder refuses fails (a STATUS
+/// message with a NUL, a device name too long): dynreg builds neither, and an empty frame
+/// is queued for no client rather than corrupting its stream.
+fn frame(message: &Message) -> Frame {
+    Frame::encode(message).unwrap_or_else(|_| Frame::empty())
 }
 
 /// The Unix time of monotonic stamp `t_ns` (now when unstamped or in the future).

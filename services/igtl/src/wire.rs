@@ -6,9 +6,10 @@
 //! CRC u64` (CRC-64 of the body, [`crate::crc`]), then the body. A header version 1 body is
 //! the content alone; a version 2 body is the extended header (`EXT_HEADER_SIZE u16 = 12,
 //! METADATA_HEADER_SIZE u16, METADATA_SIZE u32, MESSAGE_ID u32`), the content, then the
-//! metadata (its header starts with `INDEX_COUNT u16`). dynreg sends version 2 with no
-//! metadata entries (an index count of 0, as the OpenIGTLink library writes it) and reads
-//! both versions, skipping metadata.
+//! metadata (its header starts with `INDEX_COUNT u16`). dynreg writes version 2 with no
+//! metadata entries (an index count of 0, as the OpenIGTLink library writes it), and version
+//! 1 to a client until it sends version 2 ([`crate::frame`]); it reads both versions,
+//! skipping metadata.
 //!
 //! The CRC covers the body only: a corrupted device name or timestamp cannot be detected
 //! by anyone, only seen (the decoded message differs). Everything else that is wrong is one

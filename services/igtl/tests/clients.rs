@@ -7,6 +7,7 @@ use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 
 use dynreg_igtl::clients::{Clients, DropReason, Limits, Polled};
+use dynreg_igtl::frame::Frame;
 use dynreg_igtl::wire::{Content, DecodeError, DeviceName, Message, Name, decode, encode};
 
 const MS: u64 = 1_000_000;
@@ -42,9 +43,9 @@ fn accept(clients: &mut Clients, n: usize, now: u64) -> Polled {
     all
 }
 
-fn frame(i: u32) -> Vec<u8> {
+fn frame(i: u32) -> Frame {
     // 4 KiB frames fill socket buffers quickly.
-    encode(&Message {
+    Frame::encode(&Message {
         version: 2,
         device: DeviceName::new("Bulk").unwrap(),
         timestamp: 0,
@@ -57,13 +58,122 @@ fn frame(i: u32) -> Vec<u8> {
     .unwrap()
 }
 
+/// A message of header version 2 from the client's side (a `GET_STATUS`, no content).
+fn version_2_hello() -> Vec<u8> {
+    encode(&Message {
+        version: 2,
+        device: DeviceName::new("Client").unwrap(),
+        timestamp: 0,
+        message_id: 1,
+        content: Content::Other {
+            type_name: Name::new("GET_STATUS").unwrap(),
+            content: Vec::new(),
+        },
+    })
+    .unwrap()
+}
+
+/// `stream` says it speaks version 2; polls until the server has read it.
+fn speak_version_2(clients: &mut Clients, stream: &mut TcpStream, accepted: &Polled) {
+    let me = stream.local_addr().unwrap();
+    let id = accepted
+        .accepted
+        .iter()
+        .find(|(_, peer)| *peer == me)
+        .expect("accepted")
+        .0;
+    stream.write_all(&version_2_hello()).unwrap();
+    for _ in 0..100_000 {
+        clients.poll(0, &mut Polled::default());
+        if clients.version_of(id) == Some(2) {
+            return;
+        }
+        std::thread::yield_now();
+    }
+    panic!("the server never read the client's version 2 message");
+}
+
+/// Reads what `stream` has until `n` whole messages came.
+fn read_messages(clients: &mut Clients, stream: &mut TcpStream, n: usize) -> Vec<Message> {
+    let mut inbox = Vec::new();
+    let mut got = Vec::new();
+    for _ in 0..100_000 {
+        clients.flush(0, &mut Vec::new());
+        let mut buf = [0u8; 65536];
+        while let Ok(k) = stream.read(&mut buf) {
+            if k == 0 {
+                break;
+            }
+            inbox.extend_from_slice(&buf[..k]);
+        }
+        while let Ok((m, used)) = decode(&inbox, 1 << 16) {
+            got.push(m);
+            inbox.drain(..used);
+        }
+        if got.len() >= n {
+            return got;
+        }
+        std::thread::yield_now();
+    }
+    panic!("{} of {n} messages arrived", got.len());
+}
+
+#[test]
+fn a_client_gets_header_version_1_until_it_sends_version_2() {
+    let (mut clients, address) = server();
+    let mut old = TcpStream::connect(address).unwrap();
+    let mut new = TcpStream::connect(address).unwrap();
+    old.set_nonblocking(true).unwrap();
+    new.set_nonblocking(true).unwrap();
+    let accepted = accept(&mut clients, 2, 0);
+    let id_of = |s: &TcpStream| {
+        let me = s.local_addr().unwrap();
+        accepted.accepted.iter().find(|(_, p)| *p == me).unwrap().0
+    };
+    assert_eq!(clients.version_of(id_of(&old)), Some(1));
+    assert_eq!(clients.version_of(id_of(&new)), Some(1));
+
+    // Both start on version 1: no extended header, no message id.
+    clients.broadcast(&frame(7));
+    for stream in [&mut old, &mut new] {
+        let got = read_messages(&mut clients, stream, 1);
+        assert_eq!((got[0].version, got[0].message_id), (1, 0));
+    }
+
+    // One says version 2: it gets version 2 with the ids; the other stays on version 1.
+    speak_version_2(&mut clients, &mut new, &accepted);
+    assert_eq!(clients.version_of(id_of(&old)), Some(1));
+    clients.broadcast(&frame(8));
+    clients.send_to(id_of(&new), &frame(9));
+    let got = read_messages(&mut clients, &mut new, 2);
+    assert_eq!(
+        got.iter()
+            .map(|m| (m.version, m.message_id))
+            .collect::<Vec<_>>(),
+        [(2, 8), (2, 9)]
+    );
+    let got = read_messages(&mut clients, &mut old, 1);
+    assert_eq!((got[0].version, got[0].message_id), (1, 0));
+    // The content is the same either way.
+    assert_eq!(got[0].content, frame_content());
+}
+
+fn frame_content() -> Content {
+    Content::Other {
+        type_name: Name::new("BULK").unwrap(),
+        content: vec![7u8; 4096],
+    }
+}
+
 #[test]
 fn a_client_that_never_reads_loses_frames_then_its_connection_and_stalls_nobody() {
     let (mut clients, address) = server();
     let _silent = TcpStream::connect(address).unwrap();
     let mut reader = TcpStream::connect(address).unwrap();
     reader.set_nonblocking(true).unwrap();
-    accept(&mut clients, 2, 0);
+    let accepted = accept(&mut clients, 2, 0);
+    // The reader speaks header version 2, so it gets the message ids it checks below.
+    speak_version_2(&mut clients, &mut reader, &accepted);
     let mut inbox = Vec::new();
     let mut got = Vec::new();
     let mut dropped = Vec::new();
@@ -136,7 +246,7 @@ fn garbage_drops_that_client_with_the_reason_and_the_limit_holds() {
         std::thread::yield_now();
     }
     assert_eq!(too_many, Some(DropReason::TooMany));
-    let mut bytes = frame(1);
+    let mut bytes = frame(1).for_version(2).to_vec();
     bytes[100] ^= 0xff;
     a.write_all(&bytes).unwrap();
     let mut reason = None;
@@ -175,7 +285,7 @@ fn a_whole_message_it_cannot_read_is_skipped_and_the_client_stays() {
         },
     })
     .unwrap();
-    bad.extend_from_slice(&frame(9));
+    bad.extend_from_slice(frame(9).for_version(2));
     a.write_all(&bad).unwrap();
     let mut polled = Polled::default();
     for _ in 0..10_000 {

@@ -2,6 +2,7 @@
 //! client's messages.
 #![allow(non_snake_case)]
 
+use dynreg_igtl::frame::Frame;
 use dynreg_igtl::status::code;
 use dynreg_igtl::task::{
     ClientId, Devices, Ignored, IgtlTask, Input, Note, Output, PLAN_MIN_INTERVAL_NS, PlanAnswer,
@@ -90,10 +91,11 @@ impl Rig {
     }
 }
 
-fn decoded(frames: &[Vec<u8>]) -> Vec<Message> {
+/// The frames as a client that speaks version 2 reads them (with the message ids).
+fn decoded(frames: &[Frame]) -> Vec<Message> {
     frames
         .iter()
-        .map(|f| decode(f, 1 << 16).unwrap().0)
+        .map(|f| decode(f.for_version(2), 1 << 16).unwrap().0)
         .collect()
 }
 
@@ -209,7 +211,7 @@ fn a_new_client_gets_the_status_at_once() {
     let out = rig.tick(&mut task, T0 + 20 * MS);
     assert_eq!(out.to_client.len(), 1);
     let (client, frame) = &out.to_client[0];
-    let m = decode(frame, 1 << 16).unwrap().0;
+    let m = decode(frame.for_version(2), 1 << 16).unwrap().0;
     assert_eq!((*client, m.device.as_str()), (7, "GateStatus"));
 }
 
@@ -275,7 +277,7 @@ fn with_plan_updates_off_a_plan_is_refused_at_the_server() {
     let out = rig.tick(&mut task, T0);
     assert!(out.plan_update.is_none());
     let (client, frame) = &out.to_client[0];
-    let m = decode(frame, 1 << 16).unwrap().0;
+    let m = decode(frame.for_version(2), 1 << 16).unwrap().0;
     let Content::Status(st) = &m.content else {
         panic!()
     };
@@ -298,7 +300,7 @@ fn registrations_answer_goes_back_as_a_status_of_the_plan() {
             }),
             UNIX0,
         );
-        let m = decode(&frame, 1 << 16).unwrap().0;
+        let m = decode(frame.for_version(2), 1 << 16).unwrap().0;
         assert_eq!(m.device.as_str(), "ImplantPlan");
         let Content::Status(st) = m.content else {
             panic!()
@@ -312,7 +314,7 @@ fn registrations_answer_goes_back_as_a_status_of_the_plan() {
     assert_eq!(answer(ReplyCode::Tracking, false).0, code::NOT_READY);
     assert_eq!(answer(ReplyCode::NotRigid, false).0, code::INVALID);
     let frame = task.plan_answer(&PlanAnswer::NoAnswer("no server".into()), UNIX0);
-    let Content::Status(st) = decode(&frame, 1 << 16).unwrap().0.content else {
+    let Content::Status(st) = decode(frame.for_version(2), 1 << 16).unwrap().0.content else {
         panic!()
     };
     assert_eq!(st.code, code::TIME_OUT);
