@@ -571,3 +571,10 @@ wire_bits! {
         PLAN_JUMP = 0x0400_0000 => "plan-jump",
     }
 }
+
+impl Reasons {
+    /// The limiter's bits: the gate slowed a command (speed, acceleration). They change
+    /// from one sample to the next while tracking, so a display of the gate's state leaves
+    /// them out and shows the limiter's activity apart, at a low rate.
+    pub const LIMITER: Reasons = Reasons(Reasons::SPEED_LIMIT.0 | Reasons::ACCEL_LIMIT.0);
+}

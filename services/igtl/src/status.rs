@@ -8,6 +8,11 @@
 //! | disarmed | 15 (disabled) | `disarmed` | reason bits | `disarmed (track): not-armed` |
 //! | faulted | 2 (error) | `faulted` | reason bits | `faulted (track): stale-fault` |
 //! | unknown | 7 (time out) | `unknown` | 0 | `no word from the gate for 1200 ms` |
+//!
+//! The reason bits leave out the limiter's (`Reasons::LIMITER`: speed and acceleration
+//! limits, which change from one sample to the next while tracking), so the STATUS changes
+//! only when the state or a hold reason does; the task reports the limiter's activity in
+//! the message of each STATUS it sends, at most once a second otherwise.
 
 use dynreg_messages::{GateMode, GateState, Reasons};
 
@@ -68,6 +73,8 @@ pub fn gate_status(gate: GateKnown) -> Status {
                 None => (code::INVALID, "unknown-state"),
             };
             let mode = mode.map_or("?", |m| m.name());
+            // The limiter's bits change from sample to sample: not part of the state.
+            let reasons = Reasons(reasons.bits() & !Reasons::LIMITER.bits());
             Status {
                 code,
                 subcode: i64::from(reasons.bits()),
@@ -114,6 +121,16 @@ mod tests {
         assert_eq!(
             (t.code, t.message.as_str()),
             (code::OK, "tracking (stop-and-replan): none")
+        );
+        let limited = gate_status(GateKnown::Heard {
+            state: Some(GateState::Tracking),
+            mode: Some(GateMode::Track),
+            reasons: Reasons::ACCEL_LIMIT | Reasons::SPEED_LIMIT,
+        });
+        assert_eq!(
+            (limited.subcode, limited.message.as_str()),
+            (0, "tracking (track): none"),
+            "the limiter is not a state"
         );
         let u = gate_status(GateKnown::Silent {
             for_ns: 1_200_000_000,

@@ -253,6 +253,9 @@ pub struct IgtlTask {
     next_due_ns: u64,
     last_status: Option<(u16, i64, String)>,
     last_status_ns: u64,
+    /// Commands since the last STATUS, and how many of them the limiter slowed.
+    commands_since_status: u64,
+    limited_since_status: u64,
     status_to_new: Vec<ClientId>,
     pending_plan: Option<PlanUpdate>,
     last_forward_ns: Option<u64>,
@@ -272,6 +275,8 @@ impl IgtlTask {
             next_due_ns: 0,
             last_status: None,
             last_status_ns: 0,
+            commands_since_status: 0,
+            limited_since_status: 0,
             status_to_new: Vec::new(),
             pending_plan: None,
             last_forward_ns: None,
@@ -296,6 +301,10 @@ impl IgtlTask {
             }
         }
         for c in input.commands {
+            self.commands_since_status += 1;
+            if Reasons(c.reasons).intersects(Reasons::LIMITER) {
+                self.limited_since_status += 1;
+            }
             self.from_commands = Some(HeardGate {
                 state: GateState::from_code(c.state),
                 mode: GateMode::from_code(c.mode),
@@ -543,6 +552,22 @@ impl IgtlTask {
         let changed = self.last_status.as_ref() != Some(&key);
         let repeat = now >= self.last_status_ns + STATUS_REPEAT_NS;
         if changed || repeat {
+            let mut status = status;
+            if self.commands_since_status > 0 {
+                let share =
+                    100.0 * self.limited_since_status as f64 / self.commands_since_status as f64;
+                let since_ms = now.saturating_sub(self.last_status_ns) / 1_000_000;
+                status.message = if self.last_status_ns == 0 {
+                    format!("{}; limiter {share:.0}% of the commands", status.message)
+                } else {
+                    format!(
+                        "{}; limiter {share:.0}% of the commands in the last {since_ms} ms",
+                        status.message
+                    )
+                };
+            }
+            self.commands_since_status = 0;
+            self.limited_since_status = 0;
             output
                 .broadcast
                 .push(self.frame_status(&status, input.unix_ns));

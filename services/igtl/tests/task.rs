@@ -10,7 +10,9 @@ use dynreg_igtl::task::{
 };
 use dynreg_igtl::wire::{Content, DeviceName, Message, decode, unix_ns_from_timestamp};
 use dynreg_kinematics::pose;
-use dynreg_messages::{Command, ControlReply, Feedback, GateState, ReplyCode, Target, Text};
+use dynreg_messages::{
+    Command, ControlReply, Feedback, GateState, Reasons, ReplyCode, Target, Text,
+};
 
 const MS: u64 = 1_000_000;
 const T0: u64 = 10_000 * MS;
@@ -318,4 +320,65 @@ fn registrations_answer_goes_back_as_a_status_of_the_plan() {
         panic!()
     };
     assert_eq!(st.code, code::TIME_OUT);
+}
+
+#[test]
+fn the_status_changes_with_the_state_not_with_the_limiter_whose_share_it_reports() {
+    let mut task = IgtlTask::new(config(true));
+    let mut rig = Rig::default();
+    let mut statuses = Vec::new();
+    // Tracking for 3 s, the limiter slowing every other command (as on a sinusoid).
+    for k in 0..1500u64 {
+        let now = T0 + k * 2 * MS;
+        let mut c = command(k, now, GateState::Tracking, true);
+        if k % 2 == 1 {
+            c.reasons = (Reasons::ACCEL_LIMIT | Reasons::SPEED_LIMIT).bits();
+        }
+        rig.c.push(c);
+        let out = rig.tick(&mut task, now);
+        statuses.extend(
+            decoded(&out.broadcast)
+                .into_iter()
+                .filter(|m| m.device.as_str() == "GateStatus"),
+        );
+    }
+    // The first, then once a second: not 20 times a second.
+    assert!(
+        (3..=4).contains(&statuses.len()),
+        "{} STATUS in 3 s",
+        statuses.len()
+    );
+    for m in &statuses {
+        let Content::Status(s) = &m.content else {
+            panic!("{m:?}")
+        };
+        assert_eq!((s.code, s.subcode), (code::OK, 0), "{s:?}");
+        assert!(s.message.starts_with("tracking (track): none"), "{s:?}");
+    }
+    let Content::Status(last) = &statuses.last().unwrap().content else {
+        unreachable!()
+    };
+    assert!(
+        last.message
+            .contains("limiter 50% of the commands in the last 1000 ms"),
+        "{last:?}"
+    );
+
+    // A hold is a change: sent at once, whatever the repeat.
+    let now = T0 + 3001 * MS;
+    let mut c = command(9999, now, GateState::Holding, false);
+    c.reasons = (Reasons::OPERATOR_HOLD | Reasons::ACCEL_LIMIT).bits();
+    rig.c.push(c);
+    let out = rig.tick(&mut task, now + 20 * MS);
+    let held: Vec<_> = decoded(&out.broadcast)
+        .into_iter()
+        .filter(|m| m.device.as_str() == "GateStatus")
+        .collect();
+    let Content::Status(s) = &held[0].content else {
+        panic!("{held:?}")
+    };
+    assert_eq!(
+        (s.code, s.subcode),
+        (code::NOT_READY, i64::from(Reasons::OPERATOR_HOLD.bits()))
+    );
 }
