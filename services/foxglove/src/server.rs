@@ -7,7 +7,9 @@ use std::sync::Arc;
 
 use dynreg_messages::Feedback;
 use dynreg_messages::service::Instance;
-use dynreg_recording::frames::{FRAME_TRANSFORM_SCHEMA, FRAMES_SUFFIX, frame_transform_schema};
+use dynreg_recording::frames::{
+    FRAME_TRANSFORM_SCHEMA, FRAMES_SUFFIX, StampClock, frame_transform_schema_on,
+};
 use dynreg_recording::writer::Recordable;
 use dynreg_recording::writer::schema::{MESSAGE_ENCODING, SCHEMA_ENCODING, schema_bytes};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
@@ -83,7 +85,8 @@ impl LiveServer {
             Schema::new(
                 FRAME_TRANSFORM_SCHEMA,
                 SCHEMA_ENCODING,
-                frame_transform_schema().into_bytes(),
+                // The live view stamps its frames in wall-clock time (`view.rs`).
+                frame_transform_schema_on(StampClock::Realtime).into_bytes(),
             ),
         )?;
         let feedback = channel(

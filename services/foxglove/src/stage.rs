@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, Feedback, Health, ProcessKind, Target, qos};
-use dynreg_recording::frames::CellFrames;
+use dynreg_recording::frames::{CellFrames, STATIC_FRAME_PERIOD_NS};
 use dynreg_recording::writer::ClockAnchor;
 use dynreg_runtime::args::StageArgs;
 use dynreg_runtime::heartbeat::Heartbeat;
@@ -50,7 +50,9 @@ pub fn run(args: &StageArgs, listen: &Listen) -> Result<ExitReason, Failure> {
     let anchor = ClockAnchor::now();
     let offset = i128::from(anchor.realtime_unix_ns) - i128::from(anchor.monotonic_ns);
     let mut view = LiveView::new(
-        CellFrames::new(cell.cell.T_D0_M0.pose(), cell.cell.T_D6_tool.pose()),
+        // A client may connect at any time: the static frame is repeated for it.
+        CellFrames::new(cell.cell.T_D0_M0.pose(), cell.cell.T_D6_tool.pose())
+            .repeating_static(STATIC_FRAME_PERIOD_NS),
         offset,
     );
     let mut out = Vec::new();

@@ -122,7 +122,28 @@ fn a_websocket_client_receives_the_frame_transforms() {
     assert_eq!(tf["schemaEncoding"], "jsonschema");
     let schema: serde_json::Value = serde_json::from_str(tf["schema"].as_str().unwrap()).unwrap();
     assert_eq!(schema["title"], "foxglove.FrameTransform");
+    // The live frames are stamped in wall-clock time, and the schema says so.
+    let stamp = schema["properties"]["timestamp"]["description"]
+        .as_str()
+        .unwrap();
+    assert!(stamp.contains("CLOCK_REALTIME"), "{stamp}");
     subscribe(&mut client, 7, &tf);
+
+    // The SDK's server speaks `foxglove.sdk.v1` only: a client offering only the older
+    // `foxglove.websocket.v1` is refused at the handshake (docs/foxglove.md says so).
+    let mut old = format!("ws://127.0.0.1:{port}")
+        .into_client_request()
+        .unwrap();
+    old.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        "foxglove.websocket.v1".parse().unwrap(),
+    );
+    match tungstenite::connect(old) {
+        Err(tungstenite::Error::Http(response)) => {
+            assert_eq!(response.status().as_u16(), 400, "{response:?}")
+        }
+        other => panic!("a foxglove.websocket.v1-only client: {other:?}"),
+    }
 
     // A second client subscribes and never reads: it must delay neither publishing nor
     // the first client.

@@ -6,8 +6,12 @@
 //! [`CellFrames`] turns the pipeline's payloads into transforms at a bounded rate: each
 //! frame at most once per [`FRAME_PERIOD_NS`] of the payload's own time (50 Hz, not every
 //! 2 ms sample: a 3D view needs no more, and the frames are 2 % of a recording's message bytes), the
-//! constant digitizer base once per [`STATIC_FRAME_PERIOD_NS`] so that a player seeking
-//! anywhere finds it. Only poses that mean something are sent: the implant site of a target
+//! constant digitizer base once per acquisition session (a new session, a restarted
+//! recorder or view: a new calibration may come with either), and in the live view also
+//! every [`STATIC_FRAME_PERIOD_NS`], so that a client that connects later finds it. Each
+//! frame's stamps only go forward within a session: target, command and feedback stamp
+//! with different clocks of the timeline, and a frame is sent from one of them only when
+//! its stamp is newer than the one it was last sent with. Only poses that mean something are sent: the implant site of a target
 //! computed from a valid sample, the target tool of a registered one, the commanded tool of
 //! a command that allows motion, the actual tool of feedback that read a pose back.
 //!
@@ -29,7 +33,8 @@ pub const FRAME_TRANSFORM_SCHEMA: &str = "foxglove.FrameTransform";
 pub const FRAMES_SUFFIX: &str = "tf";
 /// A moving frame is sent at most this often (of its payload's time): 50 Hz.
 pub const FRAME_PERIOD_NS: u64 = 20_000_000;
-/// The constant digitizer base is repeated this often.
+/// The live view repeats the constant digitizer base this often (a recording sends it once a
+/// session).
 pub const STATIC_FRAME_PERIOD_NS: u64 = 1_000_000_000;
 
 /// Frame names (free text for Foxglove; these are docs/frames.md's frames).
@@ -143,9 +148,36 @@ impl FrameTransform {
     }
 }
 
-/// The JSON schema of [`FrameTransform`] (encoding `jsonschema`), with Foxglove's field
-/// names and types.
+/// Which clock a [`FrameTransform`]'s `timestamp` is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StampClock {
+    /// `CLOCK_MONOTONIC`, the recording's log times.
+    Monotonic,
+    /// `CLOCK_REALTIME` (wall clock), what a live Foxglove connection places messages by.
+    Realtime,
+}
+
+impl StampClock {
+    fn describe(self) -> &'static str {
+        match self {
+            StampClock::Monotonic => {
+                "When the pose held (CLOCK_MONOTONIC, as the recording's log times)"
+            }
+            StampClock::Realtime => {
+                "When the pose held (CLOCK_REALTIME, wall clock: the live view's timeline)"
+            }
+        }
+    }
+}
+
+/// The JSON schema of [`FrameTransform`] (encoding `jsonschema`) as a recording writes it,
+/// with Foxglove's field names and types.
 pub fn frame_transform_schema() -> String {
+    frame_transform_schema_on(StampClock::Monotonic)
+}
+
+/// The same, its timestamps described as on `clock`.
+pub fn frame_transform_schema_on(clock: StampClock) -> String {
     let number = |d: &str| serde_json::json!({ "type": "number", "description": d });
     let schema = serde_json::json!({
         "title": FRAME_TRANSFORM_SCHEMA,
@@ -155,7 +187,7 @@ pub fn frame_transform_schema() -> String {
             "timestamp": {
                 "type": "object",
                 "title": "time",
-                "description": "When the pose held (CLOCK_MONOTONIC, as the recording's log times)",
+                "description": clock.describe(),
                 "properties": {
                     "sec": { "type": "integer", "minimum": 0 },
                     "nsec": { "type": "integer", "minimum": 0, "maximum": 999_999_999 }
@@ -191,8 +223,12 @@ pub fn frame_transform_schema() -> String {
 pub struct CellFrames {
     T_D0_M0: Pose,
     T_D6_tool: Pose,
-    /// Per child of [`frame::CHILDREN`]: the stamp it was last sent with.
+    /// Per child of [`frame::CHILDREN`]: the stamp it was last sent with (this session).
     last_ns: [Option<u64>; frame::CHILDREN.len()],
+    /// The acquisition session of the payloads (`None` until one names its session).
+    session: Option<u64>,
+    /// How often the static frame is repeated within a session (`None`: never).
+    static_repeat_ns: Option<u64>,
 }
 
 impl CellFrames {
@@ -202,15 +238,41 @@ impl CellFrames {
             T_D0_M0,
             T_D6_tool,
             last_ns: [None; frame::CHILDREN.len()],
+            session: None,
+            static_repeat_ns: None,
         }
     }
 
-    /// True when frame `i` is due at `t_ns` (and marks it sent): the first time, a period
-    /// after the last, or when time went backwards (a new session or a replay).
+    /// The same, repeating the static frame every `period_ns` (the live view: a client that
+    /// connects later must find it).
+    pub fn repeating_static(mut self, period_ns: u64) -> Self {
+        self.static_repeat_ns = Some(period_ns);
+        self
+    }
+
+    /// The payloads now come from acquisition session `session` (0: the payload does not
+    /// say, as the output's idle feedback): another session starts every frame afresh, its
+    /// stamps may begin anywhere (a replay, a restarted acquisition).
+    fn enter(&mut self, session: u64) {
+        if session == 0 {
+            return;
+        }
+        match self.session {
+            Some(s) if s == session => {}
+            Some(_) => {
+                self.session = Some(session);
+                self.last_ns = [None; frame::CHILDREN.len()];
+            }
+            None => self.session = Some(session),
+        }
+    }
+
+    /// True when frame `i` is due at `t_ns` (and marks it sent): the first time in the
+    /// session, or a period after the last; never with a stamp older than the last.
     fn due(&mut self, i: usize, t_ns: u64, period_ns: u64) -> bool {
         let due = match self.last_ns[i] {
             None => true,
-            Some(last) => t_ns < last || t_ns - last >= period_ns,
+            Some(last) => t_ns > last && t_ns - last >= period_ns,
         };
         if due {
             self.last_ns[i] = Some(t_ns);
@@ -220,7 +282,7 @@ impl CellFrames {
 
     fn push(&mut self, out: &mut Vec<FrameTransform>, i: usize, t_ns: u64, pose: Pose) {
         let period = if i == 0 {
-            STATIC_FRAME_PERIOD_NS
+            self.static_repeat_ns.unwrap_or(u64::MAX)
         } else {
             FRAME_PERIOD_NS
         };
@@ -243,6 +305,7 @@ impl CellFrames {
     /// drill tip it asks for (when registered), at the sample's time.
     pub fn target(&mut self, t: &Target, out: &mut Vec<FrameTransform>) {
         let at = t.header.timeline.t_sample_ns;
+        self.enter(t.header.session);
         self.base(out, at);
         let flags = TargetFlags(t.flags);
         if flags.intersects(TargetFlags::INVALID_INPUT | TargetFlags::NO_MODEL) {
@@ -261,6 +324,7 @@ impl CellFrames {
     /// A command that allows motion: the drill tip commanded, at the gate's send time.
     pub fn command(&mut self, c: &Command, out: &mut Vec<FrameTransform>) {
         let at = c.header.timeline.t_gate_send_ns;
+        self.enter(c.header.session);
         self.base(out, at);
         if c.motion_allowed != 0
             && let Ok(T_D0_D6) = from_rows(&c.T_D0_D6)
@@ -272,6 +336,7 @@ impl CellFrames {
     /// Feedback with a pose read back: the actual drill tip, when it was read.
     pub fn feedback(&mut self, f: &Feedback, out: &mut Vec<FrameTransform>) {
         let at = f.t_feedback_ns;
+        self.enter(f.header.session);
         self.base(out, at);
         if f.pose_valid != 0
             && let Ok(T_D0_D6) = from_rows(&f.T_D0_D6_actual)
@@ -295,6 +360,7 @@ mod tests {
 
     fn target(t_ns: u64, registered: bool) -> Target {
         let mut t = Target::default();
+        t.header.session = 1;
         t.header.timeline.t_sample_ns = t_ns;
         t.T_D0_implant = to_rows(&from_translation_xyz_fixed_deg(
             [600.0, 0.0, 300.0],
@@ -354,10 +420,73 @@ mod tests {
         assert_eq!(count("implant"), 50);
         assert_eq!(count("tool_target"), 50);
         assert_eq!(count("digitizer_base"), 1);
-        // A stamp going backwards (a new session, a replay) is sent at once.
+        // A stamp going backwards in the session is not sent: stamps only go forward.
         out.clear();
         frames.target(&target(1_000_000, true), &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        // Another session (a replay, a restarted acquisition) starts afresh, static frame
+        // included, wherever its stamps begin.
+        let mut replay = target(1_000_000, true);
+        replay.header.session = 77;
+        frames.target(&replay, &mut out);
         assert_eq!(children(&out), ["digitizer_base", "implant", "tool_target"]);
+    }
+
+    #[test]
+    fn the_static_frame_goes_once_a_session_with_stamps_that_only_go_forward() {
+        let mut frames = cell();
+        let mut out = Vec::new();
+        // 10 s of targets, commands and feedback of one session, each stamped on its own
+        // clock of the timeline (the feedback's read time lags the sample by up to 10 ms).
+        for i in 0..5000u64 {
+            let t = 1_000_000_000 + i * 2_000_000;
+            let mut tg = target(t, true);
+            tg.header.session = 5;
+            frames.target(&tg, &mut out);
+            let mut c = Command::default();
+            c.header = tg.header;
+            c.header.timeline.t_gate_send_ns = t + 100_000;
+            c.motion_allowed = 1;
+            c.T_D0_D6 = tg.T_D0_D6;
+            frames.command(&c, &mut out);
+            let f = Feedback {
+                header: c.header,
+                t_feedback_ns: t.saturating_sub(10_000_000),
+                pose_valid: 1,
+                T_D0_D6_actual: tg.T_D0_D6,
+                ..Feedback::default()
+            };
+            frames.feedback(&f, &mut out);
+        }
+        let base: Vec<_> = out
+            .iter()
+            .filter(|f| f.child_frame_id == "digitizer_base")
+            .collect();
+        assert_eq!(base.len(), 1, "once in the session");
+        for child in frame::CHILDREN {
+            let stamps: Vec<u64> = out
+                .iter()
+                .filter(|f| f.child_frame_id == child)
+                .map(|f| f.timestamp.to_ns())
+                .collect();
+            assert!(
+                stamps.windows(2).all(|w| w[0] < w[1]),
+                "{child}: stamps go backwards"
+            );
+        }
+        // The live view repeats it once a second of its stamps.
+        let mut live = cell().repeating_static(STATIC_FRAME_PERIOD_NS);
+        let mut out = Vec::new();
+        for i in 0..5000u64 {
+            let mut tg = target(1_000_000_000 + i * 2_000_000, true);
+            tg.header.session = 5;
+            live.target(&tg, &mut out);
+        }
+        let base = out
+            .iter()
+            .filter(|f| f.child_frame_id == "digitizer_base")
+            .count();
+        assert_eq!(base, 10);
     }
 
     #[test]
@@ -402,6 +531,24 @@ mod tests {
         unstamped.header.timeline.t_sample_ns = 0;
         frames.target(&unstamped, &mut out);
         assert!(out.is_empty(), "{out:?}");
+    }
+
+    #[test]
+    fn each_schema_names_the_clock_of_its_stamps() {
+        let on = |clock| -> String {
+            let schema: serde_json::Value =
+                serde_json::from_str(&frame_transform_schema_on(clock)).unwrap();
+            schema["properties"]["timestamp"]["description"]
+                .as_str()
+                .unwrap()
+                .to_owned()
+        };
+        assert!(on(StampClock::Monotonic).contains("CLOCK_MONOTONIC"));
+        assert!(on(StampClock::Realtime).contains("CLOCK_REALTIME"));
+        assert_eq!(
+            frame_transform_schema(),
+            frame_transform_schema_on(StampClock::Monotonic)
+        );
     }
 
     #[test]
