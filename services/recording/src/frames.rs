@@ -443,11 +443,13 @@ mod tests {
             let mut tg = target(t, true);
             tg.header.session = 5;
             frames.target(&tg, &mut out);
-            let mut c = Command::default();
-            c.header = tg.header;
+            let mut c = Command {
+                header: tg.header,
+                motion_allowed: 1,
+                T_D0_D6: tg.T_D0_D6,
+                ..Command::default()
+            };
             c.header.timeline.t_gate_send_ns = t + 100_000;
-            c.motion_allowed = 1;
-            c.T_D0_D6 = tg.T_D0_D6;
             frames.command(&c, &mut out);
             let f = Feedback {
                 header: c.header,
