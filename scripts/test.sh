@@ -18,6 +18,10 @@ cd "$(dirname "$0")/.."
 # tests/igtl.rs (tests/python/igtl_client.py).
 [ -d target/pydeps/pyigtl-0.3.4.dist-info ] ||
   python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps pyigtl==0.3.4
+# jsonschema, a JSON-schema validator that is not dynreg's, for tests/schemas.rs (every
+# message of a run against its channel's schema and Foxglove's).
+[ -d target/pydeps/jsonschema-4.26.0.dist-info ] ||
+  python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps jsonschema==4.26.0
 cargo build --workspace --bins
 cargo test --workspace --exclude dynreg-system-tests "$@"
 # Every [[test]] of tests/Cargo.toml, so a new system test is never left out.
