@@ -58,7 +58,10 @@ fn every_message_of_a_run_validates_against_its_channels_schema_and_foxgloves() 
     }
     for (topic, entry) in topics {
         assert_eq!(entry["schema_encoding"], "jsonschema", "{topic}: {entry}");
-        assert_eq!(entry["schema_valid"], true, "{topic}: the schema itself: {entry}");
+        assert_eq!(
+            entry["schema_valid"], true,
+            "{topic}: the schema itself: {entry}"
+        );
         assert_eq!(
             entry["invalid"].as_u64(),
             Some(0),

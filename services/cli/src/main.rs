@@ -14,6 +14,7 @@ mod commission;
 mod commission_digitizer;
 mod commission_robot;
 mod config_cmd;
+mod host_check;
 mod host_jitter;
 mod instance_args;
 mod kin;
@@ -54,6 +55,9 @@ enum Command {
     Plot(plot::PlotArgs),
     /// How late this host wakes a bare periodic sleeper (the floor under any lag figure).
     HostJitter(host_jitter::HostJitterArgs),
+    /// This machine's real-time facts (kernel, throttling, limits, CPUs, idle states, swap,
+    /// clock source), each with what to change for a cell PC.
+    HostCheck(host_check::HostCheckArgs),
     #[command(flatten)]
     Ops(ops::OpsCommand),
 }
@@ -69,6 +73,7 @@ fn main() -> ExitCode {
         Command::Lag(a) => lag::run(a),
         Command::Plot(a) => plot::run(a),
         Command::HostJitter(a) => host_jitter::run(a),
+        Command::HostCheck(a) => host_check::run(a),
         Command::Ops(c) => ops::run(c),
     };
     match result {
