@@ -16,14 +16,14 @@ use dynreg_messages::{
     DigitizerModel, Health, JointSample, ModelOrigin, ProcessKind, SampleQuality, Source, Truth,
 };
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
+use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_process, trace};
 
 /// Acquisition stage of dynreg.
 #[derive(Debug, Parser)]
 #[command(name = "dynreg-acquisition", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
     /// `sim`, `microscribe` or `replay` (default: the configuration's `acquisition.source`).
     #[arg(long)]
     source: Option<String>,
@@ -74,7 +74,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("acquisition", args.stage.log_json);
-    run_stage("acquisition", || run(args))
+    run_process("acquisition", || run(args))
 }
 
 fn open_source(

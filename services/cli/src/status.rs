@@ -345,7 +345,7 @@ fn last_event(events: &str, stage: &str) -> Option<String> {
         .map(|l| l.trim().to_owned())
 }
 
-/// The last error line a stage wrote to its log: the one line `run_stage` prints before a
+/// The last error line a stage wrote to its log: the one line `run_process` prints before a
 /// failing process exits (`dynreg-<stage>: error: ...`), or a logged ERROR.
 fn last_error(log: &Path) -> Option<String> {
     use std::io::{Read, Seek, SeekFrom};

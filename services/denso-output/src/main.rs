@@ -17,7 +17,7 @@ use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, Proce
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, Pacing, paced_loop};
 use dynreg_runtime::{
-    ExitReason, Failure, Ports, PortsError, Shutdown, TopicPublisher, now_ns, run_stage, trace,
+    ExitReason, Failure, Ports, PortsError, Shutdown, TopicPublisher, now_ns, run_process, trace,
 };
 
 /// Robot output of dynreg.
@@ -25,7 +25,7 @@ use dynreg_runtime::{
 #[command(name = "dynreg-denso-output", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
     /// `null`, `variable` or `slave` (default: the configuration's `output.mode`).
     #[arg(long)]
     mode: Option<String>,
@@ -37,7 +37,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("denso-output", args.stage.log_json);
-    run_stage("denso-output", || run(args))
+    run_process("denso-output", || run(args))
 }
 
 /// The output wakes at least this often in slave mode, where the controller's 8 ms cycle is

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use dynreg_foxglove::stage::{Listen, run};
-use dynreg_runtime::{run_stage, trace};
+use dynreg_runtime::{run_process, trace};
 
 /// The live view of dynreg for the Foxglove app: the cell's frames over the Foxglove SDK's
 /// WebSocket server.
@@ -13,7 +13,7 @@ use dynreg_runtime::{run_stage, trace};
 #[command(name = "dynreg-foxglove", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
     /// The address to listen on (default: `[foxglove] bind`).
     #[arg(long)]
     bind: Option<IpAddr>,
@@ -29,5 +29,5 @@ fn main() -> ExitCode {
         bind: args.bind,
         port: args.port,
     };
-    run_stage("foxglove", || run(&args.stage, &listen))
+    run_process("foxglove", || run(&args.stage, &listen))
 }

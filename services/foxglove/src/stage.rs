@@ -7,7 +7,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, Feedback, Health, ProcessKind, Target, qos};
 use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::ClockAnchor;
-use dynreg_runtime::args::StageArgs;
+use dynreg_runtime::args::ProcessArgs;
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown};
@@ -29,7 +29,7 @@ pub struct Listen {
 }
 
 /// Runs the view until SIGINT/SIGTERM.
-pub fn run(args: &StageArgs, listen: &Listen) -> Result<ExitReason, Failure> {
+pub fn run(args: &ProcessArgs, listen: &Listen) -> Result<ExitReason, Failure> {
     let instance = args.instance()?;
     let cell = dynreg_config::CellConfig::load(&args.config)
         .map_err(|e| Failure::new(ExitReason::Config, e))?;

@@ -15,14 +15,14 @@ use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{Command, Feedback, Health, ProcessKind, StageStatus, Target};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
-use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
+use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_process, trace};
 
 /// OpenIGTLink server of dynreg: 3D Slicer sees the jaw, the plan and the drill.
 #[derive(Debug, Parser)]
 #[command(name = "dynreg-igtl", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
 }
 
 /// How long a plan-update may wait for registration's answer (it answers within its 10 ms
@@ -35,7 +35,7 @@ const REBIND_EVERY_NS: u64 = 1_000_000_000;
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("igtl", args.stage.log_json);
-    run_stage("igtl", || run(args))
+    run_process("igtl", || run(args))
 }
 
 fn device(name: &str) -> Result<DeviceName, Failure> {

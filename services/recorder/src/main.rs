@@ -14,14 +14,14 @@ use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
-use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
+use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_process, trace};
 
 /// Recorder of dynreg.
 #[derive(Debug, Parser)]
 #[command(name = "dynreg-recorder", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
     /// The MCAP file to write; when it exists, the recording continues in the next free
     /// segment (`recording-001.mcap`, `recording-002.mcap`, ...), unless --overwrite.
     #[arg(long)]
@@ -34,7 +34,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("recorder", args.stage.log_json);
-    run_stage("recorder", || run(args))
+    run_process("recorder", || run(args))
 }
 
 /// How often the recorder drains its subscribers: well inside the shortest flush interval

@@ -19,14 +19,14 @@ use dynreg_registration::registration::Cell;
 use dynreg_registration::stage::{ModelUpdate, RegistrationStage};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
-use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
+use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_process, trace};
 
 /// Registration stage of dynreg.
 #[derive(Debug, Parser)]
 #[command(name = "dynreg-registration", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
     /// Where the captured registration is saved and reloaded from (none: not persisted).
     #[arg(long)]
     store: Option<PathBuf>,
@@ -35,7 +35,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("registration", args.stage.log_json);
-    run_stage("registration", || run(args))
+    run_process("registration", || run(args))
 }
 
 #[allow(non_snake_case)]

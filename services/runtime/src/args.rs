@@ -7,7 +7,7 @@ use dynreg_messages::service::{Instance, InvalidInstance};
 /// `--config`, `--instance` and `--log-json`: flatten into a stage's own arguments with
 /// `#[command(flatten)]`.
 #[derive(Debug, Clone, clap::Args)]
-pub struct StageArgs {
+pub struct ProcessArgs {
     /// The cell configuration.
     #[arg(long, default_value = "config/dynreg.toml")]
     pub config: PathBuf,
@@ -19,7 +19,7 @@ pub struct StageArgs {
     pub log_json: bool,
 }
 
-impl StageArgs {
+impl ProcessArgs {
     /// `--instance`, else `$DYNREG_INSTANCE`, else the default.
     pub fn instance(&self) -> Result<Instance, InvalidInstance> {
         Instance::resolve(self.instance.as_deref())

@@ -123,7 +123,7 @@ pub fn exit_meaning(code: i32) -> &'static str {
 /// First, a stage started by `dynreg up` ties itself to the supervisor
 /// ([`crate::parent::exit_with_supervisor`]): it gets SIGTERM (a clean stop) when the
 /// supervisor dies, and does not start at all when the supervisor is already gone.
-pub fn run_stage(stage: &str, body: impl FnOnce() -> Result<ExitReason, Failure>) -> ExitCode {
+pub fn run_process(stage: &str, body: impl FnOnce() -> Result<ExitReason, Failure>) -> ExitCode {
     let outcome = match crate::parent::exit_with_supervisor() {
         Ok(_) => body(),
         Err(e) => Err(Failure::from(e)),

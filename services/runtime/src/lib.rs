@@ -27,7 +27,7 @@ pub mod trace;
 pub mod wake;
 
 pub use clock::{PeriodicClock, now_ns};
-pub use exit::{ExitReason, Failure, exit_meaning, run_stage};
+pub use exit::{ExitReason, Failure, exit_meaning, run_process};
 pub use ports::{
     ControlClient, ControlServer, PolledSubscriber, PortHolder, Ports, PortsError, TopicPublisher,
     TopicSubscriber,

@@ -5,7 +5,7 @@
 //! thread that forked): the test, which becomes a child subreaper so that the orphaned
 //! stage is re-parented to it and can be waited for; a supervisor, which starts the stage
 //! with `DYNREG_SUPERVISOR_PID` set to its pid and then only waits to be killed; and the
-//! stage, which runs `run_stage` and stops on SIGTERM like every dynreg stage.
+//! stage, which runs `run_process` and stops on SIGTERM like every dynreg stage.
 //! `harness = false`: a plain `main`, no test threads.
 
 use std::path::{Path, PathBuf};
@@ -13,7 +13,7 @@ use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
 
 use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
-use dynreg_runtime::{ExitReason, Shutdown, run_stage};
+use dynreg_runtime::{ExitReason, Shutdown, run_process};
 
 const ROLE_ENV: &str = "DYNREG_PARENT_TEST_ROLE";
 const DIR_ENV: &str = "DYNREG_PARENT_TEST_DIR";
@@ -40,7 +40,7 @@ fn dir_of_role() -> PathBuf {
 /// marker of a clean stop.
 fn stage() -> ExitCode {
     let dir = dir_of_role();
-    run_stage("test-stage", || {
+    run_process("test-stage", || {
         let shutdown = Shutdown::install()?;
         std::fs::write(dir.join("ready"), std::process::id().to_string()).unwrap();
         while !shutdown.requested() {

@@ -14,7 +14,7 @@ use dynreg_messages::{
 };
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, Pacing, STEP_BOUND, paced_loop};
-use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_stage, trace};
+use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown, now_ns, run_process, trace};
 use dynreg_safety::gate::Gate;
 
 /// Safety gate of dynreg.
@@ -22,13 +22,13 @@ use dynreg_safety::gate::Gate;
 #[command(name = "dynreg-safety", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::StageArgs,
+    stage: dynreg_runtime::args::ProcessArgs,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
     trace::init("safety", args.stage.log_json);
-    run_stage("safety", || run(args))
+    run_process("safety", || run(args))
 }
 
 /// The gate wakes at least this often when no target and no timed rule wakes it: for the
