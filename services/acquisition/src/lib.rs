@@ -1,14 +1,17 @@
 //! Acquisition: one digitizer sample per period from a simulated arm, a MicroScribe or a
 //! recording, stamped with the encoder-read time, a sequence number and the session.
 //!
-//! Every source implements [`SampleSource`]; the process shell (`main.rs`) stamps the header
-//! ([`Stamper`]) and publishes. Sources never see iceoryx2.
+//! Every source implements [`SampleSource`]; [`source_select`] opens the one the command line
+//! and the configuration choose; the process ([`process`]) stamps the header ([`Stamper`])
+//! and publishes. Sources never see iceoryx2.
 #![deny(missing_docs)]
 
 pub mod follow;
 pub mod microscribe;
+pub mod process;
 pub mod replay;
 pub mod sim;
+pub mod source_select;
 pub mod touch;
 
 use dynreg_messages::{DigitizerModel, JointSample, Source, Truth};

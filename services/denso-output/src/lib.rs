@@ -3,5 +3,6 @@
 
 pub mod batch;
 pub mod link;
+pub mod process;
 pub mod stage;
 pub mod vet;

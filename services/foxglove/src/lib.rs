@@ -11,8 +11,8 @@
 
 #![deny(missing_docs)]
 
+pub mod process;
 pub mod server;
-pub mod stage;
 pub mod view;
 
 pub use server::{LiveServer, ServeError};

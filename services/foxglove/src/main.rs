@@ -4,8 +4,9 @@ use std::net::IpAddr;
 use std::process::ExitCode;
 
 use clap::Parser;
-use dynreg_foxglove::stage::{Listen, run};
-use dynreg_runtime::{run_process, trace};
+use dynreg_foxglove::process::Listen;
+use dynreg_messages::ProcessKind;
+use dynreg_runtime::args::ProcessArgs;
 
 /// The live view of dynreg for the Foxglove app: the cell's frames over the Foxglove SDK's
 /// WebSocket server.
@@ -13,7 +14,7 @@ use dynreg_runtime::{run_process, trace};
 #[command(name = "dynreg-foxglove", version)]
 struct Args {
     #[command(flatten)]
-    stage: dynreg_runtime::args::ProcessArgs,
+    process: ProcessArgs,
     /// The address to listen on (default: `[foxglove] bind`).
     #[arg(long)]
     bind: Option<IpAddr>,
@@ -24,10 +25,11 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    trace::init("foxglove", args.stage.log_json);
     let listen = Listen {
         bind: args.bind,
         port: args.port,
     };
-    run_process("foxglove", || run(&args.stage, &listen))
+    dynreg_runtime::process::run(ProcessKind::Foxglove, args.process, |start| {
+        dynreg_foxglove::process::run(start, &listen)
+    })
 }

@@ -9,7 +9,8 @@
 //! - [`poses`]: dynreg's poses as OpenIGTLink matrices;
 //! - [`status`]: the gate's state as a STATUS;
 //! - [`task`]: the server's logic, a pure task (`new(config)`, `process(input, output)`);
-//! - [`clients`]: the non-blocking TCP side with bounded per-client queues.
+//! - [`clients`]: the non-blocking TCP side with bounded per-client queues;
+//! - [`process`]: the process: the pipeline's topics and the clients through the task.
 //!
 //! Safety: nothing a client sends reaches the pipeline except a plan TRANSFORM, forwarded to
 //! registration's control service, which refuses it while the gate tracks and gives a plan
@@ -19,6 +20,7 @@
 pub mod clients;
 pub mod crc;
 pub mod poses;
+pub mod process;
 pub mod status;
 pub mod task;
 pub mod wire;

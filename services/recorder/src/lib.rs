@@ -1,5 +1,6 @@
-//! The recorder's logic, apart from its process wiring (`main.rs`):
+//! The recorder's logic, apart from its command line (`main.rs`):
 //!
+//! - [`process`]: the process: the file created, the drain timer, the finish;
 //! - [`inputs`]: a subscriber per recorded topic and [`inputs::Inputs::drain_all`], which
 //!   moves everything buffered into the file;
 //! - [`stop`]: how the recorder finishes after a stop request: only after the stages it
@@ -12,4 +13,5 @@
 pub mod calibration;
 pub mod frames;
 pub mod inputs;
+pub mod process;
 pub mod stop;

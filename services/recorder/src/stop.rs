@@ -113,6 +113,29 @@ impl FinalWait {
     }
 }
 
+/// Drains until `wait` is over, pausing between drains, then once more: everything the
+/// exited stages sent is buffered by then. `drain` is [`crate::inputs::Inputs::drain_all`]
+/// in the process; its first error is kept (later drains still run, so one bad write loses
+/// as little as possible) and returned beside how the wait ended.
+pub fn drain_until_stages_exit<E>(
+    wait: &mut FinalWait,
+    mut now_ns: impl FnMut() -> u64,
+    alive: impl Fn(u32) -> bool,
+    mut pause: impl FnMut(),
+    mut drain: impl FnMut() -> Result<u64, E>,
+) -> (WaitEnd, Result<u64, E>) {
+    let mut tail = Ok(0);
+    let end = loop {
+        if let Some(end) = wait.poll(now_ns(), &alive) {
+            break end;
+        }
+        pause();
+        tail = tail.and(drain());
+    };
+    tail = tail.and(drain());
+    (end, tail)
+}
+
 /// True while process `pid` runs (a zombie has exited): `dynreg_runtime`'s check.
 pub use dynreg_runtime::parent::process_running as process_alive;
 
@@ -195,5 +218,81 @@ mod tests {
         // Exited, not yet reaped (a zombie): over.
         assert_eq!(end, WaitEnd::AllExited);
         child.wait().unwrap();
+    }
+
+    #[test]
+    fn the_grace_drains_until_the_awaited_stages_exit_then_once_more() {
+        let mut watch = StageWatch::new(1);
+        watch.observe(&beat(3, 40), 1_000);
+        let mut wait = FinalWait::new(&watch, 1_000, STOP_WAIT_NS);
+        // The gate exits during the third drain: its last words are in that one, and the
+        // final drain follows.
+        let drains = std::cell::Cell::new(0u32);
+        let mut t = 1_000u64;
+        let (end, tail) = drain_until_stages_exit(
+            &mut wait,
+            || {
+                t += 5_000_000;
+                t
+            },
+            |_| drains.get() < 3,
+            || {},
+            || -> Result<u64, &str> {
+                drains.set(drains.get() + 1);
+                Ok(1)
+            },
+        );
+        assert_eq!(end, WaitEnd::AllExited);
+        assert_eq!(drains.get(), 4, "three while waiting, one after");
+        assert_eq!(tail, Ok(1));
+    }
+
+    #[test]
+    fn the_grace_is_bounded_and_keeps_the_first_drain_error() {
+        let mut watch = StageWatch::new(1);
+        watch.observe(&beat(3, 40), 0);
+        let mut wait = FinalWait::new(&watch, 0, 20);
+        let mut t = 0u64;
+        let mut calls = 0u32;
+        let (end, tail) = drain_until_stages_exit(
+            &mut wait,
+            || {
+                t += 10;
+                t
+            },
+            |_| true,
+            || {},
+            || {
+                calls += 1;
+                if calls == 1 {
+                    Err("first")
+                } else {
+                    Err("later")
+                }
+            },
+        );
+        assert!(matches!(end, WaitEnd::TimedOut(ref still) if still.len() == 1));
+        // Polled at 10 (drain), 20 (over), then the final drain.
+        assert_eq!(calls, 2);
+        assert_eq!(tail, Err("first"));
+    }
+
+    #[test]
+    fn with_nothing_awaited_the_grace_is_one_drain() {
+        let mut wait = FinalWait::new(&StageWatch::new(1), 0, STOP_WAIT_NS);
+        let mut calls = 0;
+        let (end, tail) = drain_until_stages_exit(
+            &mut wait,
+            || 0,
+            |_| true,
+            || panic!("no pause when nothing is awaited"),
+            || -> Result<u64, ()> {
+                calls += 1;
+                Ok(7)
+            },
+        );
+        assert_eq!(end, WaitEnd::AllExited);
+        assert_eq!(calls, 1);
+        assert_eq!(tail, Ok(7));
     }
 }

@@ -5,6 +5,7 @@
 //! - [`calibration`]: which calibration files the cell computes with, as reported;
 //! - [`calibration_pose`]: the slow, vetted calibration target of `dynreg calibrate base`;
 //! - [`stage`]: the stage's state machine without ports (samples in, targets out, requests);
+//! - [`process`]: the process around it: the configuration, the ports, the loop;
 //! - [`store`]: the captured registration saved atomically and reloaded;
 //! - [`reply`]: the typed answers to operator requests;
 //! - [`gate_watch`]: the gate's state as registration hears it (no `register` while tracking);
@@ -24,6 +25,7 @@ pub mod loop_delay;
 pub mod plan_move;
 pub mod plan_update;
 pub mod predict;
+pub mod process;
 pub mod proposal;
 pub mod registration;
 pub mod reply;

@@ -5,6 +5,15 @@ use dynreg_messages::{Health, ProcessKind, StageStatus, Text, qos};
 
 use crate::ports::{Ports, PortsError, TopicPublisher};
 
+/// How old the newest input is at `now_ns`, for [`StageStatus::input_age_ns`]: `u64::MAX`
+/// while none has arrived (`newest_ns` 0).
+pub fn input_age_ns(newest_ns: u64, now_ns: u64) -> u64 {
+    match newest_ns {
+        0 => u64::MAX,
+        t => now_ns.saturating_sub(t),
+    }
+}
+
 /// Publishes a [`StageStatus`] at least every [`qos::HEARTBEAT_PERIOD_NS`].
 #[derive(Debug)]
 pub struct Heartbeat {
@@ -84,6 +93,11 @@ impl Heartbeat {
         self.rate.count(n);
     }
 
+    /// Sets the input age from the newest input's time ([`input_age_ns`]).
+    pub fn set_input_age(&mut self, newest_ns: u64, now_ns: u64) {
+        self.status.input_age_ns = input_age_ns(newest_ns, now_ns);
+    }
+
     /// Counts one error and keeps its text as the status detail.
     pub fn count_error(&mut self, detail: &str) {
         self.status.errors += 1;
@@ -125,7 +139,15 @@ impl Heartbeat {
 
 #[cfg(test)]
 mod tests {
-    use super::RateWindow;
+    use super::{RateWindow, input_age_ns};
+
+    #[test]
+    fn the_input_age_is_unbounded_until_an_input_arrives_and_never_negative() {
+        assert_eq!(input_age_ns(0, 5_000), u64::MAX);
+        assert_eq!(input_age_ns(1_000, 5_000), 4_000);
+        // A stamp taken after `now` (read on another core) is no age, not a wrap.
+        assert_eq!(input_age_ns(6_000, 5_000), 0);
+    }
 
     const MS: u64 = 1_000_000;
 

@@ -10,7 +10,8 @@
 //! - [`trace`]: tracing set up once (env filter, optional JSON);
 //! - [`exit`]: exit codes that say why a process stopped;
 //! - [`heartbeat`]: the stage status heartbeat with its rate measurement;
-//! - [`parent`]: a stage started by the supervisor stops when the supervisor dies.
+//! - [`parent`]: a stage started by the supervisor stops when the supervisor dies;
+//! - [`process`]: the runner every stage process's `main` hands its logic to.
 #![deny(missing_docs)]
 
 pub mod args;
@@ -20,6 +21,7 @@ pub mod futex_event;
 pub mod heartbeat;
 pub mod parent;
 pub mod ports;
+pub mod process;
 pub mod realtime;
 pub mod service_type;
 pub mod signals;

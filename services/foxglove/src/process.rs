@@ -4,13 +4,12 @@ use std::net::IpAddr;
 use std::time::Duration;
 
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, Health, ProcessKind, Target, qos};
+use dynreg_messages::{Command, Feedback, Health, Target, qos};
 use dynreg_recording::frames::CellFrames;
 use dynreg_recording::writer::ClockAnchor;
-use dynreg_runtime::args::ProcessArgs;
-use dynreg_runtime::heartbeat::Heartbeat;
+use dynreg_runtime::process::{Process, Start};
 use dynreg_runtime::wake::{Flow, timer_loop};
-use dynreg_runtime::{ExitReason, Failure, Ports, PortsError, Shutdown};
+use dynreg_runtime::{ExitReason, Failure, PortsError};
 
 use crate::server::LiveServer;
 use crate::view::{Input, LiveView};
@@ -29,19 +28,21 @@ pub struct Listen {
 }
 
 /// Runs the view until SIGINT/SIGTERM.
-pub fn run(args: &ProcessArgs, listen: &Listen) -> Result<ExitReason, Failure> {
-    let instance = args.instance()?;
-    let cell = dynreg_config::CellConfig::load(&args.config)
-        .map_err(|e| Failure::new(ExitReason::Config, e))?;
+pub fn run(start: Start, listen: &Listen) -> Result<ExitReason, Failure> {
+    let cell = start.config()?;
     let bind = listen.bind.unwrap_or_else(|| cell.foxglove.bind_ip());
     let port = listen.port.unwrap_or(cell.foxglove.port);
-    let shutdown = Shutdown::install()?;
-    let ports = Ports::new(instance.clone(), ProcessKind::Foxglove.name())?;
+    let Process {
+        instance,
+        shutdown,
+        ports,
+        mut heartbeat,
+        ..
+    } = start.open()?;
     let buffer = qos::STAGE_SUBSCRIBER_BUFFER;
     let target = ports.polled_subscriber::<Target>(Topic::Target, buffer)?;
     let command = ports.polled_subscriber::<Command>(Topic::Command, buffer)?;
     let feedback = ports.polled_subscriber::<Feedback>(Topic::Feedback, buffer)?;
-    let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Foxglove)?;
     // A port in use is the configuration's to fix: exit 2, which the supervisor does not
     // restart; the set runs on without the view.
     let server = LiveServer::start(&instance, bind, port)
@@ -70,12 +71,8 @@ pub fn run(args: &ProcessArgs, listen: &Listen) -> Result<ExitReason, Failure> {
                 last_input_ns = wake.now_ns;
                 heartbeat.count_messages(n as u64);
             }
-            let status = heartbeat.status_mut();
-            status.input_age_ns = match last_input_ns {
-                0 => u64::MAX,
-                t => wake.now_ns.saturating_sub(t),
-            };
-            status.health = Health::Ok.code();
+            heartbeat.set_input_age(last_input_ns, wake.now_ns);
+            heartbeat.status_mut().health = Health::Ok.code();
             heartbeat.maybe_send(wake.now_ns)?;
             Ok(Flow::Continue)
         },

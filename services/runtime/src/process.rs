@@ -1,0 +1,114 @@
+//! The process runner: what every stage process does around its own logic, in one place.
+//!
+//! A process's `main` parses its arguments and hands them to [`run`] with its kind and its
+//! body; the body gets a [`Start`] to load the configuration with ([`Start::config`]) and
+//! to open the process ([`Start::open`]: shutdown, real-time priority, ports, heartbeat),
+//! in the order its logic needs: a stage that builds its logic from the configuration does
+//! so before any port is open, so a refused configuration leaves nothing behind.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use dynreg_config::CellConfig;
+use dynreg_config::wake::WakeMode;
+use dynreg_messages::ProcessKind;
+use dynreg_messages::service::Instance;
+
+use crate::args::ProcessArgs;
+use crate::exit::{ExitReason, Failure, run_process};
+use crate::heartbeat::Heartbeat;
+use crate::ports::Ports;
+use crate::signals::Shutdown;
+use crate::wake::Pacing;
+
+/// Runs the process `kind`: tracing set up, tied to the supervisor ([`run_process`]), then
+/// `body`; its outcome becomes the exit code (a failure is logged and printed once).
+pub fn run(
+    kind: ProcessKind,
+    args: ProcessArgs,
+    body: impl FnOnce(Start) -> Result<ExitReason, Failure>,
+) -> ExitCode {
+    crate::trace::init(kind.name(), args.log_json);
+    run_process(kind.name(), || body(Start { kind, args }))
+}
+
+/// A process before it has opened anything: its kind and common arguments.
+#[derive(Debug)]
+pub struct Start {
+    kind: ProcessKind,
+    args: ProcessArgs,
+}
+
+impl Start {
+    /// A start for `kind` with `args` (tests; a process gets one from [`run`]).
+    pub fn new(kind: ProcessKind, args: ProcessArgs) -> Self {
+        Self { kind, args }
+    }
+
+    /// Which process this is.
+    pub fn kind(&self) -> ProcessKind {
+        self.kind
+    }
+
+    /// The configuration file given (`--config`).
+    pub fn config_path(&self) -> &Path {
+        &self.args.config
+    }
+
+    /// The cell configuration, loaded and checked; refused: exit 2 ([`ExitReason::Config`]).
+    pub fn config(&self) -> Result<CellConfig, Failure> {
+        CellConfig::load(&self.args.config).map_err(|e| Failure::new(ExitReason::Config, e))
+    }
+
+    /// The instance (`--instance`, else `$DYNREG_INSTANCE`, else the default).
+    pub fn instance(&self) -> Result<Instance, Failure> {
+        Ok(self.args.instance()?)
+    }
+
+    /// Opens the process, in this order: the SIGINT/SIGTERM handler, `SCHED_FIFO` at the
+    /// kind's priority when asked for ([`crate::realtime::request`]), the ports under this
+    /// process's node name, the heartbeat.
+    pub fn open(&self) -> Result<Process, Failure> {
+        let instance = self.instance()?;
+        let shutdown = Shutdown::install()?;
+        if let Some(priority) = self.kind.realtime_priority() {
+            crate::realtime::request(self.kind.name(), priority);
+        }
+        let ports = Ports::new(instance.clone(), self.kind.name())?;
+        let heartbeat = Heartbeat::new(&ports, self.kind)?;
+        Ok(Process {
+            kind: self.kind,
+            instance,
+            shutdown,
+            ports,
+            heartbeat,
+        })
+    }
+}
+
+/// An open process: what its loop works with.
+#[derive(Debug)]
+pub struct Process {
+    /// Which process this is.
+    pub kind: ProcessKind,
+    /// Its instance (service prefix).
+    pub instance: Instance,
+    /// Its stop flag (a signal or a request).
+    pub shutdown: Shutdown,
+    /// Its iceoryx2 node and services.
+    pub ports: Ports,
+    /// Its status on `<instance>/status`.
+    pub heartbeat: Heartbeat,
+}
+
+/// How a stage paced by the pipeline's samples waits for them (`[wake]`): the event wait,
+/// or the opt-in low-latency poll before each sample is due (one sample period,
+/// `[acquisition] period_us`, after the last).
+pub fn pacing(config: &CellConfig) -> Pacing {
+    Pacing::new(
+        config.wake.mode == WakeMode::LowLatency,
+        config.acquisition.period_us,
+        config.wake.lead_us,
+        config.wake.window_us,
+    )
+}
