@@ -217,3 +217,31 @@ fn storage_failure(heartbeat: &mut Heartbeat, e: &RecordError) -> Failure {
     let _ = heartbeat.send_now(now_ns());
     Failure::new(ExitReason::Storage, e)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recording_holds_the_tool_transform_and_the_recorder_section() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let cell = CellConfig::load(&dir.join("dynreg.toml")).expect("the shipped configuration");
+        let recorded = RecordedCell::of(&cell);
+        let tool = &recorded.arm["T_D6_tool"];
+        assert!(tool.starts_with('[') && tool.ends_with(']'), "{tool}");
+        let rows = dynreg_kinematics::pose::to_rows(&cell.cell.T_D6_tool.pose());
+        assert_eq!(tool.split(',').count(), rows.len());
+        assert_eq!(
+            recorded.options.flush_interval_ns,
+            cell.recorder.flush_interval_ns()
+        );
+        assert_eq!(
+            recorded.options.chunk_max_bytes,
+            cell.recorder.chunk_bytes()
+        );
+        assert_eq!(
+            recorded.calibration,
+            crate::calibration::metadata(&cell.calibration.applied)
+        );
+    }
+}

@@ -112,3 +112,60 @@ pub fn pacing(config: &CellConfig) -> Pacing {
         config.wake.window_us,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> ProcessArgs {
+        ProcessArgs {
+            config: Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml"),
+            instance: Some("runner-test".into()),
+            log_json: false,
+        }
+    }
+
+    #[test]
+    fn a_configuration_that_cannot_be_loaded_is_exit_2_naming_the_file() {
+        let args = ProcessArgs {
+            config: "/nonexistent/dynreg.toml".into(),
+            ..shipped()
+        };
+        let e = Start::new(ProcessKind::Safety, args).config().unwrap_err();
+        assert_eq!(e.reason, ExitReason::Config);
+        assert!(
+            e.message.contains("/nonexistent/dynreg.toml"),
+            "{}",
+            e.message
+        );
+    }
+
+    #[test]
+    fn a_bad_instance_is_refused_before_anything_opens() {
+        let args = ProcessArgs {
+            instance: Some("no/slashes here".into()),
+            ..shipped()
+        };
+        let e = Start::new(ProcessKind::Igtl, args).open().unwrap_err();
+        assert_eq!(e.reason, ExitReason::Config);
+    }
+
+    #[test]
+    fn the_pacing_follows_wake() {
+        let mut config = Start::new(ProcessKind::Safety, shipped()).config().unwrap();
+        config.wake.mode = WakeMode::Event;
+        assert_eq!(pacing(&config), Pacing::Event);
+        config.wake.mode = WakeMode::LowLatency;
+        config.acquisition.period_us = 2000;
+        config.wake.lead_us = 100;
+        config.wake.window_us = 300;
+        assert_eq!(
+            pacing(&config),
+            Pacing::LowLatency {
+                period_ns: 2_000_000,
+                lead_ns: 100_000,
+                window_ns: 300_000
+            }
+        );
+    }
+}

@@ -8,9 +8,9 @@
 
 /// Asks for `SCHED_FIFO` at `priority` (1..=99) for the whole process when
 /// `DYNREG_REALTIME=1` is set (off by default: see docs/ARCHITECTURE.md, "Scheduling").
-/// Returns whether it was granted. Under `dynreg up` the stage plan's priority, passed in
-/// `DYNREG_RT_PRIORITY`, replaces `priority` (the stage's own number is for a stage started
-/// by hand).
+/// Returns whether it was granted. Under `dynreg up` the plan's priority, passed in
+/// `DYNREG_RT_PRIORITY`, replaces `priority` (the process runner passes
+/// `ProcessKind::realtime_priority`, the same number, for a process started by hand).
 pub fn request(stage: &str, priority: i32) -> bool {
     let priority = std::env::var("DYNREG_RT_PRIORITY")
         .ok()
