@@ -1,4 +1,4 @@
-//! The stage plan: which processes a set runs, each one's binary and arguments, and the
+//! The process plan: which processes a set runs, each one's binary and arguments, and the
 //! order they start and stop in. Declared here once; `dynreg up`, `dynreg plan` (the
 //! scripts) and the system tests' harness read it.
 
@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use dynreg_config::output::OutputConfig;
 use dynreg_messages::service::Instance;
 use dynreg_messages::{OutputMode, ProcessKind};
+
+use crate::run_dir::RunDir;
 
 /// Whether to run the simulated controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -105,6 +107,7 @@ impl Plan {
             SimRc8Choice::No => false,
             SimRc8Choice::Auto => mode != OutputMode::Null && is_loopback(&output.address),
         };
+        let run = RunDir::new(&options.run_dir);
         let mut stages = Vec::new();
         for kind in ProcessKind::START_ORDER {
             let mut args = common();
@@ -117,7 +120,7 @@ impl Plan {
                     let record = options
                         .record
                         .clone()
-                        .unwrap_or_else(|| options.run_dir.join("recording.mcap"));
+                        .unwrap_or_else(|| run.recording());
                     args.extend(["--out".to_owned(), record.display().to_string()]);
                 }
                 ProcessKind::SimRc8 => {
@@ -141,11 +144,7 @@ impl Plan {
                     // The robot's own record of what reached it, beside the recording.
                     args.extend([
                         "--motion-log".to_owned(),
-                        options
-                            .run_dir
-                            .join("sim-rc8-motion.jsonl")
-                            .display()
-                            .to_string(),
+                        run.motion_log().display().to_string(),
                     ]);
                     // The arm's truth on `<instance>/truth`, recorded for the tracking report.
                     args.extend([
@@ -173,11 +172,7 @@ impl Plan {
                 ProcessKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
-                        options
-                            .run_dir
-                            .join("registration.json")
-                            .display()
-                            .to_string(),
+                        run.registration_store().display().to_string(),
                     ]);
                 }
             }

@@ -7,7 +7,6 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use dynreg_messages::ProcessKind;
 
 /// The supervisor's executable.
 pub const SUPERVISOR_BINARY: &str = "dynreg";
@@ -82,51 +81,7 @@ impl core::fmt::Display for RunProcess {
     }
 }
 
-/// A run folder's files that name processes.
-#[derive(Debug, Clone)]
-pub struct RunDir {
-    dir: PathBuf,
-}
-
-impl RunDir {
-    /// The run folder `dir`.
-    pub fn new(dir: impl Into<PathBuf>) -> Self {
-        Self { dir: dir.into() }
-    }
-
-    /// The folder.
-    pub fn path(&self) -> &Path {
-        &self.dir
-    }
-
-    /// `supervisor.pid`.
-    pub fn supervisor_pid_file(&self) -> PathBuf {
-        self.dir.join("supervisor.pid")
-    }
-
-    /// `pids/<stage>.pid`.
-    pub fn pid_file(&self, kind: ProcessKind) -> PathBuf {
-        self.dir.join("pids").join(format!("{}.pid", kind.name()))
-    }
-
-    /// The supervisor as `supervisor.pid` names it, if the file is there.
-    pub fn supervisor(&self) -> Result<Option<RunProcess>, String> {
-        read_process("supervisor", SUPERVISOR_BINARY, &self.supervisor_pid_file())
-    }
-
-    /// The stages the `pids/` files name, in stop order.
-    pub fn stages(&self) -> Result<Vec<RunProcess>, String> {
-        let mut out = Vec::new();
-        for kind in ProcessKind::stop_order() {
-            if let Some(p) = read_process(kind.name(), kind.binary(), &self.pid_file(kind))? {
-                out.push(p);
-            }
-        }
-        Ok(out)
-    }
-}
-
-fn read_process(name: &str, binary: &str, file: &Path) -> Result<Option<RunProcess>, String> {
+pub(crate) fn read_process(name: &str, binary: &str, file: &Path) -> Result<Option<RunProcess>, String> {
     let text = match fs::read_to_string(file) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -167,33 +122,5 @@ mod tests {
         ));
         // Beyond the kernel's pid_max (at most 2^22).
         assert_eq!(state(u32::MAX - 1, "dynreg"), ProcessState::Gone);
-    }
-
-    #[test]
-    fn pid_files_name_their_processes_and_garbage_is_an_error() {
-        let dir = std::env::temp_dir().join(format!("dynreg-run-{}", std::process::id()));
-        fs::create_dir_all(dir.join("pids")).unwrap();
-        let run = RunDir::new(&dir);
-        assert_eq!(run.supervisor().unwrap(), None);
-        fs::write(
-            run.supervisor_pid_file(),
-            format!("{}\n", std::process::id()),
-        )
-        .unwrap();
-        let sup = run.supervisor().unwrap().unwrap();
-        assert_eq!(sup.pid, std::process::id());
-        assert!(
-            matches!(sup.state, ProcessState::Other { .. }),
-            "not dynreg"
-        );
-        fs::write(run.pid_file(ProcessKind::Safety), "4194303000\n").unwrap();
-        fs::write(run.pid_file(ProcessKind::Acquisition), "4194303001\n").unwrap();
-        let stages = run.stages().unwrap();
-        let names: Vec<&str> = stages.iter().map(|p| p.name.as_str()).collect();
-        assert_eq!(names, ["acquisition", "safety"], "stop order");
-        assert!(stages.iter().all(|p| p.state == ProcessState::Gone));
-        fs::write(run.pid_file(ProcessKind::Output), "soon").unwrap();
-        assert!(run.stages().unwrap_err().contains("not a pid"));
-        fs::remove_dir_all(&dir).unwrap();
     }
 }
