@@ -14,16 +14,23 @@ mod commission;
 mod commission_digitizer;
 mod commission_robot;
 mod config_cmd;
+mod down;
+mod event_log;
 mod host_jitter;
 mod instance_args;
 mod kin;
 mod lag;
 mod ops;
 mod plan_cmd;
+mod plan_print;
 mod plot;
 mod request;
+mod set_args;
 mod status;
-mod supervisor;
+mod supervise;
+mod supervised;
+mod up;
+mod wall_clock;
 
 /// dynreg keeps a robot-held dental drill locked to a moving jaw.
 #[derive(Debug, Parser)]

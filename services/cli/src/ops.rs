@@ -11,13 +11,13 @@ use dynreg_messages::service::ControlService;
 use dynreg_messages::{ControlOp, GateMode};
 
 use crate::instance_args::InstanceArgs;
-use crate::{request, supervisor};
+use crate::request;
 
 #[derive(Debug, clap::Subcommand)]
 pub enum OpsCommand {
     /// Start the whole set from a configuration and supervise it (restart crashed stages
     /// with backoff) until SIGINT/SIGTERM; `scripts/start.sh` runs this in the background.
-    Up(supervisor::UpArgs),
+    Up(crate::set_args::UpArgs),
     /// Stop the set started by `up` (the run folder's supervisor, and any stage it left
     /// behind); exits 1 while any process of the run is still alive.
     Down(DownArgs),
@@ -106,8 +106,10 @@ pub struct ModeArgs {
 
 pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
     match command {
-        OpsCommand::Up(args) => supervisor::up(args),
-        OpsCommand::Down(args) => supervisor::down(args.run, Duration::from_secs(args.timeout_s)),
+        OpsCommand::Up(args) => crate::up::up(args),
+        OpsCommand::Down(args) => {
+            crate::down::down(args.run, Duration::from_secs(args.timeout_s))
+        }
         OpsCommand::Plan(c) => crate::plan_cmd::run(c),
         OpsCommand::Status(args) => crate::status::run(args),
         OpsCommand::Arm(a) => request::arm(&a.target.instance()?, a.registration),

@@ -27,6 +27,8 @@ use dynreg_runtime::{PortHolder, Ports, now_ns};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
+use dynreg_supervision::RunDir;
+
 use crate::request::registration_text;
 
 /// `dynreg status` options.
@@ -165,8 +167,8 @@ fn run_folder(explicit: Option<&Path>, instance: &Instance) -> Option<PathBuf> {
     if let Some(dir) = explicit {
         return Some(dir.to_owned());
     }
-    let current = PathBuf::from("runs/current");
-    let name = std::fs::read_to_string(current.join("instance")).ok()?;
+    let current = PathBuf::from("runs").join(dynreg_supervision::run_dir::CURRENT);
+    let name = std::fs::read_to_string(RunDir::new(&current).instance_file()).ok()?;
     (name.trim() == instance.as_str()).then_some(current)
 }
 
@@ -221,7 +223,7 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
     }
     let now = now_ns();
     let events = run_dir
-        .map(|d| std::fs::read_to_string(d.join("events.log")).unwrap_or_default())
+        .map(|d| std::fs::read_to_string(RunDir::new(d).events_log()).unwrap_or_default())
         .unwrap_or_default();
     let mut stages = Vec::new();
     let newest_beat = |stage: ProcessKind| {
@@ -266,8 +268,7 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
             now,
         );
         view.last_event = last_event(&events, stage.name());
-        view.last_error =
-            run_dir.and_then(|d| last_error(&d.join("logs").join(format!("{}.log", stage.name()))));
+        view.last_error = run_dir.and_then(|d| last_error(&RunDir::new(d).log(stage.name())));
         stages.push(view);
     }
     Ok(Report {
