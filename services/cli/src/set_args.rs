@@ -80,15 +80,11 @@ impl SetArgs {
             .canonicalize()
             .with_context(|| format!("cannot find {}", self.config.display()))?;
         let options = PlanOptions {
-            config,
-            instance: instance.clone(),
-            run_dir: dir.to_owned(),
             record: self.record.clone(),
             no_record: self.no_record,
             sim_rc8: self.sim_rc8,
             output,
-            igtl: cell.igtl.enabled,
-            foxglove: cell.foxglove.enabled,
+            ..PlanOptions::new(&cell, config, instance.clone(), dir.to_owned())
         };
         let plan = Plan::new(&cell.output, &options);
         Ok((cell, instance, plan))

@@ -15,6 +15,8 @@ use dynreg_messages::service::{ControlService, Instance};
 use dynreg_messages::{ControlOp, GateState, ReplyCode};
 use dynreg_runtime::now_ns;
 
+use dynreg_supervision::RunDir;
+
 use crate::read;
 use crate::schedule::{self, FaultKind, Process, STOP_MS};
 use crate::set::{Set, SetFiles};
@@ -169,7 +171,7 @@ pub fn rejudge(options: &Options) -> anyhow::Result<Report> {
         .map(serde_json::from_str)
         .collect::<Result<_, _>>()?;
     // The run ended when its recorder stopped: after the last target on the wire.
-    let wire = dynreg_sim_rc8::motion_log::read(&out.join("run").join(read::MOTION_LOG))?;
+    let wire = dynreg_sim_rc8::motion_log::read(&RunDir::new(out.join("run")).motion_log())?;
     let end_ns = wire.last().map_or(0, |w| w.t_ns + 1);
     judge(&out, &cell, injections, end_ns, options, 0)
 }
@@ -249,17 +251,8 @@ fn arm_first(set: &mut Set) -> anyhow::Result<()> {
 /// Injects `kind` and gets the set tracking again.
 fn inject(set: &mut Set, kind: FaultKind) -> anyhow::Result<Injection> {
     set.poll()?;
-    let stage = |p: Process| match p {
-        Process::Acquisition => Some(ProcessKind::Acquisition),
-        Process::Registration => Some(ProcessKind::Registration),
-        Process::Safety => Some(ProcessKind::Safety),
-        Process::Output => Some(ProcessKind::Output),
-        Process::Recorder => Some(ProcessKind::Recorder),
-        Process::Controller => Some(ProcessKind::SimRc8),
-        Process::Supervisor => None,
-    };
     let pid_of = |set: &Set, p: Process| {
-        set.pid(stage(p))
+        set.pid(p.kind())
             .with_context(|| format!("{}: no running process to inject into", p.name()))
     };
     let signal = |pid: u32, sig: libc::c_int| {
@@ -292,7 +285,7 @@ fn inject(set: &mut Set, kind: FaultKind) -> anyhow::Result<Injection> {
             released_ns = now_ns();
         }
         FaultKind::ControllerDisconnect => {
-            let pid = pid_of(set, Process::Controller)?;
+            let pid = pid_of(set, Process::Stage(ProcessKind::SimRc8))?;
             t_ns = now_ns();
             signal(pid, libc::SIGUSR1);
             released_ns = t_ns;

@@ -11,8 +11,6 @@ use dynreg_recording::segments::recording_files;
 
 use crate::table::{Decision, Injection, Inputs, NotRecorded, Sent};
 
-/// The motion log `dynreg up` gives the simulated controller.
-pub const MOTION_LOG: &str = "sim-rc8-motion.jsonl";
 
 /// The table's inputs from the run folder `run`.
 pub fn inputs(run: &Path, injections: Vec<Injection>, end_ns: u64) -> anyhow::Result<Inputs> {
@@ -47,7 +45,7 @@ pub fn inputs(run: &Path, injections: Vec<Injection>, end_ns: u64) -> anyhow::Re
             }
         }
     }
-    let log = run.join(MOTION_LOG);
+    let log = dynreg_supervision::RunDir::new(run).motion_log();
     let wire = dynreg_sim_rc8::motion_log::read(&log)?;
     let report = analyze_files(&[run.to_owned()], LagOptions::default())
         .with_context(|| format!("cannot analyse the recording of {}", run.display()))?;

@@ -1,51 +1,63 @@
 //! What is injected, and in which order: every kind of fault once per round, each round in
 //! an order drawn from the seed (so a run is reproducible: same seed, same sequence).
 
+use dynreg_messages::ProcessKind;
 use serde::Serialize;
 
-/// A process of the set the suite can kill or stop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "kebab-case")]
+/// A process of the set the suite can kill or stop: a process of the plan, or the
+/// supervisor that runs them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Process {
-    /// `dynreg-acquisition` (reading the emulated MicroScribe).
-    Acquisition,
-    /// `dynreg-registration`.
-    Registration,
-    /// `dynreg-safety`, the gate.
-    Safety,
-    /// `dynreg-denso-output`.
-    Output,
-    /// `dynreg-recorder`.
-    Recorder,
+    /// A process of the plan (`dynreg-acquisition` reading the emulated MicroScribe, ...,
+    /// `dynreg-sim-rc8`, the simulated controller).
+    Stage(ProcessKind),
     /// `dynreg up`, the supervisor.
     Supervisor,
-    /// `dynreg-sim-rc8`, the simulated controller.
-    Controller,
 }
 
 impl Process {
-    /// Every process, pipeline order first.
+    /// Every process, pipeline order first (the order of the table's rows and of a round
+    /// before its shuffle: changing it changes every seed's schedule).
     pub const ALL: [Process; 7] = [
-        Process::Acquisition,
-        Process::Registration,
-        Process::Safety,
-        Process::Output,
-        Process::Recorder,
+        Process::Stage(ProcessKind::Acquisition),
+        Process::Stage(ProcessKind::Registration),
+        Process::Stage(ProcessKind::Safety),
+        Process::Stage(ProcessKind::Output),
+        Process::Stage(ProcessKind::Recorder),
         Process::Supervisor,
-        Process::Controller,
+        Process::Stage(ProcessKind::SimRc8),
     ];
 
-    /// The name in the table (the stage names of `dynreg up`, and `supervisor`).
+    /// The name in the table (the plan's names, and `supervisor`).
     pub fn name(self) -> &'static str {
         match self {
-            Process::Acquisition => "acquisition",
-            Process::Registration => "registration",
-            Process::Safety => "safety",
-            Process::Output => "denso-output",
-            Process::Recorder => "recorder",
+            Process::Stage(kind) => kind.name(),
             Process::Supervisor => "supervisor",
-            Process::Controller => "sim-rc8",
         }
+    }
+
+    /// The plan's process (`None`: the supervisor).
+    pub fn kind(self) -> Option<ProcessKind> {
+        match self {
+            Process::Stage(kind) => Some(kind),
+            Process::Supervisor => None,
+        }
+    }
+
+    fn rank(self) -> usize {
+        Process::ALL.iter().position(|p| *p == self).unwrap_or(usize::MAX)
+    }
+}
+
+impl PartialOrd for Process {
+    fn partial_cmp(&self, other: &Self) -> Option<core::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Process {
+    fn cmp(&self, other: &Self) -> core::cmp::Ordering {
+        self.rank().cmp(&other.rank())
     }
 }
 
@@ -98,8 +110,8 @@ impl FaultKind {
     /// decoder re-synchronises; a hold is allowed, not required).
     pub fn must_hold(self) -> bool {
         match self {
-            FaultKind::Kill(Process::Recorder)
-            | FaultKind::Stop(Process::Recorder)
+            FaultKind::Kill(Process::Stage(ProcessKind::Recorder))
+            | FaultKind::Stop(Process::Stage(ProcessKind::Recorder))
             | FaultKind::Stop(Process::Supervisor)
             | FaultKind::MicroscribeGarbage => false,
             FaultKind::Kill(_)
@@ -159,6 +171,26 @@ mod tests {
         assert_ne!(a, round(7, 1), "each round its own order");
         assert_ne!(a, round(8, 0), "another seed, another order");
         assert_eq!(all.len(), 17);
+    }
+
+    #[test]
+    fn the_rows_keep_their_names_and_order() {
+        let names: Vec<String> = FaultKind::all().iter().map(|k| k.name()).collect();
+        assert_eq!(
+            names[..7],
+            [
+                "kill acquisition",
+                "kill registration",
+                "kill safety",
+                "kill denso-output",
+                "kill recorder",
+                "kill supervisor",
+                "kill sim-rc8"
+            ]
+        );
+        // Seed 1's first round, as before the rows came from the plan.
+        let first: Vec<String> = round(1, 0).iter().take(3).map(|k| k.name()).collect();
+        assert_eq!(first, ["stop recorder", "stop safety", "stop sim-rc8"]);
     }
 
     #[test]

@@ -4,28 +4,23 @@
 //! seen over the set's own shared memory, as `dynreg` sees them.
 
 use std::collections::HashMap;
-use std::fs;
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, Stdio};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, bail};
+use anyhow::bail;
+use dynreg_config::CellConfig;
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
-    Command, ControlOp, ControlReply, ControlRequest, GateState, ProcessKind, StageStatus,
+    Command, ControlOp, ControlReply, ControlRequest, GateState, OutputMode, ProcessKind,
+    StageStatus,
 };
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
-use dynreg_supervision::RunDir;
+use dynreg_supervision::{
+    Launch, Launched, Launcher, ParentDeath, Plan, PlanOptions, RunDir, Stopped,
+};
 
-/// The stages with a heartbeat in a set with the simulated controller.
-const HEARTBEATS: [ProcessKind; 5] = [
-    ProcessKind::Recorder,
-    ProcessKind::Output,
-    ProcessKind::Safety,
-    ProcessKind::Registration,
-    ProcessKind::Acquisition,
-];
+/// The output mode the suite's set runs: against the simulated controller.
+const OUTPUT: OutputMode = OutputMode::Variable;
 
 /// Where the set's files go and which binaries run it.
 #[derive(Debug, Clone)]
@@ -51,31 +46,13 @@ impl SetFiles {
     }
 }
 
-/// Spawns `command` with its output appended to `log`, as a child that gets SIGTERM when
-/// the driver dies (so nothing outlives a killed suite). Called from the main thread: Linux
-/// sends the signal when the spawning thread ends.
-fn spawn_child(mut command: Process, log: &Path) -> anyhow::Result<Child> {
-    let file = fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(log)
-        .with_context(|| format!("cannot open {}", log.display()))?;
-    command
-        .stdin(Stdio::null())
-        .stdout(file.try_clone()?)
-        .stderr(file);
-    // SAFETY: prctl is async-signal-safe and touches nothing of the parent.
-    unsafe {
-        command.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-    command
-        .spawn()
-        .with_context(|| format!("cannot start {:?}", command.get_program()))
+/// Spawns `launch` with its output in `log`, as a child that gets SIGTERM when the driver
+/// dies (so nothing outlives a killed suite). Called from the main thread: Linux sends the
+/// signal when the spawning thread ends.
+fn spawn_child(mut launch: Launch, log: PathBuf) -> anyhow::Result<Launched> {
+    launch.log = log;
+    launch.parent_death = ParentDeath::Signal;
+    Ok(launch.spawn()?)
 }
 
 /// What the driver watches of the gate.
@@ -100,8 +77,11 @@ pub struct GateView {
 pub struct Set {
     /// Its files.
     pub files: SetFiles,
-    emulator: Option<Child>,
-    up: Option<Child>,
+    launcher: Launcher,
+    /// The stages of the plan that send heartbeats (what a start waits for).
+    heartbeats: Vec<ProcessKind>,
+    emulator: Option<Launched>,
+    up: Option<Launched>,
     ports: Ports,
     commands: TopicSubscriber<Command>,
     status: TopicSubscriber<StageStatus>,
@@ -114,14 +94,34 @@ pub struct Set {
 impl Set {
     /// Starts the emulator and `dynreg up`, and waits for every stage's heartbeat.
     pub fn start(files: SetFiles) -> anyhow::Result<Set> {
-        let mut emu = Process::new(files.bin_dir.join("dynreg-microscribe-emu"));
-        emu.arg("--config")
-            .arg(&files.config)
-            .arg("--profile")
-            .arg(&files.profile)
-            .arg("--link")
-            .arg(files.link());
-        let emulator = spawn_child(emu, &files.out.join("microscribe-emu.log"))?;
+        let cell = CellConfig::load(&files.config).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let plan = Plan::new(
+            &cell.output,
+            &PlanOptions {
+                output: Some(OUTPUT),
+                ..PlanOptions::new(
+                    &cell,
+                    files.config.clone(),
+                    files.instance.clone(),
+                    files.run.clone(),
+                )
+            },
+        );
+        let heartbeats = plan.with_heartbeat().map(|s| s.kind).collect();
+        let launcher = Launcher::new(&files.bin_dir, RunDir::new(&files.run));
+        let emu = launcher.tool(
+            "microscribe-emu",
+            "dynreg-microscribe-emu",
+            vec![
+                "--config".into(),
+                files.config.display().to_string(),
+                "--profile".into(),
+                files.profile.clone(),
+                "--link".into(),
+                files.link().display().to_string(),
+            ],
+        );
+        let emulator = spawn_child(emu, files.out.join("microscribe-emu.log"))?;
         let deadline = Instant::now() + Duration::from_secs(10);
         while !files.link().exists() {
             if Instant::now() > deadline {
@@ -137,6 +137,8 @@ impl Set {
         let status = ports.subscriber::<StageStatus>(Topic::Status, 1024)?;
         let mut set = Set {
             files,
+            launcher,
+            heartbeats,
             emulator: Some(emulator),
             up: None,
             ports,
@@ -154,26 +156,24 @@ impl Set {
     /// until every stage sent a heartbeat from a process started since.
     pub fn start_up(&mut self) -> anyhow::Result<()> {
         let f = &self.files;
-        let mut up = Process::new(f.bin_dir.join("dynreg"));
-        up.arg("up")
-            .arg("--config")
-            .arg(&f.config)
-            .arg("--instance")
-            .arg(f.instance.as_str())
-            .arg("--run")
-            .arg(&f.run)
-            .arg("--bin-dir")
-            .arg(&f.bin_dir)
-            .arg("--output")
-            .arg("variable")
-            .arg("--")
-            .arg("--source")
-            .arg("microscribe")
-            .arg("--port")
-            .arg(f.link())
-            .env("RUST_LOG", "info");
+        let extra = [
+            "--output",
+            OUTPUT.name(),
+            "--",
+            "--source",
+            "microscribe",
+            "--port",
+        ]
+        .map(String::from)
+        .into_iter()
+        .chain([f.link().display().to_string()])
+        .collect::<Vec<_>>();
+        let mut up = self
+            .launcher
+            .supervisor(&f.config, f.instance.as_str(), &extra);
+        up.env.push(("RUST_LOG".into(), "info".into()));
         let since = now_ns();
-        self.up = Some(spawn_child(up, &f.out.join("up.log"))?);
+        self.up = Some(spawn_child(up, f.out.join("up.log"))?);
         self.wait_for_heartbeats(since, Duration::from_secs(60))
     }
 
@@ -182,8 +182,10 @@ impl Set {
         let deadline = Instant::now() + timeout;
         loop {
             self.poll()?;
-            let missing: Vec<ProcessKind> = HEARTBEATS
-                .into_iter()
+            let missing: Vec<ProcessKind> = self
+                .heartbeats
+                .iter()
+                .copied()
                 .filter(|s| self.beats.get(&s.code()).is_none_or(|b| b.1 <= since_ns))
                 .collect();
             if missing.is_empty() {
@@ -253,7 +255,7 @@ impl Set {
 
     /// The pid of a process of the run (`None`: the supervisor) from its pid file.
     pub fn pid(&self, stage: Option<ProcessKind>) -> Option<u32> {
-        let run = RunDir::new(&self.files.run);
+        let run = self.launcher.run_dir();
         match stage {
             None => run.supervisor().ok().flatten().map(|p| p.pid),
             Some(kind) => run
@@ -267,18 +269,17 @@ impl Set {
 
     /// The emulator's pid.
     pub fn emulator_pid(&self) -> Option<u32> {
-        self.emulator.as_ref().map(Child::id)
+        self.emulator.as_ref().map(Launched::pid)
     }
 
     /// Kills the supervisor with SIGKILL, reaps it, and waits until every stage it started
     /// is gone (they get SIGTERM from Linux and stop cleanly, the gate and the output
     /// holding first).
     pub fn kill_supervisor(&mut self, timeout: Duration) -> anyhow::Result<()> {
-        if let Some(mut up) = self.up.take() {
+        if let Some(up) = self.up.take() {
             let _ = up.kill();
-            let _ = up.wait();
         }
-        let run = RunDir::new(&self.files.run);
+        let run = self.launcher.run_dir();
         let deadline = Instant::now() + timeout;
         loop {
             let alive: Vec<String> = run
@@ -302,44 +303,28 @@ impl Set {
     /// emulator.
     pub fn stop(mut self) -> anyhow::Result<()> {
         let result = self.stop_up();
-        if let Some(mut emu) = self.emulator.take() {
-            stop_child(&mut emu, Duration::from_secs(5));
+        if let Some(emu) = self.emulator.take() {
+            emu.stop(Duration::from_secs(5));
         }
         result
     }
 
     fn stop_up(&mut self) -> anyhow::Result<()> {
-        let Some(mut up) = self.up.take() else {
+        let Some(up) = self.up.take() else {
             return Ok(());
         };
-        if !stop_child(&mut up, Duration::from_secs(30)) {
+        if up.stop(Duration::from_secs(30)) == Stopped::Killed {
             bail!("dynreg up did not stop within 30 s of SIGTERM (killed)");
         }
         Ok(())
     }
 }
 
-/// SIGTERM, wait up to `grace`, then SIGKILL; true when it stopped on the SIGTERM.
-fn stop_child(child: &mut Child, grace: Duration) -> bool {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let deadline = Instant::now() + grace;
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    false
-}
-
 impl Drop for Set {
     fn drop(&mut self) {
         let _ = self.stop_up();
-        if let Some(mut emu) = self.emulator.take() {
-            stop_child(&mut emu, Duration::from_secs(5));
+        if let Some(emu) = self.emulator.take() {
+            emu.stop(Duration::from_secs(5));
         }
     }
 }

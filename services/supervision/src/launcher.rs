@@ -23,6 +23,7 @@ use dynreg_messages::ProcessKind;
 use dynreg_runtime::parent::SUPERVISOR_PID_ENV;
 
 use crate::plan::PlannedStage;
+use crate::process::SUPERVISOR_BINARY;
 use crate::run_dir::RunDir;
 
 /// The environment variable that carries a stage's `SCHED_FIFO` priority
@@ -363,6 +364,31 @@ impl Launcher {
         self.stage(stage.kind, args)
     }
 
+    /// `dynreg up` for this launcher's run folder and binaries, with `config`, `instance`
+    /// and `extra` (`--output M -- ACQUISITION ARGS`) after them; its log is the run
+    /// folder's `supervisor.log` and it outlives the launcher (it does not read
+    /// `DYNREG_SUPERVISOR_PID`: a caller that wants it stopped on its death asks for
+    /// [`ParentDeath::Signal`]).
+    pub fn supervisor(&self, config: &Path, instance: &str, extra: &[String]) -> Launch {
+        let mut args = vec![
+            "up".to_owned(),
+            "--config".to_owned(),
+            config.display().to_string(),
+            "--instance".to_owned(),
+            instance.to_owned(),
+            "--run".to_owned(),
+            self.run.path().display().to_string(),
+            "--bin-dir".to_owned(),
+            self.bin_dir.display().to_string(),
+        ];
+        args.extend_from_slice(extra);
+        Launch {
+            log: self.run.supervisor_log(),
+            parent_death: ParentDeath::Outlive,
+            ..self.tool("supervisor", SUPERVISOR_BINARY, args)
+        }
+    }
+
     /// A program that is not a stage (an emulator, `dynreg up`), as `name`: its log is
     /// `logs/<name>.log`, it has no pid file and no real-time priority.
     pub fn tool(&self, name: &str, binary: &str, args: Vec<String>) -> Launch {
@@ -439,6 +465,18 @@ mod tests {
         };
         let acq = launcher.planned(&planned, &["--source".into(), "sim".into()]);
         assert_eq!(acq.args, ["--config", "c", "--source", "sim"]);
+        let up = launcher.supervisor(Path::new("/c.toml"), "i1", &["--output".into(), "null".into()]);
+        assert_eq!(up.program, Path::new("/bins/dynreg"));
+        assert_eq!(
+            up.args,
+            [
+                "up", "--config", "/c.toml", "--instance", "i1", "--run", "/runs/r1", "--bin-dir",
+                "/bins", "--output", "null"
+            ]
+        );
+        assert_eq!(up.log, Path::new("/runs/r1/supervisor.log"));
+        assert_eq!(up.parent_death, ParentDeath::Outlive);
+        assert_eq!(up.pid_file, None);
         let emu = launcher.tool("microscribe-emu", "dynreg-microscribe-emu", Vec::new());
         assert_eq!(emu.pid_file, None);
         assert!(!emu.own_process_group);

@@ -57,6 +57,30 @@ pub struct PlanOptions {
     pub foxglove: bool,
 }
 
+impl PlanOptions {
+    /// The options of the set `cell` configures (the viewers as it enables them), every
+    /// stage reading `config` (absolute), in `instance` with the run folder `run_dir`: the
+    /// recorder on, the simulated controller as `auto` decides, the configured output mode.
+    pub fn new(
+        cell: &dynreg_config::CellConfig,
+        config: PathBuf,
+        instance: Instance,
+        run_dir: PathBuf,
+    ) -> PlanOptions {
+        PlanOptions {
+            config,
+            instance,
+            run_dir,
+            record: None,
+            no_record: false,
+            sim_rc8: SimRc8Choice::Auto,
+            output: None,
+            igtl: cell.igtl.enabled,
+            foxglove: cell.foxglove.enabled,
+        }
+    }
+}
+
 /// One process of the plan.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedStage {
@@ -393,5 +417,11 @@ mod tests {
         let plan = Plan::new(&cell.output, &options());
         assert_eq!(kinds(&plan), ProcessKind::START_ORDER);
         assert_eq!(plan.output_mode(), OutputMode::Variable);
+        let o = options();
+        let from_cell = PlanOptions::new(&cell, o.config, o.instance, o.run_dir);
+        assert_eq!(from_cell.igtl, cell.igtl.enabled);
+        assert_eq!(from_cell.foxglove, cell.foxglove.enabled);
+        assert_eq!(from_cell.sim_rc8, SimRc8Choice::Auto);
+        assert!(from_cell.output.is_none() && from_cell.record.is_none() && !from_cell.no_record);
     }
 }
