@@ -64,7 +64,7 @@ fn calibrate_base_recovers_the_true_digitizer_base_through_the_gate() {
     set.wait_for_samples(ProcessKind::Output, 100, Duration::from_secs(20));
 
     let out = set.path("base.toml");
-    let log = std::fs::File::create(set.path("calibrate.log")).unwrap();
+    let log = std::fs::File::create(set.log_path("calibrate")).unwrap();
     let mut child = Command::new(bin("dynreg"))
         .args(["calibrate", "base", "--config"])
         .arg(&set.config)

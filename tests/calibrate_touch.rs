@@ -25,7 +25,7 @@ fn pointer(config: &dynreg_config::CellConfig) -> Pointer {
 
 /// `dynreg calibrate ARGS` against the set, its output in `<dir>/calibrate.log`.
 fn calibrate(set: &Set, args: &[&str]) -> Child {
-    let log = std::fs::File::create(set.path("calibrate.log")).unwrap();
+    let log = std::fs::File::create(set.log_path("calibrate")).unwrap();
     Command::new(bin("dynreg"))
         .arg("calibrate")
         .args(args)
@@ -79,10 +79,7 @@ fn calibrate_pivot_stylus_recovers_the_true_tip_live() {
     // The true stylus is a few tenths of a mm off the table's tip.
     let true_tip = table_tip + Vector3::new(0.3, -0.2, 0.25);
     let divot = m5 * Point3::from(true_tip);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &[
+    set.start_kind(ProcessKind::Acquisition, &[
             "--source",
             "sim",
             "--pivot-about",
@@ -218,10 +215,7 @@ fn calibrate_plan_recovers_the_true_placement_live() {
         angles[1].to_degrees(),
         angles[2].to_degrees(),
     ]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &[
+    set.start_kind(ProcessKind::Acquisition, &[
             "--source",
             "sim",
             "--touch-plan",

@@ -6,6 +6,7 @@
 //!   gate disarms at the first replayed sample, refuses to arm on it, and nothing reaches the
 //!   arm from then on.
 
+use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_messages::service::{ControlService, Topic};
@@ -117,18 +118,12 @@ fn a_servo_error_in_slave_mode_faults_until_reset_and_nothing_moves_meanwhile() 
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
-        &["--mode", "slave", "--address", &address],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
+    set.start_kind(ProcessKind::Output, &["--mode", "slave", "--address", &address],
     );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &[]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
     );
     let mut watch = Watch::new(&set, "servoerrtest");
     set.register();
@@ -250,18 +245,12 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     assert_eq!(code, 0, "the robot check: {out}");
     let recording = set.path("recording.mcap");
     let recording_s = recording.display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording_s]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
-        &["--mode", "variable", "--address", &address],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording_s]);
+    set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", &address],
     );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "microscribe", "--port", &link_s],
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &[]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "microscribe", "--port", &link_s],
     );
     let mut watch = Watch::new(&set, "replayswaptest");
     set.register();
@@ -299,10 +288,7 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     set.stop("acquisition");
     let copy_s = copy.display().to_string();
     let t_swap = now_ns();
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "replay", &copy_s],
+    set.start_kind(ProcessKind::Acquisition, &["--source", "replay", &copy_s],
     );
     let disarmed = watch.first_after(
         t_swap,

@@ -1,5 +1,6 @@
 //! The gate on the real processes: stop-and-replan on a sudden jaw jerk.
 
+use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_kinematics::pose;
@@ -12,14 +13,11 @@ use dynreg_system_tests::Set;
 fn a_jerk_holds_within_one_period_and_stop_and_replan_resumes_after_stillness() {
     let mut set = Set::new("jerk", |t| t);
     let store = set.path("registration.json").display().to_string();
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
     // The jerk comes 3 s after the acquisition starts: register, switch mode and arm before.
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "jerk"],
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "jerk"],
     );
     let ports = Ports::new(set.instance(), "jerktest").unwrap();
     let targets = ports.subscriber::<Target>(Topic::Target, 8192).unwrap();

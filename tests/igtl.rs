@@ -57,16 +57,13 @@ fn start(tag: &str, accept_plans: bool) -> (Set, u16) {
     });
     let recording = set.path("recording.mcap").display().to_string();
     let store = set.path("registration.json").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
     );
-    set.start("igtl", "dynreg-igtl", &[]);
+    set.start_kind(ProcessKind::Igtl, &[]);
     assert!(
         wait_for_tcp(&format!("127.0.0.1:{port}"), Duration::from_secs(20)),
         "dynreg-igtl does not listen on {port}:\n{}",

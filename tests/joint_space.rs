@@ -8,6 +8,7 @@
 //! - a sender at 0.5 ms asking for five times the speed limit gets the limit (plus the fixed
 //!   tolerance) on the wire.
 
+use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
@@ -36,10 +37,7 @@ impl Fake {
         let mut set = Set::new(tag, |t| t);
         let log = set.path("motion.jsonl").display().to_string();
         let address = set.start_sim_rc8(&["--motion-log", &log]);
-        set.start(
-            "denso-output",
-            "dynreg-denso-output",
-            &["--mode", "variable", "--address", &address],
+        set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", &address],
         );
         let cell = CellConfig::load(&set.config).unwrap();
         let ik = RobotIk::new(cell.robot_chain()).unwrap();

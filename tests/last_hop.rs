@@ -3,6 +3,7 @@
 //! b-CAP/TCP in `variable` mode on the sinusoid profile. What reached the arm is read from the
 //! simulated controller's own motion log, not from what dynreg says it sent.
 
+use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
@@ -26,20 +27,17 @@ fn start_robot(set: &mut Set) -> String {
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
     address
 }
 
 fn start_output(set: &mut Set, address: &str) {
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
-        &["--mode", "variable", "--address", address],
+    set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", address],
     );
 }
 
 fn start_safety(set: &mut Set) {
-    set.start("safety", "dynreg-safety", &[]);
+    set.start_kind(ProcessKind::Safety, &[]);
 }
 
 fn signal(set: &Set, name: &str, sig: i32) {
@@ -103,11 +101,8 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
     let address = start_robot(&mut set);
     start_output(&mut set, &address);
     start_safety(&mut set);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "sinusoid"],
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
     );
     let ports = Ports::new(set.instance(), "lasthoptest").unwrap();
     let mut watch = Watch {
@@ -303,7 +298,7 @@ fn a_second_command_publisher_cannot_open_and_a_second_gate_exits() {
         Ok(_) => panic!("a second publisher opened on the command topic"),
     }
     // A second gate process fails to start, says why, and exits with the IPC code.
-    set.start("safety2", "dynreg-safety", &[]);
+    set.start_kind_as(ProcessKind::Safety, "safety2", &[]);
     let deadline = Instant::now() + Duration::from_secs(10);
     while set.running("safety2") {
         assert!(Instant::now() < deadline, "the second gate kept running");

@@ -54,14 +54,11 @@ fn run_with_emulator(tag: &str, pin_table: bool) -> (Recording, CellConfig) {
         .display()
         .to_string();
     let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "microscribe", "--port", &link_s],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &[]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "microscribe", "--port", &link_s],
     );
     set.register();
     set.arm();

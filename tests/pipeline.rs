@@ -20,14 +20,11 @@ fn start_tracking_with(tag: &str, profile: &str, edit: impl FnOnce(String) -> St
     let mut set = Set::new(tag, edit);
     let recording = set.path("recording.mcap").display().to_string();
     let store = set.path("registration.json").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", profile],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", profile],
     );
     set.register();
     set.arm();
@@ -188,10 +185,7 @@ fn a_swapped_acquisition_is_a_new_session_that_disarms_and_tracks_once_re_armed(
     set.stop("acquisition");
     // The gap: 100 ms without samples.
     std::thread::sleep(Duration::from_millis(100));
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "still"],
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "still"],
     );
     let new_session = |c: &Command| c.header.session != first_session && c.header.session != 0;
     // Until the new session has delivered for half a second: the gate stays disarmed.
@@ -319,7 +313,7 @@ fn killing_registration_holds_within_three_periods_and_a_restart_resumes_the_sav
     );
 
     let store = set.path("registration.json").display().to_string();
-    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
     let after = collect_until(&commands, Duration::from_secs(15), |all| {
         all.iter()
             .any(|c| state(c) == GateState::Tracking && HeaderFlags(c.header.flags).is_empty())

@@ -130,18 +130,12 @@ fn follow_py_prints_what_the_set_recorded() {
     let mut set = Set::new("py", |t| t);
     let recording = set.path("recording.mcap");
     let store = set.path("registration.json").display().to_string();
-    set.start(
-        "recorder",
-        "dynreg-recorder",
-        &["--out", &recording.display().to_string()],
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording.display().to_string()],
     );
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
     );
     set.wait_until_up(
         &[

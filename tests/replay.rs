@@ -31,20 +31,14 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
 
     // The original run: simulated motion, registered, recorded.
     let mut original = Set::new("recorig", |t| t);
-    original.start("recorder", "dynreg-recorder", &["--out", &first]);
+    original.start_kind(ProcessKind::Recorder, &["--out", &first]);
     // Registration captures against the robot's reported pose: the output reports it on
     // every gate command.
-    original.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    original.start("safety", "dynreg-safety", &[]);
-    original.start(
-        "registration",
-        "dynreg-registration",
-        &["--store", &store_arg],
+    original.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    original.start_kind(ProcessKind::Safety, &[]);
+    original.start_kind(ProcessKind::Registration, &["--store", &store_arg],
     );
-    original.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "sinusoid"],
+    original.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
     );
     original.register();
     // Two seconds of registered targets: 1000 samples handled after the capture.
@@ -61,21 +55,15 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     // The replay: same registration (the saved one), the recorded joints re-emitted.
     let mut replay = Set::new("recplay", |t| t);
     let second = replay.path("second.mcap").display().to_string();
-    replay.start("recorder", "dynreg-recorder", &["--out", &second]);
-    replay.start(
-        "registration",
-        "dynreg-registration",
-        &["--store", &store_arg],
+    replay.start_kind(ProcessKind::Recorder, &["--out", &second]);
+    replay.start_kind(ProcessKind::Registration, &["--store", &store_arg],
     );
     // Their subscribers are open before the first replayed sample is published.
     replay.wait_until_up(
         &[ProcessKind::Recorder, ProcessKind::Registration],
         Duration::from_secs(10),
     );
-    replay.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "replay", &first, "--speed", "4"],
+    replay.start_kind(ProcessKind::Acquisition, &["--source", "replay", &first, "--speed", "4"],
     );
     // A replay ends by itself (exit code 6, end of input).
     let deadline = std::time::Instant::now() + Duration::from_secs(20);

@@ -3,6 +3,7 @@
 //! moves plausibly meanwhile, so the gate must hold on stale input and then track again by
 //! itself: never an `encoder-jump` fault that needs an operator.
 
+use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
@@ -33,15 +34,12 @@ fn a_0_6_s_stall_of_the_acquisition_holds_then_tracks_again_without_an_operator(
         "the shipped fault bound must exceed the stall"
     );
     let store = set.path("registration.json").display().to_string();
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "sim", "--profile", "sinusoid"],
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
     );
-    let safety_log = set.path("safety.log");
+    let safety_log = set.log_path("safety");
     let log = move || std::fs::read_to_string(&safety_log).unwrap_or_default();
     let ports = Ports::new(set.instance(), "stalltest").unwrap();
     let sub = ports.subscriber::<Command>(Topic::Command, 8192).unwrap();

@@ -6,12 +6,14 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{ControlOp, ControlReply, ControlRequest, ProcessKind, StageStatus};
 use dynreg_runtime::Ports;
+use dynreg_supervision::process::SUPERVISOR_BINARY;
+use dynreg_supervision::{Launch, Launched, Launcher, ParentDeath, RunDir, Stopped};
 
 /// The folder of the workspace's binaries for the profile the tests were built with.
 pub fn bin_dir() -> PathBuf {
@@ -46,7 +48,9 @@ pub fn repo() -> PathBuf {
 /// about dynreg, not about how many sets share the machine's two cores.
 static ONE_SET_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// A running set of processes in one instance.
+/// A running set of processes in one instance, started through the plan's launcher
+/// (`dynreg_supervision::Launcher`) as `dynreg up` starts its stages; each process's log is
+/// `logs/<name>.log` of the run folder.
 pub struct Set {
     /// The instance every process of this set uses.
     pub instance: String,
@@ -54,7 +58,8 @@ pub struct Set {
     pub dir: tempfile::TempDir,
     /// The configuration file the processes read.
     pub config: PathBuf,
-    children: Vec<(String, Child)>,
+    launcher: Launcher,
+    children: Vec<Launched>,
     /// The registration the last [`Set::register`] captured: what [`Set::arm`] names.
     registered: std::cell::Cell<u64>,
     _turn: std::sync::MutexGuard<'static, ()>,
@@ -83,10 +88,14 @@ impl Set {
         fs::write(&config, text).unwrap();
         let profiles = config_dir.join("profiles");
         std::os::unix::fs::symlink(repo().join("config/profiles"), &profiles).unwrap();
+        let run = RunDir::new(dir.path());
+        run.create().expect("the run folder's logs/");
+        let launcher = Launcher::new(bin_dir(), run).env("RUST_LOG", "info");
         Set {
             instance,
             dir,
             config,
+            launcher,
             children: Vec::new(),
             registered: std::cell::Cell::new(0),
             _turn: turn,
@@ -98,52 +107,68 @@ impl Set {
         Instance::new(&self.instance).unwrap()
     }
 
-    /// Starts `program` (a dynreg binary name) as `name`, with `--config` and `--instance`
-    /// added, its output in `<dir>/<name>.log`.
-    pub fn start(&mut self, name: &str, program: &str, args: &[&str]) {
-        self.start_with(name, program, args, true)
+    /// The run folder's layout.
+    pub fn run_dir(&self) -> &RunDir {
+        self.launcher.run_dir()
     }
 
-    /// Starts the plan's stage `kind` (its binary, named as `dynreg up` names it) with
-    /// `--config`, `--instance` and `args`.
-    pub fn start_stage(&mut self, kind: ProcessKind, args: &[&str]) {
-        self.start(kind.name(), kind.binary(), args)
+    /// `--config` and `--instance` of this set.
+    fn common_args(&self) -> Vec<String> {
+        vec![
+            "--config".to_owned(),
+            self.config.display().to_string(),
+            "--instance".to_owned(),
+            self.instance.clone(),
+        ]
     }
 
-    /// As [`Set::start`]; `common` = false leaves out `--config`/`--instance`.
+    /// Starts the plan's process `kind` (its binary, named as `dynreg up` names it, with its
+    /// real-time priority) with `--config`, `--instance` and `args`.
+    pub fn start_kind(&mut self, kind: ProcessKind, args: &[&str]) {
+        self.start_kind_as(kind, kind.name(), args)
+    }
+
+    /// As [`Set::start_kind`], named `name` (a second process of one kind).
+    pub fn start_kind_as(&mut self, kind: ProcessKind, name: &str, args: &[&str]) {
+        let mut all = self.common_args();
+        all.extend(args.iter().map(|a| (*a).to_owned()));
+        self.launch_kind(kind, name, all);
+    }
+
+    /// Starts `kind` as `name` with exactly `args`.
     ///
     /// Every process is started as `dynreg up` starts its stages, with this test process
     /// as its supervisor (`DYNREG_SUPERVISOR_PID`): a test binary that is killed leaves no
     /// stage running. Linux signals the stage when the spawning *thread* ends, so a `Set`
     /// must start its processes from the thread that keeps it (the test's).
-    pub fn start_with(&mut self, name: &str, program: &str, args: &[&str], common: bool) {
-        let log = fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.dir.path().join(format!("{name}.log")))
-            .unwrap();
-        let mut command = Command::new(bin(program));
-        if common {
-            command
-                .arg("--config")
-                .arg(&self.config)
-                .arg("--instance")
-                .arg(&self.instance);
-        }
-        command
-            .args(args)
-            .env("RUST_LOG", "info")
-            .env(
-                dynreg_runtime::parent::SUPERVISOR_PID_ENV,
-                std::process::id().to_string(),
-            )
-            .stdin(Stdio::null())
-            .stdout(log.try_clone().unwrap())
-            .stderr(log);
-        let child = command
+    fn launch_kind(&mut self, kind: ProcessKind, name: &str, args: Vec<String>) {
+        bin(kind.binary());
+        let mut launch = self.launcher.stage(kind, args);
+        launch.name = name.to_owned();
+        launch.log = self.log_path(name);
+        self.launch(launch);
+    }
+
+    fn launch(&mut self, launch: Launch) {
+        let child = launch
             .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {program}: {e}"));
-        self.children.push((name.to_owned(), child));
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", launch.name));
+        self.children.push(child);
+    }
+
+    /// Starts `program` (a dynreg binary that is not a process of the plan, e.g. an
+    /// emulator) as `name`, with `args` (and `--config`/`--instance` before them when
+    /// `common`), tied to this test process as a stage is.
+    pub fn start_with(&mut self, name: &str, program: &str, args: &[&str], common: bool) {
+        bin(program);
+        let mut all = if common {
+            self.common_args()
+        } else {
+            Vec::new()
+        };
+        all.extend(args.iter().map(|a| (*a).to_owned()));
+        let launch = self.launcher.tool(name, program, all);
+        self.launch(launch);
     }
 
     /// Starts `dynreg-microscribe-emu` (as `microscribe-emu`) with `args` (its `--config`,
@@ -172,13 +197,16 @@ impl Set {
     /// returns its address.
     pub fn start_sim_rc8(&mut self, extra: &[&str]) -> String {
         let address = format!("127.0.0.1:{}", free_port());
-        let config = self.config.display().to_string();
-        let instance = self.instance.clone();
-        let mut args = vec!["--config", config.as_str(), "--listen", address.as_str()];
+        let mut args = vec![
+            "--config".to_owned(),
+            self.config.display().to_string(),
+            "--listen".to_owned(),
+            address.clone(),
+        ];
         // The arm's truth on this set's `<instance>/truth` (recorded, for tracking figures).
-        args.extend_from_slice(&["--instance", instance.as_str()]);
-        args.extend_from_slice(extra);
-        self.start_with("sim-rc8", "dynreg-sim-rc8", &args, false);
+        args.extend(["--instance".to_owned(), self.instance.clone()]);
+        args.extend(extra.iter().map(|a| (*a).to_owned()));
+        self.launch_kind(ProcessKind::SimRc8, ProcessKind::SimRc8.name(), args);
         assert!(
             wait_for_tcp(&address, Duration::from_secs(10)),
             "dynreg-sim-rc8 did not listen on {address}:\n{}",
@@ -187,22 +215,26 @@ impl Set {
         address
     }
 
-    /// Starts the closed-loop set in start order: the simulated controller, the recorder
-    /// (into `recording.mcap`, returned), the output in variable mode against it, the gate,
-    /// registration and the acquisition with `acquisition` arguments.
+    /// Starts the closed-loop set in the plan's start order: the recorder (into
+    /// `recording.mcap`, returned), the simulated controller, the output in variable mode
+    /// against it, the gate, registration and the acquisition with `acquisition` arguments
+    /// (no viewers).
     pub fn start_closed_loop(&mut self, acquisition: &[&str]) -> PathBuf {
-        let address = self.start_sim_rc8(&[]);
-        let recording = self.path("recording.mcap");
+        let recording = self.run_dir().recording();
         let out = recording.display().to_string();
-        self.start("recorder", "dynreg-recorder", &["--out", &out]);
-        self.start(
-            "denso-output",
-            "dynreg-denso-output",
-            &["--mode", "variable", "--address", &address],
-        );
-        self.start("safety", "dynreg-safety", &[]);
-        self.start("registration", "dynreg-registration", &[]);
-        self.start("acquisition", "dynreg-acquisition", acquisition);
+        let mut address = String::new();
+        for kind in ProcessKind::START_ORDER {
+            match kind {
+                ProcessKind::Recorder => self.start_kind(kind, &["--out", &out]),
+                ProcessKind::SimRc8 => address = self.start_sim_rc8(&[]),
+                ProcessKind::Output => {
+                    self.start_kind(kind, &["--mode", "variable", "--address", &address])
+                }
+                ProcessKind::Safety | ProcessKind::Registration => self.start_kind(kind, &[]),
+                ProcessKind::Acquisition => self.start_kind(kind, acquisition),
+                ProcessKind::Igtl | ProcessKind::Foxglove => {}
+            }
+        }
         recording
     }
 
@@ -210,61 +242,43 @@ impl Set {
     /// `run`, with `args` after them (e.g. `--output null -- --source sim`), its output in
     /// `up.log`. The caller owns the supervisor: it stops or kills it.
     pub fn spawn_up(&self, run: &Path, args: &[&str]) -> Child {
-        let log = fs::File::create(self.path("up.log")).unwrap();
-        Command::new(bin("dynreg"))
-            .arg("up")
-            .arg("--config")
-            .arg(&self.config)
-            .arg("--instance")
-            .arg(&self.instance)
-            .arg("--run")
-            .arg(run)
-            .args(args)
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(log.try_clone().unwrap())
-            .stderr(log)
-            .spawn()
-            .expect("dynreg up")
+        bin(SUPERVISOR_BINARY);
+        let mut all = vec!["up".to_owned()];
+        all.extend(self.common_args());
+        all.extend(["--run".to_owned(), run.display().to_string()]);
+        all.extend(args.iter().map(|a| (*a).to_owned()));
+        let mut launch = self.launcher.tool("up", SUPERVISOR_BINARY, all);
+        launch.log = self.path("up.log");
+        launch.parent_death = ParentDeath::Outlive;
+        // A new log each time, as before.
+        let _ = fs::remove_file(&launch.log);
+        launch.spawn().expect("dynreg up").into_child()
     }
 
     /// The pid of a running child.
     pub fn pid(&self, name: &str) -> Option<u32> {
         self.children
             .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, c)| c.id())
+            .find(|c| c.name() == name)
+            .map(Launched::pid)
     }
 
     /// Sends SIGTERM to `name` and waits for it; returns its exit code.
     pub fn stop(&mut self, name: &str) -> Option<i32> {
-        let i = self.children.iter().position(|(n, _)| n == name)?;
-        let (_, mut child) = self.children.remove(i);
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            if let Ok(Some(status)) = child.try_wait() {
-                return status.code();
-            }
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!(
-                    "{name} did not stop within 10 s of SIGTERM:\n{}",
-                    self.log(name)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(10));
+        let i = self.children.iter().position(|c| c.name() == name)?;
+        match self.children.remove(i).stop(Duration::from_secs(10)) {
+            Stopped::Exited(status) => status.code(),
+            Stopped::Killed => panic!(
+                "{name} did not stop within 10 s of SIGTERM:\n{}",
+                self.log(name)
+            ),
         }
     }
 
     /// Kills `name` with SIGKILL (a crash: nothing is cleaned up).
     pub fn kill(&mut self, name: &str) {
-        if let Some(i) = self.children.iter().position(|(n, _)| n == name) {
-            let (_, mut child) = self.children.remove(i);
-            let _ = child.kill();
-            let _ = child.wait();
+        if let Some(i) = self.children.iter().position(|c| c.name() == name) {
+            let _ = self.children.remove(i).kill();
         }
     }
 
@@ -272,20 +286,26 @@ impl Set {
     pub fn running(&mut self, name: &str) -> bool {
         self.children
             .iter_mut()
-            .find(|(n, _)| n == name)
-            .is_some_and(|(_, c)| matches!(c.try_wait(), Ok(None)))
+            .find(|c| c.name() == name)
+            .is_some_and(Launched::running)
+    }
+
+    /// The log of `name` (`logs/<name>.log` of the run folder).
+    pub fn log_path(&self, name: &str) -> PathBuf {
+        self.run_dir().log(name)
     }
 
     /// The log of `name` so far.
     pub fn log(&self, name: &str) -> String {
-        fs::read_to_string(self.dir.path().join(format!("{name}.log"))).unwrap_or_default()
+        fs::read_to_string(self.log_path(name)).unwrap_or_default()
     }
 
     /// The stall warnings every stage of the set logged so far (see `dynreg_runtime::wake`),
     /// each line prefixed with its stage.
     pub fn stalls(&self) -> String {
         let mut out = String::new();
-        for (name, _) in &self.children {
+        for child in &self.children {
+            let name = child.name();
             for line in self.log(name).lines().filter(|l| l.contains("stall:")) {
                 out.push_str(&format!("{name}: {line}\n"));
             }
@@ -525,7 +545,11 @@ impl Set {
         for kind in ProcessKind::stop_order() {
             self.stop(kind.name());
         }
-        let rest: Vec<String> = self.children.iter().map(|(n, _)| n.clone()).collect();
+        let rest: Vec<String> = self
+            .children
+            .iter()
+            .map(|c| c.name().to_owned())
+            .collect();
         for name in rest {
             self.stop(&name);
         }
@@ -534,9 +558,8 @@ impl Set {
 
 impl Drop for Set {
     fn drop(&mut self) {
-        for (_, child) in self.children.iter_mut() {
+        for child in self.children.drain(..) {
             let _ = child.kill();
-            let _ = child.wait();
         }
     }
 }
@@ -544,7 +567,7 @@ impl Drop for Set {
 /// The processes a supervised run folder names: the supervisor (`None`) and each stage
 /// of `pids/`, with their pids (read once: after a kill the files are what is left).
 pub fn run_processes(run: &Path) -> Vec<(Option<ProcessKind>, u32)> {
-    let dir = dynreg_supervision::RunDir::new(run);
+    let dir = RunDir::new(run);
     let mut out = Vec::new();
     if let Some(sup) = dir.supervisor().expect("supervisor.pid") {
         out.push((None, sup.pid));
@@ -594,14 +617,7 @@ pub fn free_port() -> u16 {
 
 /// Waits until something accepts TCP connections at `address`.
 pub fn wait_for_tcp(address: &str, timeout: Duration) -> bool {
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if std::net::TcpStream::connect(address).is_ok() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
+    dynreg_supervision::wait_listening(address, timeout)
 }
 
 /// A witness of the host's punctuality: a thread of the test process that sleeps to 1 ms
