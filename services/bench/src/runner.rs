@@ -16,7 +16,7 @@ use dynreg_runtime::clock::now_ns;
 use crate::baseline::{self, UdpChain};
 use crate::error::{BenchError, io};
 use crate::events::restart_backoffs_ms;
-use crate::pipeline::{self, PipelineOptions, PipelineSet};
+use crate::pipeline::{PipelineOptions, PipelineSet, SetPlan};
 use crate::procstat::{self, CpuTicks};
 use crate::recorded;
 use crate::report::{Report, Restart, Round, Side, StageCpu, StageSyscalls, SweepPoint};
@@ -154,8 +154,9 @@ impl Runner {
             .bin_dir
             .canonicalize()
             .map_err(io(&options.bin_dir))?;
-        for kind in pipeline::STAGES {
-            let p = bin_dir.join(kind.binary());
+        let plan = SetPlan::read(&bin_dir, &config)?;
+        for binary in &plan.binaries {
+            let p = bin_dir.join(binary);
             if !p.is_file() {
                 return Err(BenchError::Missing(p));
             }
@@ -165,6 +166,7 @@ impl Runner {
                 bin_dir,
                 config,
                 profile: options.profile.clone(),
+                plan,
             },
             options,
             rounds_dir,
@@ -181,7 +183,9 @@ impl Runner {
     }
 
     fn pipeline_pids(set: &PipelineSet) -> Vec<(String, u32)> {
-        let mut pids: Vec<(String, u32)> = pipeline::STAGES
+        let mut pids: Vec<(String, u32)> = set
+            .plan()
+            .measured
             .iter()
             .filter_map(|k| set.pid(*k).map(|p| (k.name().to_owned(), p)))
             .collect();
@@ -363,13 +367,7 @@ impl Runner {
         sleep_s(self.options.warmup_seconds);
         // The gate restarts disarmed: it goes after the stages whose "first sent" needs an
         // armed gate, and the recorder last (its restart starts a new segment).
-        let order = [
-            ProcessKind::Acquisition,
-            ProcessKind::Registration,
-            ProcessKind::Output,
-            ProcessKind::Safety,
-            ProcessKind::Recorder,
-        ];
+        let order = set.plan().restart_order();
         let mut kills: Vec<(ProcessKind, u64)> = Vec::new();
         for kind in order {
             let Some(old) = set.pid(kind) else {
@@ -394,7 +392,7 @@ impl Runner {
         }
         set.stop()?;
         let run = recorded::read_run(&dir)?;
-        let events_path = dir.join("events.log");
+        let events_path = dynreg_supervision::RunDir::new(&dir).events_log();
         let events = std::fs::read_to_string(&events_path).map_err(io(&events_path))?;
         let ms = |from: u64, to: u64| to.saturating_sub(from) as f64 / 1e6;
         Ok(kills
