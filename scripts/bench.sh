@@ -17,6 +17,7 @@
 # target/release/dynreg-bench --help lists them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 bin_dir=""
 config=""
@@ -35,11 +36,9 @@ while [ $# -gt 0 ]; do
 done
 
 echo "== building" >&2
-cargo build --release --quiet -p dynreg-bench --bins
+DYNREG_PROFILE=release build_bins
 if [ -z "$bin_dir" ]; then
-  cargo build --release --quiet --bins -p dynreg -p dynreg-acquisition -p dynreg-registration \
-    -p dynreg-safety -p dynreg-denso-output -p dynreg-recorder -p dynreg-igtl
-  bin_dir=target/release
+  bin_dir=$bin
   if [ -z "$label" ]; then
     label=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
     if ! git diff --quiet HEAD -- services messages 2>/dev/null; then label="$label+dirty"; fi
@@ -50,16 +49,16 @@ if [ -z "$config" ]; then
   config=config/dynreg.toml
   if [ -f "$bin_dir/../../config/dynreg.toml" ]; then config="$bin_dir/../../config/dynreg.toml"; fi
 fi
-[ -n "$out" ] || out="runs/bench-$(date -u +%Y%m%d-%H%M%S)"
+[ -n "$out" ] || out="runs/bench-$(run_stamp)"
 mkdir -p "$out/bin"
-for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-denso-output dynreg-recorder; do
+[ -x "$bin_dir/dynreg" ] || { echo "bench.sh: $bin_dir/dynreg not found (build it first)" >&2; exit 1; }
+# The set's binaries, as the measured binaries' own process plan names them (binaries from
+# before the OpenIGTLink server plan none).
+for b in $(plan_binaries "$bin_dir/dynreg" --config "$config" --output null); do
   [ -x "$bin_dir/$b" ] || { echo "bench.sh: $bin_dir/$b not found (build it first)" >&2; exit 1; }
   cp "$bin_dir/$b" "$out/bin/"
 done
-# The shipped configuration runs the OpenIGTLink server beside the pipeline (off the hot
-# path); binaries from before it have none, and their set then runs without it.
-if [ -x "$bin_dir/dynreg-igtl" ]; then cp "$bin_dir/dynreg-igtl" "$out/bin/"; fi
-cp target/release/dynreg-bench target/release/dynreg-bench-udp "$out/bin/"
+cp "$bin/dynreg-bench" "$bin/dynreg-bench-udp" "$out/bin/"
 trap 'rm -rf "$out/bin"' EXIT
 
 "$out/bin/dynreg-bench" --bin-dir "$out/bin" --udp-bin "$out/bin/dynreg-bench-udp" \

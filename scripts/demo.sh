@@ -32,20 +32,16 @@ while [ $# -gt 0 ]; do
     *) echo "demo.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
-[ -n "$out" ] || out="runs/demo-$(date -u +%Y%m%d-%H%M%S)"
+[ -n "$out" ] || out="runs/demo-$(run_stamp)"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 instance="demo$$"
 export DYNREG_INSTANCE=$instance
 
 echo "== building"
-# DYNREG_PROFILE=debug uses the dev build (faster to build, what the tests use).
-# DYNREG_NO_BUILD=1 uses the binaries as they are (the system tests build them first).
-build=${DYNREG_PROFILE:-release}
-if [ -n "${DYNREG_NO_BUILD:-}" ]; then :
-elif [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
-else cargo build --quiet --workspace --bins; fi
-bin=target/$build
+# DYNREG_PROFILE=debug uses the dev build; DYNREG_NO_BUILD=1 uses the binaries as they are
+# (the system tests build them first).
+build_bins
 emu_pid=""
 case "$source" in
   sim) acq=(--source sim --profile "$profile") ;;

@@ -12,6 +12,7 @@
 # first so that a rebuild does not swap them under a long run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 seconds=60
 out=""
@@ -25,15 +26,9 @@ while [ $# -gt 0 ]; do
     *) echo "faults.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
-[ -n "$out" ] || out="runs/faults-$(date -u +%Y%m%d-%H%M%S)"
+[ -n "$out" ] || out="runs/faults-$(run_stamp)"
 
-build=${DYNREG_PROFILE:-release}
-packages=(-p dynreg -p dynreg-acquisition -p dynreg-registration -p dynreg-safety
-  -p dynreg-denso-output -p dynreg-recorder -p dynreg-sim-rc8 -p dynreg-microscribe-emu
-  -p dynreg-faults -p dynreg-igtl)
-if [ -n "${DYNREG_NO_BUILD:-}" ]; then :
-elif [ "$build" = release ]; then cargo build --release --quiet "${packages[@]}" --bins
-else cargo build --quiet "${packages[@]}" --bins; fi
-bin=${DYNREG_BIN_DIR:-target/$build}
+build_bins
+bin=${DYNREG_BIN_DIR:-$bin}
 exec "$bin/dynreg-faults" --seconds "$seconds" --out "$out" --seed "$seed" --bin-dir "$bin" \
   --config config/dynreg.toml

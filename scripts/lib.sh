@@ -1,5 +1,40 @@
 # Shell functions the scripts share (sourced, not run).
 
+# build_bins: builds every binary of the workspace for DYNREG_PROFILE (default release;
+# debug is the dev build, faster to build, what the tests use) unless DYNREG_NO_BUILD is set
+# (the binaries as they are), and sets bin to their folder (CARGO_TARGET_DIR is honoured).
+build_bins() {
+  local profile=${DYNREG_PROFILE:-release}
+  if [ -z "${DYNREG_NO_BUILD:-}" ]; then
+    if [ "$profile" = release ]; then cargo build --release --quiet --workspace --bins
+    else cargo build --quiet --workspace --bins; fi
+  fi
+  bin=${CARGO_TARGET_DIR:-target}/$profile
+}
+
+# run_stamp: the UTC time now as YYYYMMDD-HHMMSS, what run folders are named with
+# (runs/<what>-<stamp>; dynreg up's own: runs/<stamp>-<instance>).
+run_stamp() {
+  date -u +%Y%m%d-%H%M%S
+}
+
+# plan_binaries DYNREG UP-ARGS...: the binaries of the set `DYNREG up UP-ARGS` would run
+# (dynreg and the process plan's, one a line), from `dynreg up --dry-run --json`.
+plan_binaries() {
+  local dynreg=$1; shift
+  "$dynreg" up --dry-run --json "$@" |
+    python3 -c 'import json, sys; print("dynreg"); [print(s["binary"]) for s in json.load(sys.stdin)["start"]]'
+}
+
+# plan_file DYNREG NAME UP-ARGS...: the path of the run folder's file NAME (supervisor_pid,
+# pids, events, recording, ...: the keys of run_dir in `dynreg up --dry-run --json`) for the
+# run folder UP-ARGS name with --run.
+plan_file() {
+  local dynreg=$1 name=$2; shift 2
+  "$dynreg" up --dry-run --json "$@" |
+    python3 -c 'import json, sys; print(json.load(sys.stdin)["run_dir"][sys.argv[1]])' "$name"
+}
+
 # register_and_arm BIN: captures a registration (retrying for up to 10 s while the set comes
 # up: `dynreg register` is refused until registration has samples) and arms exactly that one,
 # by the id `dynreg register` prints. Prints both replies; fails naming the last reply.

@@ -40,23 +40,20 @@ case "$minutes" in ''|*[!0-9.]*) echo "soak.sh: --minutes N is required (a numbe
 seconds=$(awk -v m="$minutes" 'BEGIN { printf "%d", m * 60 }')
 [ "$seconds" -gt 0 ] || { echo "soak.sh: --minutes must be positive" >&2; exit 2; }
 
-[ -n "$out" ] || out="runs/soak-$(date -u +%Y%m%d-%H%M%S)"
+[ -n "$out" ] || out="runs/soak-$(run_stamp)"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 instance="soak$$"
 export DYNREG_INSTANCE=$instance
 
 build=${DYNREG_PROFILE:-release}
-if [ -z "${DYNREG_NO_BUILD:-}" ]; then
-  echo "== building ($build)"
-  if [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
-  else cargo build --quiet --workspace --bins; fi
-fi
+[ -n "${DYNREG_NO_BUILD:-}" ] || echo "== building ($build)"
+build_bins
 echo "== copying the binaries and the configuration into $out"
 mkdir -p "$out/bin"
-for b in dynreg dynreg-acquisition dynreg-registration dynreg-safety dynreg-denso-output \
-         dynreg-recorder dynreg-sim-rc8; do
-  cp "${CARGO_TARGET_DIR:-target}/$build/$b" "$out/bin/$b"
+# The set's binaries, as the process plan names them.
+for b in $(plan_binaries "$bin/dynreg" --config "$config" --output variable); do
+  cp "$bin/$b" "$out/bin/$b"
 done
 bin=$out/bin
 rm -rf "$out/config"
@@ -76,7 +73,7 @@ snapshot() {
   local label=$1 now elapsed f name pid rss fds
   now=$(date -u +%H:%M:%S)
   elapsed=$(( $(date +%s) - t0 ))
-  for f in "$out/supervisor.pid" "$out"/pids/*.pid; do
+  for f in "$sup_pid" "$pids"/*.pid; do
     [ -f "$f" ] || continue
     name=$(basename "$f" .pid)
     pid=$(cat "$f" 2>/dev/null || true)
@@ -92,13 +89,20 @@ snapshot() {
   printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$now" "$elapsed" "$label" "$l1" "$l5" "$l15" >>"$out/load.tsv"
 }
 
+# The run folder's files, as its layout names them.
+sup_pid=$(plan_file "$bin/dynreg" supervisor_pid --config "$config" --run "$out")
+pids=$(plan_file "$bin/dynreg" pids --config "$config" --run "$out")
+events=$(plan_file "$bin/dynreg" events --config "$config" --run "$out")
+recording=$(plan_file "$bin/dynreg" recording --config "$config" --run "$out")
+sup_log=$(plan_file "$bin/dynreg" supervisor_log --config "$config" --run "$out")
+
 stop() { "$bin/dynreg" down --run "$out" >/dev/null 2>&1 || true; }
 trap stop EXIT
 
 echo "== starting the set (instance $instance, run folder $out)"
 nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$out" --bin-dir "$bin" \
-  --output variable --record "$out/recording.mcap" -- --source sim --profile "$profile" \
-  >"$out/supervisor.log" 2>&1 &
+  --output variable --record "$recording" -- --source sim --profile "$profile" \
+  >"$sup_log" 2>&1 &
 sup=$!
 stages=$("$bin/dynreg" up --dry-run --config "$config" --instance "$instance" --output variable --heartbeats)
 up=""
@@ -109,7 +113,7 @@ for _ in $(seq 1 150); do
   fi
   sleep 0.2
 done
-[ -n "$up" ] || { echo "soak.sh: the set did not come up; see $out/supervisor.log:" >&2; tail -n 20 "$out/supervisor.log" >&2; exit 1; }
+[ -n "$up" ] || { echo "soak.sh: the set did not come up; see $sup_log:" >&2; tail -n 20 "$sup_log" >&2; exit 1; }
 
 echo "== registering and arming"
 register_and_arm "$bin"
@@ -123,7 +127,7 @@ while :; do
   now=$(date +%s)
   [ "$now" -lt "$end" ] || break
   if ! kill -0 "$sup" 2>/dev/null; then
-    echo "soak.sh: dynreg up exited during the soak (see $out/events.log)" >&2
+    echo "soak.sh: dynreg up exited during the soak (see $events)" >&2
     break
   fi
   wake=$(( next < end ? next : end ))
@@ -143,7 +147,7 @@ trap - EXIT
 echo "== report"
 "$bin/dynreg" lag --window "$window_s" "$out" >"$out/lag.txt"
 "$bin/dynreg" lag --window "$window_s" --json "$out" >"$out/lag.json"
-restarts=$(grep -c 'restart' "$out/events.log" 2>/dev/null || true)
+restarts=$(grep -c 'restart' "$events" 2>/dev/null || true)
 {
   echo "soak: $minutes min, $(head -n 1 "$out/commit.txt"), profile $profile, output variable, run folder $out"
   echo
@@ -168,5 +172,5 @@ restarts=$(grep -c 'restart' "$out/events.log" 2>/dev/null || true)
     END { for (i = 1; i <= n; i++) printf "%-7s load %s |%s\n", order[i], load[order[i]], row[order[i]] }' \
     "$out/load.tsv" "$out/procs.tsv"
   echo
-  echo "supervisor events mentioning a restart: ${restarts:-0} (see $out/events.log)"
+  echo "supervisor events mentioning a restart: ${restarts:-0} (see $events)"
 } | tee "$out/soak.txt"

@@ -9,6 +9,7 @@
 # events.log, recording.mcap. Stop with scripts/stop.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
 config=config/dynreg.toml
 instance=${DYNREG_INSTANCE:-dynreg}
@@ -30,32 +31,29 @@ while [ $# -gt 0 ]; do
 done
 
 # DYNREG_PROFILE=debug uses the dev build (faster to build, what the tests use).
-build=${DYNREG_PROFILE:-release}
-if [ -z "${DYNREG_NO_BUILD:-}" ]; then
-  if [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
-  else cargo build --quiet --workspace --bins; fi
-fi
-bin=target/$build
+build_bins
 
 # Without --run: a new folder under runs/, and runs/current points at it (what stop.sh and
 # swap-acquisition.sh use by default). An explicit --run leaves runs/current alone.
 if [ -z "$run" ]; then
   mkdir -p runs
-  run="runs/$(date -u +%Y%m%d-%H%M%S)-$instance"
+  run="runs/$(run_stamp)-$instance"
   mkdir -p "$run"
   ln -sfn "$(cd "$run" && pwd)" runs/current
 fi
 mkdir -p "$run"
 run=$(cd "$run" && pwd)
 
-if [ -f "$run/supervisor.pid" ] && kill -0 "$(cat "$run/supervisor.pid")" 2>/dev/null; then
+sup_pid=$(plan_file "$bin/dynreg" supervisor_pid --config "$config" --instance "$instance" --run "$run")
+if [ -f "$sup_pid" ] && kill -0 "$(cat "$sup_pid")" 2>/dev/null; then
   echo "start.sh: a set is already running in $run" >&2
   exit 1
 fi
 
 export DYNREG_INSTANCE=$instance
+sup_log=$(plan_file "$bin/dynreg" supervisor_log --config "$config" --instance "$instance" --run "$run")
 nohup "$bin/dynreg" up --config "$config" --instance "$instance" --run "$run" \
-  "${up_args[@]}" -- "$@" >"$run/supervisor.log" 2>&1 &
+  "${up_args[@]}" -- "$@" >"$sup_log" 2>&1 &
 sup=$!
 
 # Wait until every planned stage with a heartbeat reports (or the supervisor dies); the list
@@ -63,8 +61,8 @@ sup=$!
 stages=$("$bin/dynreg" up --dry-run --config "$config" --instance "$instance" "${up_args[@]}" --heartbeats)
 for _ in $(seq 1 100); do
   if ! kill -0 "$sup" 2>/dev/null; then
-    echo "start.sh: dynreg up exited; see $run/supervisor.log:" >&2
-    tail -n 20 "$run/supervisor.log" >&2
+    echo "start.sh: dynreg up exited; see $sup_log:" >&2
+    tail -n 20 "$sup_log" >&2
     exit 1
   fi
   if "$bin/dynreg" status --instance "$instance" --wait-for "$stages" \
