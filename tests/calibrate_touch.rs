@@ -79,7 +79,9 @@ fn calibrate_pivot_stylus_recovers_the_true_tip_live() {
     // The true stylus is a few tenths of a mm off the table's tip.
     let true_tip = table_tip + Vector3::new(0.3, -0.2, 0.25);
     let divot = m5 * Point3::from(true_tip);
-    set.start_kind(ProcessKind::Acquisition, &[
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &[
             "--source",
             "sim",
             "--pivot-about",
@@ -215,7 +217,9 @@ fn calibrate_plan_recovers_the_true_placement_live() {
         angles[1].to_degrees(),
         angles[2].to_degrees(),
     ]);
-    set.start_kind(ProcessKind::Acquisition, &[
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &[
             "--source",
             "sim",
             "--touch-plan",

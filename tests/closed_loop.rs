@@ -20,11 +20,15 @@ fn run(mode: &str, seconds: u64) -> (f64, f64) {
     });
     let recording = set.path("recording.mcap").display().to_string();
     set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
-    set.start_kind(ProcessKind::Output, &["--mode", mode, "--address", &address],
+    set.start_kind(
+        ProcessKind::Output,
+        &["--mode", mode, "--address", &address],
     );
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &[]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     set.register();
     set.arm();

@@ -182,11 +182,15 @@ fn a_real_controller_is_armed_only_after_the_check_passed() {
     // The digitizer check first: it needs the serial line the acquisition will hold.
     let (code, out) = commission_digitizer(&config, &port);
     assert_eq!(code, 0, "{out}\n{}", set.log("microscribe-emu"));
-    set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", &address],
+    set.start_kind(
+        ProcessKind::Output,
+        &["--mode", "variable", "--address", &address],
     );
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &[]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "microscribe", "--port", &port],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "microscribe", "--port", &port],
     );
     set.wait_until_up(
         &[

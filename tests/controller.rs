@@ -119,11 +119,15 @@ fn a_servo_error_in_slave_mode_faults_until_reset_and_nothing_moves_meanwhile() 
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
     set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
-    set.start_kind(ProcessKind::Output, &["--mode", "slave", "--address", &address],
+    set.start_kind(
+        ProcessKind::Output,
+        &["--mode", "slave", "--address", &address],
     );
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &[]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     let mut watch = Watch::new(&set, "servoerrtest");
     set.register();
@@ -246,11 +250,15 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     let recording = set.path("recording.mcap");
     let recording_s = recording.display().to_string();
     set.start_kind(ProcessKind::Recorder, &["--out", &recording_s]);
-    set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", &address],
+    set.start_kind(
+        ProcessKind::Output,
+        &["--mode", "variable", "--address", &address],
     );
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &[]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "microscribe", "--port", &link_s],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "microscribe", "--port", &link_s],
     );
     let mut watch = Watch::new(&set, "replayswaptest");
     set.register();
@@ -288,8 +296,7 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     set.stop("acquisition");
     let copy_s = copy.display().to_string();
     let t_swap = now_ns();
-    set.start_kind(ProcessKind::Acquisition, &["--source", "replay", &copy_s],
-    );
+    set.start_kind(ProcessKind::Acquisition, &["--source", "replay", &copy_s]);
     let disarmed = watch.first_after(
         t_swap,
         Duration::from_secs(10),

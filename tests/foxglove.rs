@@ -34,16 +34,22 @@ fn read(client: &mut Client) -> Option<Message> {
 fn a_websocket_client_receives_the_cell_s_frames_from_a_running_set() {
     let mut set = Set::new("fox", |t| t);
     let recording = set.path("recording.mcap");
-    set.start_kind(ProcessKind::Recorder, &["--out", &recording.display().to_string()],
+    set.start_kind(
+        ProcessKind::Recorder,
+        &["--out", &recording.display().to_string()],
     );
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     let store = set.path("registration.json").display().to_string();
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
     let port = free_port().to_string();
-    set.start_kind(ProcessKind::Foxglove, &["--bind", "127.0.0.1", "--port", &port],
+    set.start_kind(
+        ProcessKind::Foxglove,
+        &["--bind", "127.0.0.1", "--port", &port],
     );
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     set.wait_until_up(
         &[ProcessKind::Recorder, ProcessKind::Foxglove],

@@ -17,7 +17,9 @@ fn a_jerk_holds_within_one_period_and_stop_and_replan_resumes_after_stillness() 
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
     // The jerk comes 3 s after the acquisition starts: register, switch mode and arm before.
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "jerk"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "jerk"],
     );
     let ports = Ports::new(set.instance(), "jerktest").unwrap();
     let targets = ports.subscriber::<Target>(Topic::Target, 8192).unwrap();

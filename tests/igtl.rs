@@ -61,7 +61,9 @@ fn start(tag: &str, accept_plans: bool) -> (Set, u16) {
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     set.start_kind(ProcessKind::Igtl, &[]);
     assert!(

@@ -37,7 +37,9 @@ impl Fake {
         let mut set = Set::new(tag, |t| t);
         let log = set.path("motion.jsonl").display().to_string();
         let address = set.start_sim_rc8(&["--motion-log", &log]);
-        set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", &address],
+        set.start_kind(
+            ProcessKind::Output,
+            &["--mode", "variable", "--address", &address],
         );
         let cell = CellConfig::load(&set.config).unwrap();
         let ik = RobotIk::new(cell.robot_chain()).unwrap();

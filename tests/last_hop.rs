@@ -32,7 +32,9 @@ fn start_robot(set: &mut Set) -> String {
 }
 
 fn start_output(set: &mut Set, address: &str) {
-    set.start_kind(ProcessKind::Output, &["--mode", "variable", "--address", address],
+    set.start_kind(
+        ProcessKind::Output,
+        &["--mode", "variable", "--address", address],
     );
 }
 
@@ -102,7 +104,9 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
     start_output(&mut set, &address);
     start_safety(&mut set);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "sinusoid"],
     );
     let ports = Ports::new(set.instance(), "lasthoptest").unwrap();
     let mut watch = Watch {

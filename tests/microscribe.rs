@@ -58,7 +58,9 @@ fn run_with_emulator(tag: &str, pin_table: bool) -> (Recording, CellConfig) {
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &[]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "microscribe", "--port", &link_s],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "microscribe", "--port", &link_s],
     );
     set.register();
     set.arm();

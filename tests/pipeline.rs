@@ -24,7 +24,9 @@ fn start_tracking_with(tag: &str, profile: &str, edit: impl FnOnce(String) -> St
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", profile],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", profile],
     );
     set.register();
     set.arm();
@@ -185,7 +187,9 @@ fn a_swapped_acquisition_is_a_new_session_that_disarms_and_tracks_once_re_armed(
     set.stop("acquisition");
     // The gap: 100 ms without samples.
     std::thread::sleep(Duration::from_millis(100));
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "still"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "still"],
     );
     let new_session = |c: &Command| c.header.session != first_session && c.header.session != 0;
     // Until the new session has delivered for half a second: the gate stays disarmed.

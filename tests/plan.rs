@@ -41,7 +41,9 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     let ports = Ports::new(set.instance(), "plansteptest").unwrap();
     let targets = ports.subscriber::<Target>(Topic::Target, 8192).unwrap();

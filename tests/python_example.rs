@@ -130,12 +130,16 @@ fn follow_py_prints_what_the_set_recorded() {
     let mut set = Set::new("py", |t| t);
     let recording = set.path("recording.mcap");
     let store = set.path("registration.json").display().to_string();
-    set.start_kind(ProcessKind::Recorder, &["--out", &recording.display().to_string()],
+    set.start_kind(
+        ProcessKind::Recorder,
+        &["--out", &recording.display().to_string()],
     );
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "slow-drift"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "slow-drift"],
     );
     set.wait_until_up(
         &[

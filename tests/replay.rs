@@ -36,9 +36,10 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     // every gate command.
     original.start_kind(ProcessKind::Output, &["--mode", "null"]);
     original.start_kind(ProcessKind::Safety, &[]);
-    original.start_kind(ProcessKind::Registration, &["--store", &store_arg],
-    );
-    original.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
+    original.start_kind(ProcessKind::Registration, &["--store", &store_arg]);
+    original.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "sinusoid"],
     );
     original.register();
     // Two seconds of registered targets: 1000 samples handled after the capture.
@@ -56,14 +57,15 @@ fn a_replayed_recording_reproduces_the_registration_targets() {
     let mut replay = Set::new("recplay", |t| t);
     let second = replay.path("second.mcap").display().to_string();
     replay.start_kind(ProcessKind::Recorder, &["--out", &second]);
-    replay.start_kind(ProcessKind::Registration, &["--store", &store_arg],
-    );
+    replay.start_kind(ProcessKind::Registration, &["--store", &store_arg]);
     // Their subscribers are open before the first replayed sample is published.
     replay.wait_until_up(
         &[ProcessKind::Recorder, ProcessKind::Registration],
         Duration::from_secs(10),
     );
-    replay.start_kind(ProcessKind::Acquisition, &["--source", "replay", &first, "--speed", "4"],
+    replay.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "replay", &first, "--speed", "4"],
     );
     // A replay ends by itself (exit code 6, end of input).
     let deadline = std::time::Instant::now() + Duration::from_secs(20);

@@ -37,7 +37,9 @@ fn a_0_6_s_stall_of_the_acquisition_holds_then_tracks_again_without_an_operator(
     set.start_kind(ProcessKind::Output, &["--mode", "null"]);
     set.start_kind(ProcessKind::Safety, &[]);
     set.start_kind(ProcessKind::Registration, &["--store", &store]);
-    set.start_kind(ProcessKind::Acquisition, &["--source", "sim", "--profile", "sinusoid"],
+    set.start_kind(
+        ProcessKind::Acquisition,
+        &["--source", "sim", "--profile", "sinusoid"],
     );
     let safety_log = set.log_path("safety");
     let log = move || std::fs::read_to_string(&safety_log).unwrap_or_default();

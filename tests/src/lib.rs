@@ -545,11 +545,7 @@ impl Set {
         for kind in ProcessKind::stop_order() {
             self.stop(kind.name());
         }
-        let rest: Vec<String> = self
-            .children
-            .iter()
-            .map(|c| c.name().to_owned())
-            .collect();
+        let rest: Vec<String> = self.children.iter().map(|c| c.name().to_owned()).collect();
         for name in rest {
             self.stop(&name);
         }

@@ -59,7 +59,9 @@ impl SetPlan {
                 .and_then(ProcessKind::from_name)
                 .ok_or_else(|| bad(&format!("unknown process {v}")))
         };
-        let start = value["start"].as_array().ok_or_else(|| bad("no start list"))?;
+        let start = value["start"]
+            .as_array()
+            .ok_or_else(|| bad("no start list"))?;
         let mut heartbeats = Vec::new();
         let mut binaries = vec![SUPERVISOR_BINARY.to_owned()];
         for stage in start {
@@ -69,7 +71,9 @@ impl SetPlan {
             }
             binaries.push(k.binary().to_owned());
         }
-        let stop = value["stop"].as_array().ok_or_else(|| bad("no stop list"))?;
+        let stop = value["stop"]
+            .as_array()
+            .ok_or_else(|| bad("no stop list"))?;
         let mut measured = Vec::new();
         for v in stop {
             let k = kind(v)?;

@@ -50,7 +50,8 @@ fn list(processes: &[RunProcess]) -> String {
 /// left behind are stopped here, upstream first. Exit 0 only when no process of the run
 /// (the supervisor, any stage its `pids/` files name) is alive when it returns.
 pub fn down(run: Option<PathBuf>, timeout: Duration) -> anyhow::Result<ExitCode> {
-    let dir = run.unwrap_or_else(|| PathBuf::from("runs").join(dynreg_supervision::run_dir::CURRENT));
+    let dir =
+        run.unwrap_or_else(|| PathBuf::from("runs").join(dynreg_supervision::run_dir::CURRENT));
     let run = RunDir::new(&dir);
     let deadline = Instant::now() + timeout;
     let binary = dynreg_supervision::process::SUPERVISOR_BINARY;
@@ -116,4 +117,3 @@ pub fn down(run: Option<PathBuf>, timeout: Duration) -> anyhow::Result<ExitCode>
         Ok(ExitCode::FAILURE)
     }
 }
-

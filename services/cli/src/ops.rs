@@ -107,9 +107,7 @@ pub struct ModeArgs {
 pub fn run(command: OpsCommand) -> anyhow::Result<ExitCode> {
     match command {
         OpsCommand::Up(args) => crate::up::up(args),
-        OpsCommand::Down(args) => {
-            crate::down::down(args.run, Duration::from_secs(args.timeout_s))
-        }
+        OpsCommand::Down(args) => crate::down::down(args.run, Duration::from_secs(args.timeout_s)),
         OpsCommand::Plan(c) => crate::plan_cmd::run(c),
         OpsCommand::Status(args) => crate::status::run(args),
         OpsCommand::Arm(a) => request::arm(&a.target.instance()?, a.registration),

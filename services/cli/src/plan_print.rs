@@ -90,4 +90,3 @@ pub fn print(args: &UpArgs) -> anyhow::Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
-

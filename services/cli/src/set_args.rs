@@ -94,13 +94,13 @@ impl SetArgs {
 impl UpArgs {
     /// `--bin-dir`, else the folder of this `dynreg`.
     pub fn bin_dir(&self) -> anyhow::Result<PathBuf> {
-    if let Some(dir) = &self.bin_dir {
-        return Ok(dir.clone());
+        if let Some(dir) = &self.bin_dir {
+            return Ok(dir.clone());
+        }
+        let exe = std::env::current_exe().context("cannot find the dynreg executable")?;
+        Ok(exe
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(".")))
     }
-    let exe = std::env::current_exe().context("cannot find the dynreg executable")?;
-    Ok(exe
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from(".")))
-}
 }

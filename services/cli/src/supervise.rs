@@ -61,7 +61,11 @@ pub fn supervise(
                 .iter_mut()
                 .find(|s| s.planned.kind.takes_source_args())
             {
-                let extra = set.run.dir.read_acquisition_args().map_err(anyhow::Error::msg)?;
+                let extra = set
+                    .run
+                    .dir
+                    .read_acquisition_args()
+                    .map_err(anyhow::Error::msg)?;
                 set.run
                     .event(&format!("acquisition: swapping to {}", extra.join(" ")));
                 stop_stage(&mut set.run, acq, Duration::from_secs(3));
@@ -94,7 +98,10 @@ pub fn supervise(
                 }
             } else if stage.life.start_due(now_ns()) {
                 let extra = if stage.planned.kind.takes_source_args() {
-                    set.run.dir.read_acquisition_args().map_err(anyhow::Error::msg)?
+                    set.run
+                        .dir
+                        .read_acquisition_args()
+                        .map_err(anyhow::Error::msg)?
                 } else {
                     Vec::new()
                 };

@@ -111,7 +111,12 @@ pub fn stop_stage(run: &mut Run, stage: &mut Supervised, grace: Duration) {
 
 /// A stage's process ended (`ran`: for how long): log it and apply the policy. Repeated
 /// shared-memory failures end supervision with an error (the caller stops the set).
-pub fn reap(run: &mut Run, stage: &mut Supervised, exit: Exit, ran: Duration) -> anyhow::Result<()> {
+pub fn reap(
+    run: &mut Run,
+    stage: &mut Supervised,
+    exit: Exit,
+    ran: Duration,
+) -> anyhow::Result<()> {
     let name = stage.planned.kind.name();
     let ran = ran.as_secs_f64();
     stage.process = None;

@@ -11,7 +11,6 @@ use dynreg_recording::segments::recording_files;
 
 use crate::table::{Decision, Injection, Inputs, NotRecorded, Sent};
 
-
 /// The table's inputs from the run folder `run`.
 pub fn inputs(run: &Path, injections: Vec<Injection>, end_ns: u64) -> anyhow::Result<Inputs> {
     let mut decisions = Vec::new();

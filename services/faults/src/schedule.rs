@@ -45,7 +45,10 @@ impl Process {
     }
 
     fn rank(self) -> usize {
-        Process::ALL.iter().position(|p| *p == self).unwrap_or(usize::MAX)
+        Process::ALL
+            .iter()
+            .position(|p| *p == self)
+            .unwrap_or(usize::MAX)
     }
 }
 

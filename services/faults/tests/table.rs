@@ -129,7 +129,11 @@ impl Run {
 fn clean_run() -> Run {
     let mut run = Run::new();
     run.track(0, 1005);
-    run.inject(FaultKind::Kill(Process::Stage(ProcessKind::Acquisition)), 1000, true);
+    run.inject(
+        FaultKind::Kill(Process::Stage(ProcessKind::Acquisition)),
+        1000,
+        true,
+    );
     run.hold(1005, 1305);
     run.track(1305, 2500);
     run
@@ -197,7 +201,11 @@ fn a_move_while_the_gate_held_fails_the_suite() {
 fn a_hold_may_deliver_the_last_safe_pose_the_output_had_not_sent() {
     let mut run = Run::new();
     run.track(0, 1000);
-    run.inject(FaultKind::Stop(Process::Stage(ProcessKind::Output)), 1000, true);
+    run.inject(
+        FaultKind::Stop(Process::Stage(ProcessKind::Output)),
+        1000,
+        true,
+    );
     // The output stalls: the gate's last tracking decisions are never sent ...
     for i in 0..3 {
         run.y += 0.1;
@@ -274,7 +282,11 @@ fn a_restarted_controller_is_measured_from_home() {
     let mut run = Run::new();
     run.y = 0.0;
     run.track(0, 1000);
-    run.inject(FaultKind::Kill(Process::Stage(ProcessKind::SimRc8)), 1000, true);
+    run.inject(
+        FaultKind::Kill(Process::Stage(ProcessKind::SimRc8)),
+        1000,
+        true,
+    );
     // A new controller, its arm at home (y = 0): the approach starts there.
     run.boot = 1000 * MS + 300 * MS;
     let before = run.y;
@@ -296,9 +308,17 @@ fn a_restarted_controller_is_measured_from_home() {
 fn a_fault_that_must_hold_and_did_not_fails_and_one_that_need_not_passes() {
     let mut run = Run::new();
     run.track(0, 1000);
-    run.inject(FaultKind::Kill(Process::Stage(ProcessKind::Recorder)), 1000, true);
+    run.inject(
+        FaultKind::Kill(Process::Stage(ProcessKind::Recorder)),
+        1000,
+        true,
+    );
     run.track(1000, 2000);
-    run.inject(FaultKind::Stop(Process::Stage(ProcessKind::Registration)), 2000, true);
+    run.inject(
+        FaultKind::Stop(Process::Stage(ProcessKind::Registration)),
+        2000,
+        true,
+    );
     run.track(2000, 3000);
     let table = run.table(3000);
     let never: Vec<&Violation> = table
@@ -314,7 +334,11 @@ fn a_fault_that_must_hold_and_did_not_fails_and_one_that_need_not_passes() {
 fn a_set_that_never_resumed_fails() {
     let mut run = Run::new();
     run.track(0, 1000);
-    run.inject(FaultKind::Kill(Process::Stage(ProcessKind::Safety)), 1000, false);
+    run.inject(
+        FaultKind::Kill(Process::Stage(ProcessKind::Safety)),
+        1000,
+        false,
+    );
     run.hold(1000, 2000);
     let table = run.table(2000);
     assert!(
@@ -332,7 +356,11 @@ fn samples_not_recorded_are_bounded_by_the_restart_gap_and_one_flush() {
     let gap = |joints| {
         let mut run = Run::new();
         run.track(0, 1000);
-        run.inject(FaultKind::Kill(Process::Stage(ProcessKind::Recorder)), 1000, true);
+        run.inject(
+            FaultKind::Kill(Process::Stage(ProcessKind::Recorder)),
+            1000,
+            true,
+        );
         run.track(1000, 3000);
         // The recorder's last message 900 ms (before the kill: the chunk not flushed), the
         // next segment's first at 1400 ms: it may lose (400 + 500) / 2 + 2 = 452 samples.

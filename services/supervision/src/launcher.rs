@@ -465,13 +465,26 @@ mod tests {
         };
         let acq = launcher.planned(&planned, &["--source".into(), "sim".into()]);
         assert_eq!(acq.args, ["--config", "c", "--source", "sim"]);
-        let up = launcher.supervisor(Path::new("/c.toml"), "i1", &["--output".into(), "null".into()]);
+        let up = launcher.supervisor(
+            Path::new("/c.toml"),
+            "i1",
+            &["--output".into(), "null".into()],
+        );
         assert_eq!(up.program, Path::new("/bins/dynreg"));
         assert_eq!(
             up.args,
             [
-                "up", "--config", "/c.toml", "--instance", "i1", "--run", "/runs/r1", "--bin-dir",
-                "/bins", "--output", "null"
+                "up",
+                "--config",
+                "/c.toml",
+                "--instance",
+                "i1",
+                "--run",
+                "/runs/r1",
+                "--bin-dir",
+                "/bins",
+                "--output",
+                "null"
             ]
         );
         assert_eq!(up.log, Path::new("/runs/r1/supervisor.log"));

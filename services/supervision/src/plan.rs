@@ -141,10 +141,7 @@ impl Plan {
                     if options.no_record {
                         continue;
                     }
-                    let record = options
-                        .record
-                        .clone()
-                        .unwrap_or_else(|| run.recording());
+                    let record = options.record.clone().unwrap_or_else(|| run.recording());
                     args.extend(["--out".to_owned(), record.display().to_string()]);
                 }
                 ProcessKind::SimRc8 => {

@@ -7,7 +7,6 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-
 /// The supervisor's executable.
 pub const SUPERVISOR_BINARY: &str = "dynreg";
 
@@ -81,7 +80,11 @@ impl core::fmt::Display for RunProcess {
     }
 }
 
-pub(crate) fn read_process(name: &str, binary: &str, file: &Path) -> Result<Option<RunProcess>, String> {
+pub(crate) fn read_process(
+    name: &str,
+    binary: &str,
+    file: &Path,
+) -> Result<Option<RunProcess>, String> {
     let text = match fs::read_to_string(file) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),

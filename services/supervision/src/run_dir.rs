@@ -122,7 +122,9 @@ impl RunDir {
 
     /// `pids/<stage>.pid`.
     pub fn pid_file(&self, kind: ProcessKind) -> PathBuf {
-        self.dir.join(Self::PIDS).join(format!("{}.pid", kind.name()))
+        self.dir
+            .join(Self::PIDS)
+            .join(format!("{}.pid", kind.name()))
     }
 
     /// `recording.mcap`: the first segment of the recording.
@@ -221,7 +223,11 @@ mod tests {
         let run = RunDir::new(&dir);
         run.create().unwrap();
         assert!(dir.join("logs").is_dir() && dir.join("pids").is_dir());
-        assert!(run.read_acquisition_args().unwrap_err().contains("cannot read"));
+        assert!(
+            run.read_acquisition_args()
+                .unwrap_err()
+                .contains("cannot read")
+        );
         let args = ["--source", "sim", "--profile", "jerk"].map(String::from);
         run.write_acquisition_args(&args).unwrap();
         assert_eq!(
