@@ -6,11 +6,10 @@
 //!   gate disarms at the first replayed sample, refuses to arm on it, and nothing reaches the
 //!   arm from then on.
 
-use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, ControlOp, GateState, Reasons, ReplyCode, Source};
+use dynreg_messages::{Command, ControlOp, GateState, ProcessKind, Reasons, ReplyCode, Source};
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};

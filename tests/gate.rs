@@ -1,11 +1,12 @@
 //! The gate on the real processes: stop-and-replan on a sudden jaw jerk.
 
-use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_kinematics::pose;
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, ControlOp, GateMode, GateState, HeaderFlags, Reasons, Target};
+use dynreg_messages::{
+    Command, ControlOp, GateMode, GateState, HeaderFlags, ProcessKind, Reasons, Target,
+};
 use dynreg_runtime::Ports;
 use dynreg_system_tests::Set;
 

@@ -8,7 +8,6 @@
 //! - a sender at 0.5 ms asking for five times the speed limit gets the limit (plus the fixed
 //!   tolerance) on the wire.
 
-use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
@@ -17,7 +16,7 @@ use dynreg_kinematics::denso::{denso_p_to_pose, pose_to_denso_p};
 use dynreg_kinematics::ik::{FIG_FLIP, RobotIk};
 use dynreg_kinematics::pose::{self, translation_distance_mm};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, OutputRefusal};
+use dynreg_messages::{Command, Feedback, OutputRefusal, ProcessKind};
 use dynreg_runtime::{Ports, TopicPublisher, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
 use dynreg_system_tests::Set;

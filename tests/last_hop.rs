@@ -3,14 +3,13 @@
 //! b-CAP/TCP in `variable` mode on the sinusoid profile. What reached the arm is read from the
 //! simulated controller's own motion log, not from what dynreg says it sent.
 
-use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
 use dynreg_kinematics::denso::denso_p_to_pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, OutputRefusal, Reasons};
+use dynreg_messages::{Command, GateState, OutputRefusal, ProcessKind, Reasons};
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, PortsError, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};

@@ -3,12 +3,11 @@
 //! moves plausibly meanwhile, so the gate must hold on stale input and then track again by
 //! itself: never an `encoder-jump` fault that needs an operator.
 
-use dynreg_messages::ProcessKind;
 use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, Reasons};
+use dynreg_messages::{Command, GateState, ProcessKind, Reasons};
 use dynreg_runtime::{Ports, now_ns};
 use dynreg_system_tests::Set;
 
