@@ -13,7 +13,7 @@ use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{ControlOp, ControlReply, ControlRequest, ProcessKind, StageStatus};
 use dynreg_runtime::Ports;
 use dynreg_supervision::process::SUPERVISOR_BINARY;
-use dynreg_supervision::{Launch, Launched, Launcher, ParentDeath, RunDir, Stopped};
+use dynreg_supervision::{Launch, Launched, Launcher, RunDir, Stopped};
 
 /// The folder of the workspace's binaries for the profile the tests were built with.
 pub fn bin_dir() -> PathBuf {
@@ -243,14 +243,12 @@ impl Set {
     /// `up.log`. The caller owns the supervisor: it stops or kills it.
     pub fn spawn_up(&self, run: &Path, args: &[&str]) -> Child {
         bin(SUPERVISOR_BINARY);
-        let mut all = vec!["up".to_owned()];
-        all.extend(self.common_args());
-        all.extend(["--run".to_owned(), run.display().to_string()]);
-        all.extend(args.iter().map(|a| (*a).to_owned()));
-        let mut launch = self.launcher.tool("up", SUPERVISOR_BINARY, all);
+        let args: Vec<String> = args.iter().map(|a| (*a).to_owned()).collect();
+        let mut launch = Launcher::new(bin_dir(), RunDir::new(run))
+            .env("RUST_LOG", "info")
+            .supervisor(&self.config, &self.instance, &args);
+        // A new log each time.
         launch.log = self.path("up.log");
-        launch.parent_death = ParentDeath::Outlive;
-        // A new log each time, as before.
         let _ = fs::remove_file(&launch.log);
         launch.spawn().expect("dynreg up").into_child()
     }

@@ -23,6 +23,7 @@ pub mod procstat;
 pub mod recorded;
 pub mod report;
 pub mod runner;
+pub mod set_plan;
 pub mod stats;
 pub mod strace;
 pub mod trace;
