@@ -62,9 +62,12 @@ stop() {
 }
 trap stop EXIT
 
+# The recording's path, as the run folder's layout names it.
+recording=$(plan_file "$bin/dynreg" recording --config "$config" --run "$out")
+
 echo "== starting the set (instance $instance, run folder $out)"
 DYNREG_NO_BUILD=1 scripts/start.sh --config "$config" --instance "$instance" --run "$out" \
-  --record "$out/recording.mcap" "${extra[@]}" -- "${acq[@]}"
+  --record "$recording" "${extra[@]}" -- "${acq[@]}"
 
 echo "== registering and arming"
 register_and_arm "$bin"
@@ -78,11 +81,11 @@ echo "== stopping"
 if [ -n "$emu_pid" ]; then kill "$emu_pid" 2>/dev/null || true; wait "$emu_pid" 2>/dev/null || true; fi
 trap - EXIT
 
-echo "== lag report ($out/recording.mcap)"
-"$bin/dynreg" lag "$out/recording.mcap"
-"$bin/dynreg" lag --json "$out/recording.mcap" >"$out/lag.json"
-"$bin/dynreg" plot "$out/recording.mcap" --out "$out" || echo "demo.sh: plotting failed (the report above stands)"
+echo "== lag report ($recording)"
+"$bin/dynreg" lag "$recording"
+"$bin/dynreg" lag --json "$recording" >"$out/lag.json"
+"$bin/dynreg" plot "$recording" --out "$out" || echo "demo.sh: plotting failed (the report above stands)"
 echo "== this host's own wake-up lateness (a bare 2 ms sleeper, no dynreg running)"
 "$bin/dynreg" host-jitter --seconds 3
 "$bin/dynreg" host-jitter --seconds 1 --json >"$out/host-jitter.json"
-echo "recording: $out/recording.mcap; report: $out/lag.json"
+echo "recording: $recording; report: $out/lag.json"
