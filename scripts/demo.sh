@@ -32,20 +32,16 @@ while [ $# -gt 0 ]; do
     *) echo "demo.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
-[ -n "$out" ] || out="runs/demo-$(date -u +%Y%m%d-%H%M%S)"
+[ -n "$out" ] || out="runs/demo-$(run_stamp)"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 instance="demo$$"
 export DYNREG_INSTANCE=$instance
 
 echo "== building"
-# DYNREG_PROFILE=debug uses the dev build (faster to build, what the tests use).
-# DYNREG_NO_BUILD=1 uses the binaries as they are (the system tests build them first).
-build=${DYNREG_PROFILE:-release}
-if [ -n "${DYNREG_NO_BUILD:-}" ]; then :
-elif [ "$build" = release ]; then cargo build --release --quiet --workspace --bins
-else cargo build --quiet --workspace --bins; fi
-bin=target/$build
+# DYNREG_PROFILE=debug uses the dev build; DYNREG_NO_BUILD=1 uses the binaries as they are
+# (the system tests build them first).
+build_bins
 emu_pid=""
 case "$source" in
   sim) acq=(--source sim --profile "$profile") ;;
@@ -66,9 +62,12 @@ stop() {
 }
 trap stop EXIT
 
+# The recording's path, as the run folder's layout names it.
+recording=$(plan_file "$bin/dynreg" recording --config "$config" --run "$out")
+
 echo "== starting the set (instance $instance, run folder $out)"
 DYNREG_NO_BUILD=1 scripts/start.sh --config "$config" --instance "$instance" --run "$out" \
-  --record "$out/recording.mcap" "${extra[@]}" -- "${acq[@]}"
+  --record "$recording" "${extra[@]}" -- "${acq[@]}"
 
 echo "== registering and arming"
 register_and_arm "$bin"
@@ -82,11 +81,11 @@ echo "== stopping"
 if [ -n "$emu_pid" ]; then kill "$emu_pid" 2>/dev/null || true; wait "$emu_pid" 2>/dev/null || true; fi
 trap - EXIT
 
-echo "== lag report ($out/recording.mcap)"
-"$bin/dynreg" lag "$out/recording.mcap"
-"$bin/dynreg" lag --json "$out/recording.mcap" >"$out/lag.json"
-"$bin/dynreg" plot "$out/recording.mcap" --out "$out" || echo "demo.sh: plotting failed (the report above stands)"
+echo "== lag report ($recording)"
+"$bin/dynreg" lag "$recording"
+"$bin/dynreg" lag --json "$recording" >"$out/lag.json"
+"$bin/dynreg" plot "$recording" --out "$out" || echo "demo.sh: plotting failed (the report above stands)"
 echo "== this host's own wake-up lateness (a bare 2 ms sleeper, no dynreg running)"
 "$bin/dynreg" host-jitter --seconds 3
 "$bin/dynreg" host-jitter --seconds 1 --json >"$out/host-jitter.json"
-echo "recording: $out/recording.mcap; report: $out/lag.json"
+echo "recording: $recording; report: $out/lag.json"

@@ -9,7 +9,7 @@
 use std::time::{Duration, Instant};
 
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, ControlOp, GateState, Reasons, ReplyCode, Source};
+use dynreg_messages::{Command, ControlOp, GateState, ProcessKind, Reasons, ReplyCode, Source};
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
@@ -117,17 +117,15 @@ fn a_servo_error_in_slave_mode_faults_until_reset_and_nothing_moves_meanwhile() 
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
+    set.start_kind(
+        ProcessKind::Output,
         &["--mode", "slave", "--address", &address],
     );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &[]);
+    set.start_kind(
+        ProcessKind::Acquisition,
         &["--source", "sim", "--profile", "slow-drift"],
     );
     let mut watch = Watch::new(&set, "servoerrtest");
@@ -250,17 +248,15 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     assert_eq!(code, 0, "the robot check: {out}");
     let recording = set.path("recording.mcap");
     let recording_s = recording.display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording_s]);
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording_s]);
+    set.start_kind(
+        ProcessKind::Output,
         &["--mode", "variable", "--address", &address],
     );
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &[]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &[]);
+    set.start_kind(
+        ProcessKind::Acquisition,
         &["--source", "microscribe", "--port", &link_s],
     );
     let mut watch = Watch::new(&set, "replayswaptest");
@@ -299,11 +295,7 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     set.stop("acquisition");
     let copy_s = copy.display().to_string();
     let t_swap = now_ns();
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
-        &["--source", "replay", &copy_s],
-    );
+    set.start_kind(ProcessKind::Acquisition, &["--source", "replay", &copy_s]);
     let disarmed = watch.first_after(
         t_swap,
         Duration::from_secs(10),

@@ -4,7 +4,9 @@ use std::time::{Duration, Instant};
 
 use dynreg_kinematics::pose;
 use dynreg_messages::service::{ControlService, Topic};
-use dynreg_messages::{Command, ControlOp, GateMode, GateState, HeaderFlags, Reasons, Target};
+use dynreg_messages::{
+    Command, ControlOp, GateMode, GateState, HeaderFlags, ProcessKind, Reasons, Target,
+};
 use dynreg_runtime::Ports;
 use dynreg_system_tests::Set;
 
@@ -12,13 +14,12 @@ use dynreg_system_tests::Set;
 fn a_jerk_holds_within_one_period_and_stop_and_replan_resumes_after_stillness() {
     let mut set = Set::new("jerk", |t| t);
     let store = set.path("registration.json").display().to_string();
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
     // The jerk comes 3 s after the acquisition starts: register, switch mode and arm before.
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
+    set.start_kind(
+        ProcessKind::Acquisition,
         &["--source", "sim", "--profile", "jerk"],
     );
     let ports = Ports::new(set.instance(), "jerktest").unwrap();

@@ -16,7 +16,7 @@ use dynreg_kinematics::denso::{denso_p_to_pose, pose_to_denso_p};
 use dynreg_kinematics::ik::{FIG_FLIP, RobotIk};
 use dynreg_kinematics::pose::{self, translation_distance_mm};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, Feedback, OutputRefusal};
+use dynreg_messages::{Command, Feedback, OutputRefusal, ProcessKind};
 use dynreg_runtime::{Ports, TopicPublisher, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
 use dynreg_system_tests::Set;
@@ -36,9 +36,8 @@ impl Fake {
         let mut set = Set::new(tag, |t| t);
         let log = set.path("motion.jsonl").display().to_string();
         let address = set.start_sim_rc8(&["--motion-log", &log]);
-        set.start(
-            "denso-output",
-            "dynreg-denso-output",
+        set.start_kind(
+            ProcessKind::Output,
             &["--mode", "variable", "--address", &address],
         );
         let cell = CellConfig::load(&set.config).unwrap();

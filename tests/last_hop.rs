@@ -9,7 +9,7 @@ use dynreg_config::CellConfig;
 use dynreg_kinematics::denso::denso_p_to_pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, OutputRefusal, Reasons};
+use dynreg_messages::{Command, GateState, OutputRefusal, ProcessKind, Reasons};
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, PortsError, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
@@ -26,20 +26,19 @@ fn start_robot(set: &mut Set) -> String {
     let log = set.path("motion.jsonl").display().to_string();
     let address = set.start_sim_rc8(&["--motion-log", &log]);
     let recording = set.path("recording.mcap").display().to_string();
-    set.start("recorder", "dynreg-recorder", &["--out", &recording]);
+    set.start_kind(ProcessKind::Recorder, &["--out", &recording]);
     address
 }
 
 fn start_output(set: &mut Set, address: &str) {
-    set.start(
-        "denso-output",
-        "dynreg-denso-output",
+    set.start_kind(
+        ProcessKind::Output,
         &["--mode", "variable", "--address", address],
     );
 }
 
 fn start_safety(set: &mut Set) {
-    set.start("safety", "dynreg-safety", &[]);
+    set.start_kind(ProcessKind::Safety, &[]);
 }
 
 fn signal(set: &Set, name: &str, sig: i32) {
@@ -103,10 +102,9 @@ fn a_stalled_or_killed_output_or_gate_never_steps_the_robot_and_tracking_resumes
     let address = start_robot(&mut set);
     start_output(&mut set, &address);
     start_safety(&mut set);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(
+        ProcessKind::Acquisition,
         &["--source", "sim", "--profile", "sinusoid"],
     );
     let ports = Ports::new(set.instance(), "lasthoptest").unwrap();
@@ -303,7 +301,7 @@ fn a_second_command_publisher_cannot_open_and_a_second_gate_exits() {
         Ok(_) => panic!("a second publisher opened on the command topic"),
     }
     // A second gate process fails to start, says why, and exits with the IPC code.
-    set.start("safety2", "dynreg-safety", &[]);
+    set.start_kind_as(ProcessKind::Safety, "safety2", &[]);
     let deadline = Instant::now() + Duration::from_secs(10);
     while set.running("safety2") {
         assert!(Instant::now() < deadline, "the second gate kept running");

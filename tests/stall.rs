@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use dynreg_config::CellConfig;
 use dynreg_messages::service::Topic;
-use dynreg_messages::{Command, GateState, Reasons};
+use dynreg_messages::{Command, GateState, ProcessKind, Reasons};
 use dynreg_runtime::{Ports, now_ns};
 use dynreg_system_tests::Set;
 
@@ -33,15 +33,14 @@ fn a_0_6_s_stall_of_the_acquisition_holds_then_tracks_again_without_an_operator(
         "the shipped fault bound must exceed the stall"
     );
     let store = set.path("registration.json").display().to_string();
-    set.start("denso-output", "dynreg-denso-output", &["--mode", "null"]);
-    set.start("safety", "dynreg-safety", &[]);
-    set.start("registration", "dynreg-registration", &["--store", &store]);
-    set.start(
-        "acquisition",
-        "dynreg-acquisition",
+    set.start_kind(ProcessKind::Output, &["--mode", "null"]);
+    set.start_kind(ProcessKind::Safety, &[]);
+    set.start_kind(ProcessKind::Registration, &["--store", &store]);
+    set.start_kind(
+        ProcessKind::Acquisition,
         &["--source", "sim", "--profile", "sinusoid"],
     );
-    let safety_log = set.path("safety.log");
+    let safety_log = set.log_path("safety");
     let log = move || std::fs::read_to_string(&safety_log).unwrap_or_default();
     let ports = Ports::new(set.instance(), "stalltest").unwrap();
     let sub = ports.subscriber::<Command>(Topic::Command, 8192).unwrap();

@@ -7,19 +7,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use dynreg_messages::ProcessKind;
-use dynreg_supervision::RunDir;
+use dynreg_supervision::{LaunchError, Launcher, RunDir};
 
 use crate::error::{BenchError, io};
 use crate::procs;
-
-/// The pipeline's stages with a pid file, in pipeline order (the recorder last).
-pub const STAGES: [ProcessKind; 5] = [
-    ProcessKind::Acquisition,
-    ProcessKind::Registration,
-    ProcessKind::Safety,
-    ProcessKind::Output,
-    ProcessKind::Recorder,
-];
+use crate::set_plan::SetPlan;
 
 /// What every set of a run is started with.
 #[derive(Debug, Clone)]
@@ -30,6 +22,8 @@ pub struct PipelineOptions {
     pub config: PathBuf,
     /// The simulated digitizer's motion profile.
     pub profile: String,
+    /// The measured binaries' plan.
+    pub plan: SetPlan,
 }
 
 /// A running set.
@@ -58,30 +52,25 @@ impl PipelineSet {
         period_us: u32,
     ) -> Result<PipelineSet, BenchError> {
         fs::create_dir_all(run_dir).map_err(io(run_dir))?;
-        let dynreg = options.bin_dir.join("dynreg");
-        if !dynreg.is_file() {
-            return Err(BenchError::Missing(dynreg));
-        }
-        let log_path = run_dir.join("supervisor.log");
-        let log = fs::File::create(&log_path).map_err(io(&log_path))?;
-        let log2 = log.try_clone().map_err(io(&log_path))?;
-        let mut up = Command::new(&dynreg);
-        up.arg("up")
-            .arg("--config")
-            .arg(&options.config)
-            .args(["--instance", instance, "--output", "null"])
-            .arg("--run")
-            .arg(run_dir)
-            .arg("--bin-dir")
-            .arg(&options.bin_dir)
-            .args(["--", "--source", "sim", "--profile", &options.profile])
-            .arg("--period-us")
-            .arg(period_us.to_string())
-            .env("DYNREG_INSTANCE", instance)
-            .stdin(Stdio::null())
-            .stdout(log)
-            .stderr(log2);
-        let up = procs::spawn(&mut up)?;
+        let launcher = Launcher::new(&options.bin_dir, RunDir::new(run_dir));
+        let extra: Vec<String> = ["--output", "null", "--", "--source", "sim", "--profile"]
+            .iter()
+            .map(|a| (*a).to_owned())
+            .chain([
+                options.profile.clone(),
+                "--period-us".to_owned(),
+                period_us.to_string(),
+            ])
+            .collect();
+        let mut up = launcher.supervisor(&options.config, instance, &extra);
+        up.env.push(("DYNREG_INSTANCE".into(), instance.to_owned()));
+        let up = up
+            .spawn()
+            .map_err(|e| match e {
+                LaunchError::Spawn { program, source } => BenchError::Spawn { program, source },
+                other => BenchError::Step(other.to_string()),
+            })?
+            .into_child();
         let set = PipelineSet {
             options: options.clone(),
             up,
@@ -89,26 +78,13 @@ impl PipelineSet {
             instance: instance.to_owned(),
             stopped: false,
         };
-        let plan = procs::output(
-            set.dynreg()
-                .args(["up", "--dry-run"])
-                .arg("--config")
-                .arg(&options.config)
-                .args(["--instance", instance, "--output", "null", "--heartbeats"]),
-        )?;
-        let stages = String::from_utf8_lossy(&plan.stdout).trim().to_owned();
-        if !plan.status.success() || stages.is_empty() {
-            return Err(BenchError::Step(format!(
-                "dynreg up --dry-run failed: {}",
-                procs::last_line(&plan.stderr)
-            )));
-        }
+        let stages = &options.plan.heartbeats;
         let ready = procs::output(set.dynreg().args([
             "status",
             "--instance",
             instance,
             "--wait-for",
-            &stages,
+            stages,
             "--timeout-s",
             "30",
         ]))?;
@@ -168,6 +144,11 @@ impl PipelineSet {
     /// The supervisor's pid.
     pub fn supervisor_pid(&self) -> u32 {
         self.up.id()
+    }
+
+    /// The measured binaries' plan.
+    pub fn plan(&self) -> &SetPlan {
+        &self.options.plan
     }
 
     /// The run folder.

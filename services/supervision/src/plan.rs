@@ -1,4 +1,4 @@
-//! The stage plan: which processes a set runs, each one's binary and arguments, and the
+//! The process plan: which processes a set runs, each one's binary and arguments, and the
 //! order they start and stop in. Declared here once; `dynreg up`, `dynreg plan` (the
 //! scripts) and the system tests' harness read it.
 
@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use dynreg_config::output::OutputConfig;
 use dynreg_messages::service::Instance;
 use dynreg_messages::{OutputMode, ProcessKind};
+
+use crate::run_dir::RunDir;
 
 /// Whether to run the simulated controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -53,6 +55,30 @@ pub struct PlanOptions {
     pub igtl: bool,
     /// Run the Foxglove live view (`[foxglove] enabled`).
     pub foxglove: bool,
+}
+
+impl PlanOptions {
+    /// The options of the set `cell` configures (the viewers as it enables them), every
+    /// stage reading `config` (absolute), in `instance` with the run folder `run_dir`: the
+    /// recorder on, the simulated controller as `auto` decides, the configured output mode.
+    pub fn new(
+        cell: &dynreg_config::CellConfig,
+        config: PathBuf,
+        instance: Instance,
+        run_dir: PathBuf,
+    ) -> PlanOptions {
+        PlanOptions {
+            config,
+            instance,
+            run_dir,
+            record: None,
+            no_record: false,
+            sim_rc8: SimRc8Choice::Auto,
+            output: None,
+            igtl: cell.igtl.enabled,
+            foxglove: cell.foxglove.enabled,
+        }
+    }
 }
 
 /// One process of the plan.
@@ -105,6 +131,7 @@ impl Plan {
             SimRc8Choice::No => false,
             SimRc8Choice::Auto => mode != OutputMode::Null && is_loopback(&output.address),
         };
+        let run = RunDir::new(&options.run_dir);
         let mut stages = Vec::new();
         for kind in ProcessKind::START_ORDER {
             let mut args = common();
@@ -114,10 +141,7 @@ impl Plan {
                     if options.no_record {
                         continue;
                     }
-                    let record = options
-                        .record
-                        .clone()
-                        .unwrap_or_else(|| options.run_dir.join("recording.mcap"));
+                    let record = options.record.clone().unwrap_or_else(|| run.recording());
                     args.extend(["--out".to_owned(), record.display().to_string()]);
                 }
                 ProcessKind::SimRc8 => {
@@ -141,11 +165,7 @@ impl Plan {
                     // The robot's own record of what reached it, beside the recording.
                     args.extend([
                         "--motion-log".to_owned(),
-                        options
-                            .run_dir
-                            .join("sim-rc8-motion.jsonl")
-                            .display()
-                            .to_string(),
+                        run.motion_log().display().to_string(),
                     ]);
                     // The arm's truth on `<instance>/truth`, recorded for the tracking report.
                     args.extend([
@@ -173,11 +193,7 @@ impl Plan {
                 ProcessKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
-                        options
-                            .run_dir
-                            .join("registration.json")
-                            .display()
-                            .to_string(),
+                        run.registration_store().display().to_string(),
                     ]);
                 }
             }
@@ -398,5 +414,11 @@ mod tests {
         let plan = Plan::new(&cell.output, &options());
         assert_eq!(kinds(&plan), ProcessKind::START_ORDER);
         assert_eq!(plan.output_mode(), OutputMode::Variable);
+        let o = options();
+        let from_cell = PlanOptions::new(&cell, o.config, o.instance, o.run_dir);
+        assert_eq!(from_cell.igtl, cell.igtl.enabled);
+        assert_eq!(from_cell.foxglove, cell.foxglove.enabled);
+        assert_eq!(from_cell.sim_rc8, SimRc8Choice::Auto);
+        assert!(from_cell.output.is_none() && from_cell.record.is_none() && !from_cell.no_record);
     }
 }
