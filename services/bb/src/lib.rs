@@ -1,0 +1,20 @@
+//! Building blocks below every dynreg crate (as iceoryx2's `bb`): small helpers each
+//! written once, with std and libc only, so any layer may use them.
+//!
+//! - [`clock`]: `CLOCK_MONOTONIC` (the time base of every timeline), the process's CPU time,
+//!   and wall-clock Unix time;
+//! - [`utc`]: a Unix time as a UTC calendar date and time, and its text forms;
+//! - [`backoff`]: an exponential backoff (doubling delays up to a maximum);
+//! - [`numbers`]: comma-separated number arguments (`x,y,z,rx,ry,rz` poses, joint lists);
+//! - [`process`]: this process's identity (pid and uid), as requests carry it.
+
+pub mod backoff;
+pub mod clock;
+pub mod numbers;
+pub mod process;
+pub mod utc;
+
+pub use backoff::Backoff;
+pub use numbers::NumbersError;
+pub use process::Identity;
+pub use utc::Utc;
