@@ -394,6 +394,29 @@ pub struct ControlRequest {
     pub peer: Peer,
 }
 
+impl ControlRequest {
+    /// A request for `op` with `token`, signed with this process's pid and uid (the server
+    /// logs and records who asked); every other field zero, to be set by the caller.
+    pub fn from_this_process(op: ControlOp, token: u64) -> Self {
+        Self {
+            op: op.code(),
+            token,
+            ..Self::default()
+        }
+        .signed_by_this_process()
+    }
+
+    /// This request with `pid` and `uid` set to this process's.
+    pub fn signed_by_this_process(self) -> Self {
+        let me = dynreg_bb::Identity::this_process();
+        Self {
+            pid: me.pid,
+            uid: me.uid,
+            ..self
+        }
+    }
+}
+
 /// The answer to a [`ControlRequest`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
@@ -738,3 +761,35 @@ const _: () = {
     assert!(size_of::<Peer>() == 24);
     assert!(size_of::<RequestRecord>() == 24 + 160 + 160 && align_of::<RequestRecord>() == 8);
 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_from_this_process_carries_its_pid_and_uid() {
+        let me = dynreg_bb::Identity::this_process();
+        let r = ControlRequest::from_this_process(ControlOp::Arm, 42);
+        assert_eq!((r.op, r.token), (ControlOp::Arm.code(), 42));
+        assert_eq!((r.pid, r.uid), (me.pid, me.uid));
+        assert_eq!(
+            ControlRequest {
+                pid: 0,
+                uid: 0,
+                ..r
+            },
+            ControlRequest {
+                op: ControlOp::Arm.code(),
+                token: 42,
+                ..ControlRequest::default()
+            },
+            "nothing else is set"
+        );
+        let signed = ControlRequest {
+            arg: 3,
+            ..ControlRequest::default()
+        }
+        .signed_by_this_process();
+        assert_eq!((signed.arg, signed.pid, signed.uid), (3, me.pid, me.uid));
+    }
+}

@@ -9,8 +9,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use dynreg_analysis::synthetic::{Reach, TYPICAL_HOPS_NS, record_sample, uniform_run};
+use dynreg_bb::clock::now_ns;
 use dynreg_messages::Source;
-use dynreg_recording::writer::{Recorder, RecorderOptions, monotonic_now_ns};
+use dynreg_recording::writer::{Recorder, RecorderOptions};
 
 fn main() -> ExitCode {
     let mut args = std::env::args_os().skip(1);
@@ -40,7 +41,7 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let t0 = monotonic_now_ns();
+    let t0 = now_ns();
     let mut x: u64 = 0x2545F4914F6CDD1D;
     let n = seconds * 500;
     for mut s in uniform_run(1, n, t0, 2_000_000, TYPICAL_HOPS_NS) {

@@ -43,22 +43,6 @@ pub fn slave_timeout(mode_word: i32) -> Duration {
     }
 }
 
-/// CLOCK_MONOTONIC in nanoseconds (the timeline clock of the whole system).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime only writes the timespec we pass; CLOCK_MONOTONIC always exists.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    (ts.tv_sec as u64)
-        .saturating_mul(1_000_000_000)
-        .saturating_add(ts.tv_nsec as u64)
-}
-
 /// Client settings.
 #[derive(Debug, Clone)]
 pub struct ClientOptions {
@@ -87,7 +71,7 @@ impl Default for ClientOptions {
             udp_tries: 3,
             max_packet: frame::DEFAULT_MAX_PACKET,
             handle_type: HandleType::I4,
-            clock: monotonic_ns,
+            clock: dynreg_bb::clock::now_ns,
         }
     }
 }

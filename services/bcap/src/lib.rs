@@ -17,9 +17,7 @@ pub mod hresult;
 pub mod server;
 pub mod variant;
 
-pub use client::{
-    CallTiming, Client, ClientOptions, Handle, HandleType, monotonic_ns, slave_timeout,
-};
+pub use client::{CallTiming, Client, ClientOptions, Handle, HandleType, slave_timeout};
 pub use error::{BcapError, Transport};
 pub use frame::{Frame, FrameError, encode_packet, packet_length};
 pub use function::FunctionId;

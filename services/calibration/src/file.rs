@@ -364,25 +364,9 @@ pub fn save(path: &Path, file: &CalibrationFile) -> Result<(), FileError> {
     Ok(())
 }
 
-/// `unix_s` as `YYYY-MM-DDTHH:MM:SSZ` (proleptic Gregorian, UTC; Hinnant's civil-from-days).
+/// `unix_s` as `YYYY-MM-DDTHH:MM:SSZ`: the `created_utc` form of a calibration file.
 pub fn utc_text(unix_s: u64) -> String {
-    let days = (unix_s / 86_400) as i64;
-    let secs = unix_s % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        secs / 3600,
-        secs / 60 % 60,
-        secs % 60
-    )
+    dynreg_bb::Utc::from_unix_s(unix_s).rfc3339()
 }
 
 #[cfg(test)]

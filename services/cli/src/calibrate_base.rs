@@ -199,11 +199,9 @@ impl Live {
         Ok(client.request(
             ControlRequest {
                 token: now_ns(),
-                pid: std::process::id(),
-                // SAFETY: getuid has no preconditions and cannot fail.
-                uid: unsafe { libc::getuid() },
                 ..req
-            },
+            }
+            .signed_by_this_process(),
             REQUEST_TIMEOUT,
         )?)
     }
@@ -305,7 +303,7 @@ pub fn run(args: BaseArgs) -> anyhow::Result<ExitCode> {
         pose::rotation_distance_rad(&T, &nominal).to_degrees(),
     );
     let provenance = Provenance {
-        unix_s: calibrate_io::unix_now_s(),
+        unix_s: dynreg_bb::clock::unix_now_s(),
         digitizer_model_id: Some(model),
         tool: if live.digitizer.pointers[0].1.calibrated() {
             "stylus (pivot-calibrated tip) on the drill tip (T_D6_tool)".into()

@@ -67,13 +67,6 @@ pub fn write(
     Ok(())
 }
 
-pub fn unix_now_s() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0)
-}
-
 /// One joint sample read with its session's model.
 #[derive(Debug, Clone)]
 pub struct ModelledSample {

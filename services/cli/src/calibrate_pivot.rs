@@ -136,7 +136,7 @@ pub fn run(args: PivotArgs) -> anyhow::Result<ExitCode> {
         fit.rotation_spread_deg
     );
     let provenance = Provenance {
-        unix_s: calibrate_io::unix_now_s(),
+        unix_s: dynreg_bb::clock::unix_now_s(),
         digitizer_model_id: sink.model,
         tool: tool.into(),
         source: args.source.describe()?,

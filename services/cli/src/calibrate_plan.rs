@@ -175,7 +175,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         r.fle_mm.map_or("n/a".into(), |v| format!("{v:.3} mm")),
     );
     let provenance = Provenance {
-        unix_s: calibrate_io::unix_now_s(),
+        unix_s: dynreg_bb::clock::unix_now_s(),
         digitizer_model_id: Some(model),
         tool: if digitizer.pointers[0].1.calibrated() {
             "stylus (pivot-calibrated tip)".into()

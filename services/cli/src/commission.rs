@@ -109,16 +109,13 @@ pub fn section(
     readings: Vec<Reading>,
     items: Vec<Item>,
 ) -> Section {
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
+    let now = dynreg_bb::clock::unix_now_s();
     let verdict = if !items.is_empty() && items.iter().all(|i| i.verdict == Verdict::Pass) {
         Verdict::Pass
     } else {
         Verdict::Fail
     };
-    // SAFETY: getuid cannot fail.
-    let uid = unsafe { libc::getuid() };
+    let uid = dynreg_bb::Identity::this_process().uid;
     Section {
         verdict,
         cell_hash: commissioning::hash_text(cell_hash),

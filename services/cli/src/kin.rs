@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, anyhow, bail};
+use dynreg_bb::numbers::{POSE_MEANING, numbers_n};
 use dynreg_config::CellConfig;
 use dynreg_kinematics::angles::xyz_fixed_from_rotation;
 use dynreg_kinematics::denso::pose_to_denso_p;
@@ -201,35 +202,6 @@ fn chain(config: &CellConfig, arm: Arm) -> Chain {
     }
 }
 
-/// Comma-separated finite numbers for argument `arg`; `expected` values when given, with
-/// `what` saying what they are.
-pub(crate) fn parse_list(
-    arg: &str,
-    value: &str,
-    expected: Option<(usize, &str)>,
-) -> anyhow::Result<Vec<f64>> {
-    let mut out = Vec::new();
-    for (i, item) in value.split(',').enumerate() {
-        let item = item.trim();
-        let v: f64 = item
-            .parse()
-            .map_err(|_| anyhow!("{arg}: value {} `{item}` is not a number", i + 1))?;
-        if !v.is_finite() {
-            bail!("{arg}: value {} is not finite ({item})", i + 1);
-        }
-        out.push(v);
-    }
-    if let Some((n, what)) = expected
-        && out.len() != n
-    {
-        bail!(
-            "{arg}: expected {n} comma-separated values ({what}), got {}",
-            out.len()
-        );
-    }
-    Ok(out)
-}
-
 /// Rounds to 1e-9 (mm or degrees or matrix elements) and clears −0, so output reads cleanly.
 fn clean(v: f64) -> f64 {
     let r = (v * 1e9).round() / 1e9;
@@ -262,14 +234,14 @@ fn fk(
     let what = format!("one per {} joint", arm.name());
     let pose = match (q_deg, theta_deg) {
         (Some(q), None) => {
-            let q: Vec<f64> = parse_list("--deg", &q, Some((n, &what)))?
+            let q: Vec<f64> = numbers_n("--deg", &q, n, &what)?
                 .iter()
                 .map(|d| d.to_radians())
                 .collect();
             chain.fk(&q)?
         }
         (None, Some(t)) => {
-            let t: Vec<f64> = parse_list("--theta-deg", &t, Some((n, &what)))?
+            let t: Vec<f64> = numbers_n("--theta-deg", &t, n, &what)?
                 .iter()
                 .map(|d| d.to_radians())
                 .collect();
@@ -359,14 +331,10 @@ fn six(v: &[f64]) -> [f64; 6] {
 
 fn ik(config: &Path, pose: &str, near: Option<&str>, fig: i32) -> anyhow::Result<Value> {
     let config = load(config)?;
-    let p = parse_list(
-        "--pose",
-        pose,
-        Some((6, "x,y,z in mm, rx,ry,rz in degrees")),
-    )?;
+    let p = numbers_n("--pose", pose, 6, POSE_MEANING)?;
     let flange = from_translation_xyz_fixed_deg([p[0], p[1], p[2]], [p[3], p[4], p[5]]);
     let near_rad = match near {
-        Some(n) => six(&parse_list("--near", n, Some((6, "one per robot joint")))?
+        Some(n) => six(&numbers_n("--near", n, 6, "one per robot joint")?
             .iter()
             .map(|d| d.to_radians())
             .collect::<Vec<_>>()),
@@ -398,18 +366,15 @@ fn register(
     let n = digitizer.n_joints();
     let per_row = "one per digitizer row";
     let to_rad = |v: Vec<f64>| -> Vec<f64> { v.iter().map(|d| d.to_radians()).collect() };
-    let q_capture = to_rad(parse_list(
-        "--digitizer-deg",
-        digitizer_deg,
-        Some((n, per_row)),
-    )?);
-    let q_robot = to_rad(parse_list(
+    let q_capture = to_rad(numbers_n("--digitizer-deg", digitizer_deg, n, per_row)?);
+    let q_robot = to_rad(numbers_n(
         "--robot-deg",
         robot_deg,
-        Some((6, "one per robot joint")),
+        6,
+        "one per robot joint",
     )?);
     let q_now = match now {
-        Some(v) => to_rad(parse_list("--now-digitizer-deg", v, Some((n, per_row)))?),
+        Some(v) => to_rad(numbers_n("--now-digitizer-deg", v, n, per_row)?),
         None => q_capture.clone(),
     };
     let cell = Cell {
@@ -452,28 +417,4 @@ fn denso_json(p: &dynreg_kinematics::denso::DensoP) -> Value {
         "rx_deg": clean(p.rx_deg), "ry_deg": clean(p.ry_deg), "rz_deg": clean(p.rz_deg),
         "fig": p.fig,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn lists_are_checked() {
-        assert_eq!(
-            parse_list("--deg", "1, -2.5,3", Some((3, "x"))).unwrap(),
-            vec![1.0, -2.5, 3.0]
-        );
-        let e = parse_list("--deg", "1,2", Some((3, "one per robot joint"))).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "--deg: expected 3 comma-separated values (one per robot joint), got 2"
-        );
-        let e = parse_list("--deg", "1,x,3", None).unwrap_err();
-        assert_eq!(e.to_string(), "--deg: value 2 `x` is not a number");
-        let e = parse_list("--pose", "1,NaN", None).unwrap_err();
-        assert_eq!(e.to_string(), "--pose: value 2 is not finite (NaN)");
-        let e = parse_list("--pose", "1,,2", None).unwrap_err();
-        assert_eq!(e.to_string(), "--pose: value 2 `` is not a number");
-    }
 }

@@ -62,14 +62,9 @@ pub fn request(
     let client = ports.control_client(service)?;
     let reply = client.request(
         ControlRequest {
-            op: op.code(),
             arg,
-            token: now_ns(),
             registration_id,
-            pid: std::process::id(),
-            // SAFETY: getuid has no preconditions and cannot fail.
-            uid: unsafe { libc::getuid() },
-            ..ControlRequest::default()
+            ..ControlRequest::from_this_process(op, now_ns())
         },
         timeout,
     )?;

@@ -339,7 +339,7 @@ impl BcapSettings {
             robot: cfg.robot.clone(),
             reconnect_min: Duration::from_millis(u64::from(cfg.reconnect_min_ms)),
             reconnect_max: Duration::from_millis(u64::from(cfg.reconnect_max_ms)),
-            clock: dynreg_bcap::monotonic_ns,
+            clock: dynreg_bb::clock::now_ns,
         }
     }
 }

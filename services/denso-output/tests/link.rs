@@ -4,7 +4,8 @@
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-use dynreg_bcap::{FunctionId, Hresult, Transport, monotonic_ns};
+use dynreg_bb::clock::now_ns;
+use dynreg_bcap::{FunctionId, Hresult, Transport};
 use dynreg_config::CellConfig;
 use dynreg_denso_output::link::{
     ActualPose, BcapSettings, Hold, LinkCommand, LinkError, LinkState, NullLink, Outcome,
@@ -55,7 +56,7 @@ fn wait_connected(link: &mut dyn RobotLink, limit: Duration) -> Vec<String> {
     let start = Instant::now();
     let mut errors = Vec::new();
     while start.elapsed() < limit {
-        match link.poll(monotonic_ns()) {
+        match link.poll(now_ns()) {
             Ok(PollEvent::Connected) => return errors,
             Ok(_) => {}
             Err(e) => errors.push(e.to_string()),
@@ -86,7 +87,7 @@ fn command(sim: &SimController, p: &DensoP, near: &[f64; 6], count: u64) -> Link
         p: DensoP { fig: sol.fig, ..*p },
         q_rad: sol.q,
         count,
-        t_cmd_ns: monotonic_ns(),
+        t_cmd_ns: now_ns(),
     }
 }
 
@@ -104,11 +105,11 @@ fn stream(
     while start.elapsed() < duration {
         let c = LinkCommand {
             count,
-            t_cmd_ns: monotonic_ns(),
+            t_cmd_ns: now_ns(),
             ..*cmd
         };
         count += 1;
-        match link.send(&c, monotonic_ns()).unwrap() {
+        match link.send(&c, now_ns()).unwrap() {
             Outcome::Sent(r) => {
                 assert_eq!(r.count, c.count);
                 assert!(r.t_ack_ns >= r.t_sent_ns && r.t_sent_ns >= c.t_cmd_ns);
@@ -118,7 +119,7 @@ fn stream(
             Outcome::Skipped(_) => skipped += 1,
         }
         std::thread::sleep(Duration::from_millis(2));
-        if let PollEvent::Sent(_) = link.poll(monotonic_ns()).unwrap() {
+        if let PollEvent::Sent(_) = link.poll(now_ns()).unwrap() {
             sent += 1;
         }
     }
@@ -169,7 +170,7 @@ fn variable_link_drives_the_arm_to_the_target_closed_loop() {
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = variable_link(srv.local_addr(), Transport::Tcp);
     assert_eq!(link.state(), LinkState::Idle);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let home = link.actual().expect("the pose read at connect");
     assert!(dist_mm(&home.p, &sim.current_p()) < 1e-6);
@@ -208,7 +209,7 @@ fn variable_link_over_udp() {
     let sim = sim();
     let srv = sim.serve_udp(local()).unwrap();
     let mut link = variable_link(srv.local_addr(), Transport::Udp);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let target = shifted(&sim.current_p(), -10.0, 0.0, 5.0);
     let cmd = command(&sim, &target, &sim.joints(), 1);
@@ -221,7 +222,7 @@ fn slave_link_sends_the_newest_command_once_per_cycle_and_converges() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = slave_link(srv.local_addr(), 0x202);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     assert_eq!(sim.slave_mode(), 0x202);
     assert!(sim.motor_on());
@@ -249,7 +250,7 @@ fn slave_link_sends_the_newest_command_once_per_cycle_and_converges() {
     assert_eq!(sim.slave_mode(), 0, "slvChangeMode(0) on shutdown");
     // GiveArm happened: another client can take the arm.
     let mut other = slave_link(srv.local_addr(), 0x201);
-    other.connect(monotonic_ns()).unwrap();
+    other.connect(now_ns()).unwrap();
     wait_connected(&mut other, Duration::from_secs(3));
     assert_eq!(sim.slave_mode(), 0x201);
 }
@@ -259,7 +260,7 @@ fn slave_link_with_p_values() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = slave_link(srv.local_addr(), 0x101);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let target = shifted(&sim.current_p(), 0.0, -20.0, 15.0);
     let cmd = command(&sim, &target, &sim.joints(), 1);
@@ -273,22 +274,22 @@ fn variable_link_survives_a_dropped_server_without_resending_a_stale_target() {
     let srv = sim.serve_tcp(local()).unwrap();
     let addr = srv.local_addr();
     let mut link = variable_link(addr, Transport::Tcp);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let home = sim.current_p();
     let old = command(&sim, &shifted(&home, 10.0, 0.0, 0.0), &sim.joints(), 1);
     assert!(matches!(
-        link.send(&old, monotonic_ns()).unwrap(),
+        link.send(&old, now_ns()).unwrap(),
         Outcome::Sent(_)
     ));
 
     srv.stop(); // the controller goes away mid-run
     let stale = LinkCommand {
         count: 2,
-        t_cmd_ns: monotonic_ns(),
+        t_cmd_ns: now_ns(),
         ..old
     };
-    let err = link.send(&stale, monotonic_ns()).unwrap_err();
+    let err = link.send(&stale, now_ns()).unwrap_err();
     assert_eq!(err.status(), OutputStatus::LinkLost, "{err}");
     assert!(matches!(
         err,
@@ -300,12 +301,12 @@ fn variable_link_survives_a_dropped_server_without_resending_a_stale_target() {
     assert_eq!(link.state(), LinkState::Backoff);
     assert_eq!(link.state().status(), OutputStatus::Connecting);
     assert_eq!(
-        link.send(&stale, monotonic_ns()).unwrap(),
+        link.send(&stale, now_ns()).unwrap(),
         Outcome::Skipped(Skip::NotConnected)
     );
     // Attempts fail while the controller is away (with backoff), then it comes back.
     let deadline = Instant::now() + Duration::from_secs(5);
-    while link.poll(monotonic_ns()).is_ok() {
+    while link.poll(now_ns()).is_ok() {
         assert!(
             Instant::now() < deadline,
             "no reconnect attempt failed while the controller was away"
@@ -319,14 +320,14 @@ fn variable_link_survives_a_dropped_server_without_resending_a_stale_target() {
     let puts = sim.call_count(FunctionId::VARIABLE_PUT_VALUE);
     // The command from before the reconnect is never sent...
     assert_eq!(
-        link.send(&stale, monotonic_ns()).unwrap(),
+        link.send(&stale, now_ns()).unwrap(),
         Outcome::Skipped(Skip::Stale)
     );
     assert_eq!(sim.call_count(FunctionId::VARIABLE_PUT_VALUE), puts);
     // ... a newer one is.
     let fresh = command(&sim, &shifted(&home, -10.0, 0.0, 0.0), &sim.joints(), 3);
     assert!(matches!(
-        link.send(&fresh, monotonic_ns()).unwrap(),
+        link.send(&fresh, now_ns()).unwrap(),
         Outcome::Sent(_)
     ));
     assert_eq!(sim.call_count(FunctionId::VARIABLE_PUT_VALUE), puts + 1);
@@ -339,7 +340,7 @@ fn slave_link_reconnects_after_loss_and_reenters_slave_mode() {
     let srv = sim.serve_tcp(local()).unwrap();
     let addr = srv.local_addr();
     let mut link = slave_link(addr, 0x202);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let home = sim.current_p();
     let cmd = command(&sim, &shifted(&home, 5.0, 0.0, 0.0), &sim.joints(), 1);
@@ -356,10 +357,10 @@ fn slave_link_reconnects_after_loss_and_reenters_slave_mode() {
     for n in 100..200 {
         let c = LinkCommand {
             count: n,
-            t_cmd_ns: monotonic_ns(),
+            t_cmd_ns: now_ns(),
             ..cmd
         };
-        match link.send(&c, monotonic_ns()) {
+        match link.send(&c, now_ns()) {
             Err(e) => {
                 err = Some(e);
                 break;
@@ -371,11 +372,11 @@ fn slave_link_reconnects_after_loss_and_reenters_slave_mode() {
     assert_eq!(err.status(), OutputStatus::LinkLost, "{err}");
     let queued = LinkCommand {
         count: 500,
-        t_cmd_ns: monotonic_ns(),
+        t_cmd_ns: now_ns(),
         ..cmd
     };
     assert_eq!(
-        link.send(&queued, monotonic_ns()).unwrap(),
+        link.send(&queued, now_ns()).unwrap(),
         Outcome::Skipped(Skip::NotConnected)
     );
     let _srv2 = sim.serve_tcp(addr).unwrap();
@@ -384,7 +385,7 @@ fn slave_link_reconnects_after_loss_and_reenters_slave_mode() {
     assert_eq!(sim.slave_mode(), 0x202, "re-entered");
     // The target queued during the outage is not sent by polling.
     for _ in 0..20 {
-        assert_eq!(link.poll(monotonic_ns()).unwrap(), PollEvent::Idle);
+        assert_eq!(link.poll(now_ns()).unwrap(), PollEvent::Idle);
         std::thread::sleep(Duration::from_millis(1));
     }
     assert_eq!(sim.execute_count("slvMove"), moves);
@@ -399,7 +400,7 @@ fn slave_mode_dropped_by_the_controller_is_reported_and_reentered() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = slave_link(srv.local_addr(), 0x202);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let home = sim.current_p();
     let cmd = command(&sim, &home, &sim.joints(), 1);
@@ -409,10 +410,10 @@ fn slave_mode_dropped_by_the_controller_is_reported_and_reentered() {
     for n in 100..200u64 {
         let c = LinkCommand {
             count: n,
-            t_cmd_ns: monotonic_ns(),
+            t_cmd_ns: now_ns(),
             ..cmd
         };
-        match link.send(&c, monotonic_ns()) {
+        match link.send(&c, now_ns()) {
             Err(e) => {
                 err = Some(e);
                 break;
@@ -440,7 +441,7 @@ fn a_refused_target_is_a_controller_error_and_the_link_recovers() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = variable_link(srv.local_addr(), Transport::Tcp);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let home = sim.current_p();
     let far = LinkCommand {
@@ -450,16 +451,16 @@ fn a_refused_target_is_a_controller_error_and_the_link_recovers() {
         },
         q_rad: sim.joints(),
         count: 1,
-        t_cmd_ns: monotonic_ns(),
+        t_cmd_ns: now_ns(),
     };
-    let err = link.send(&far, monotonic_ns()).unwrap_err();
+    let err = link.send(&far, now_ns()).unwrap_err();
     assert_eq!(err.status(), OutputStatus::ControllerError, "{err}");
     assert_eq!(err.hresult(), Some(Hresult::E_INVALIDARG));
     assert_eq!(err.function(), Some(FunctionId::VARIABLE_PUT_VALUE));
     wait_connected(&mut link, Duration::from_secs(3));
     let ok = command(&sim, &shifted(&home, 1.0, 0.0, 0.0), &sim.joints(), 2);
     assert!(matches!(
-        link.send(&ok, monotonic_ns()).unwrap(),
+        link.send(&ok, now_ns()).unwrap(),
         Outcome::Sent(_)
     ));
 }
@@ -473,7 +474,7 @@ fn no_controller_means_backoff_not_blocking() {
     };
     let mut link = variable_link(addr, Transport::Tcp);
     let t0 = Instant::now();
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     assert!(
         t0.elapsed() < Duration::from_millis(20),
         "connect returns at once"
@@ -482,7 +483,7 @@ fn no_controller_means_backoff_not_blocking() {
     let start = Instant::now();
     while start.elapsed() < Duration::from_millis(300) {
         let t = Instant::now();
-        if let Err(e) = link.poll(monotonic_ns()) {
+        if let Err(e) = link.poll(now_ns()) {
             errors.push(e);
         }
         assert!(t.elapsed() < Duration::from_millis(20), "poll never blocks");
@@ -516,11 +517,11 @@ fn variable_link_reads_the_pose_back_and_holds_at_a_given_pose() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = variable_link(srv.local_addr(), Transport::Tcp);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     // A read moves nothing and gives the controller's pose, stamped now.
     let puts = sim.call_count(FunctionId::VARIABLE_PUT_VALUE);
-    let before = monotonic_ns();
+    let before = now_ns();
     let a = link.read_actual(before).unwrap().expect("connected");
     assert!(a.t_ns >= before);
     assert!(dist_mm(&a.p, &sim.current_p()) < 1e-6);
@@ -532,14 +533,14 @@ fn variable_link_reads_the_pose_back_and_holds_at_a_given_pose() {
     let home = sim.current_p();
     let target = shifted(&home, 30.0, 0.0, 0.0);
     let cmd = command(&sim, &target, &sim.joints(), 1);
-    link.send(&cmd, monotonic_ns()).unwrap();
+    link.send(&cmd, now_ns()).unwrap();
     let hold_at = shifted(&home, 2.0, 0.0, 0.0);
     let hold_at = DensoP {
         fig: cmd.p.fig,
         ..hold_at
     };
     let puts = sim.call_count(FunctionId::VARIABLE_PUT_VALUE);
-    match link.final_hold(Some(&hold_at), monotonic_ns()).unwrap() {
+    match link.final_hold(Some(&hold_at), now_ns()).unwrap() {
         Hold::Written(r) => assert!(r.t_ack_ns >= r.t_sent_ns && r.t_sent_ns > 0),
         other => panic!("{other:?}"),
     }
@@ -554,7 +555,7 @@ fn variable_link_reads_the_pose_back_and_holds_at_a_given_pose() {
     }
     link.shutdown();
     assert_eq!(
-        link.final_hold(Some(&hold_at), monotonic_ns()).unwrap(),
+        link.final_hold(Some(&hold_at), now_ns()).unwrap(),
         Hold::NotConnected
     );
 }
@@ -564,19 +565,16 @@ fn slave_link_reads_the_pose_back_in_slave_mode_and_holds_by_leaving_it() {
     let sim = sim();
     let srv = sim.serve_tcp(local()).unwrap();
     let mut link = slave_link(srv.local_addr(), 0x202);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     assert_eq!(sim.slave_mode(), 0x202);
     let moves = sim.execute_count("slvMove");
-    let a = link
-        .read_actual(monotonic_ns())
-        .unwrap()
-        .expect("connected");
+    let a = link.read_actual(now_ns()).unwrap().expect("connected");
     assert!(dist_mm(&a.p, &sim.current_p()) < 1e-6);
     assert_eq!(sim.execute_count("slvMove"), moves, "a read is no slvMove");
     assert_eq!(sim.slave_mode(), 0x202, "still in slave mode");
     assert_eq!(
-        link.final_hold(Some(&a.p), monotonic_ns()).unwrap(),
+        link.final_hold(Some(&a.p), now_ns()).unwrap(),
         Hold::OnShutdown
     );
     link.shutdown();
@@ -650,7 +648,7 @@ fn the_variable_link_holds_the_program_where_the_arm_stands_when_it_connects() {
     }
 
     let mut link = variable_link(srv.local_addr(), Transport::Tcp);
-    link.connect(monotonic_ns()).unwrap();
+    link.connect(now_ns()).unwrap();
     wait_connected(&mut link, Duration::from_secs(3));
     let at_connect = link.actual().expect("the pose read at connect").p;
     let p0 = other.variable_get_value(hp0).unwrap();

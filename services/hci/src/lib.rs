@@ -33,12 +33,3 @@ pub use protocol::{
 pub use session::{ArmDhRow, ArmInfo, ArmSample, BETA_ROW, MAX_ANGLES, Microscribe, Timeouts};
 pub use transport::{SerialTransport, Transport};
 pub use unwrap::{EncoderUnwrap, TimestampUnwrap};
-
-/// `CLOCK_MONOTONIC` now, in ns (the clock every dynreg timeline uses).
-pub fn monotonic_ns() -> u64 {
-    match nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC) {
-        Ok(ts) => (ts.tv_sec() as u64).saturating_mul(1_000_000_000) + ts.tv_nsec() as u64,
-        // CLOCK_MONOTONIC cannot fail on Linux; 0 reads as "not stamped" downstream
-        Err(_) => 0,
-    }
-}

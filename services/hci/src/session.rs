@@ -4,6 +4,7 @@ use std::collections::VecDeque;
 use std::f64::consts::TAU;
 use std::time::{Duration, Instant};
 
+use crate::HciError;
 use crate::decoder::PacketDecoder;
 use crate::protocol::{
     self, ANGLE_UNIT_RAD, BEGIN, COMMENT_WITH_BETA, DataPacket, DataRequest, IMMC,
@@ -12,7 +13,7 @@ use crate::protocol::{
 };
 use crate::transport::{SerialTransport, Transport};
 use crate::unwrap::{EncoderUnwrap, TimestampUnwrap};
-use crate::{HciError, monotonic_ns};
+use dynreg_bb::clock::now_ns;
 
 /// Index of the DH row that carries BETA on `Standard+Beta` arms (the elbow).
 pub const BETA_ROW: usize = 2;
@@ -385,7 +386,7 @@ impl<T: Transport> Microscribe<T> {
         self.ready.clear();
         // bytes that arrived with the echo are the first packets
         let pending: Vec<u8> = self.rx.drain(..).collect();
-        let t = monotonic_ns();
+        let t = now_ns();
         let ready = &mut self.ready;
         self.decoder.feed(&pending, |p| ready.push_back((p, t)));
         self.streaming = Some(Streaming { motion: *motion });
@@ -413,7 +414,7 @@ impl<T: Transport> Microscribe<T> {
             let mut buf = [0u8; 256];
             let n = self.link.read_some(&mut buf, deadline - now)?;
             if n > 0 {
-                let t = monotonic_ns();
+                let t = now_ns();
                 let ready = &mut self.ready;
                 self.decoder.feed(&buf[..n], |p| ready.push_back((p, t)));
             }
@@ -434,7 +435,7 @@ impl<T: Transport> Microscribe<T> {
         let deadline = Instant::now() + timeout;
         let mut found = None;
         let pending: Vec<u8> = self.rx.drain(..).collect();
-        let t0 = monotonic_ns();
+        let t0 = now_ns();
         decoder.feed(&pending, |p| found = found.or(Some((p, t0))));
         while found.is_none() {
             let now = Instant::now();
@@ -446,7 +447,7 @@ impl<T: Transport> Microscribe<T> {
             }
             let mut buf = [0u8; 64];
             let n = self.link.read_some(&mut buf, deadline - now)?;
-            let t = monotonic_ns();
+            let t = now_ns();
             decoder.feed(&buf[..n], |p| found = found.or(Some((p, t))));
         }
         let (packet, t) = found.ok_or(HciError::NotStreaming)?;

@@ -1,25 +1,7 @@
 //! Monotonic time and the absolute-deadline periodic clock.
 
-/// `CLOCK_MONOTONIC` now, in nanoseconds: the time base of every timeline slot.
-pub fn now_ns() -> u64 {
-    read_clock_ns(libc::CLOCK_MONOTONIC)
-}
-
-/// CPU time this process has used so far (all its threads), in nanoseconds: heartbeats
-/// carry it so a recording shows each stage's CPU share.
-pub fn process_cpu_ns() -> u64 {
-    read_clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
-}
-
-fn read_clock_ns(clock: libc::clockid_t) -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; both clocks used here always exist on Linux.
-    unsafe { libc::clock_gettime(clock, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+// The clocks are building blocks (dynreg-bb); re-exported so stages keep one import.
+pub use dynreg_bb::clock::{now_ns, process_cpu_ns};
 
 /// Sleeps until the absolute monotonic time `deadline_ns` (returns at once if it has passed).
 pub fn sleep_until_ns(deadline_ns: u64) {
@@ -123,22 +105,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_process_cpu_clock_advances_with_work() {
-        let start = process_cpu_ns();
-        let wall = now_ns();
-        // Work until a millisecond of CPU has been used (bounded by 10 s of wall time).
-        let mut x = 0u64;
-        while process_cpu_ns() < start + 1_000_000 {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-            assert!(
-                now_ns() < wall + 10_000_000_000,
-                "the CPU clock did not advance"
-            );
-        }
-        assert!(process_cpu_ns() >= start + 1_000_000);
-    }
-
-    #[test]
     fn on_time_ticks_are_one_period_apart() {
         let mut c = PeriodicClock::new(2_000_000, 1_000);
         let a = c.advance(1_500);
@@ -161,13 +127,6 @@ mod tests {
         assert_eq!(next.deadline_ns, 10_000_000);
         assert_eq!(next.skipped, 0);
         assert_eq!(c.late_periods(), 2);
-    }
-
-    #[test]
-    fn monotonic_clock_advances() {
-        let a = now_ns();
-        let b = now_ns();
-        assert!(b >= a && a > 0);
     }
 
     #[test]

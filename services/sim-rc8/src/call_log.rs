@@ -102,7 +102,7 @@ impl CallLog {
             return;
         };
         let mut line = serde_json::json!({
-            "t_ns": dynreg_bcap::monotonic_ns(),
+            "t_ns": dynreg_bb::clock::now_ns(),
             "function": function.0,
             "name": function.name().unwrap_or("unknown"),
             "hresult": hresult,

@@ -160,7 +160,7 @@ impl MotionLog {
             .open(path)?;
         Ok(MotionLog {
             out: Mutex::new(Some(BufWriter::new(file))),
-            started_ns: dynreg_bcap::monotonic_ns(),
+            started_ns: dynreg_bb::clock::now_ns(),
         })
     }
 
@@ -172,7 +172,7 @@ impl MotionLog {
         };
         let line = format!(
             "{{\"t_ns\":{},\"kind\":\"{}\",\"p\":[{},{},{},{},{},{}],\"fig\":{},\"started_ns\":{}}}\n",
-            dynreg_bcap::monotonic_ns(),
+            dynreg_bb::clock::now_ns(),
             kind.name(),
             json_number(p.x_mm),
             json_number(p.y_mm),

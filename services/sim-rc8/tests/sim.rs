@@ -672,7 +672,7 @@ fn the_motion_log_lists_every_accepted_target_and_no_refused_one() {
     let hp1 = c.controller_get_variable(hc, "P1", "").unwrap();
     c.variable_put_value(hp1, Variant::R8Array(p_array(&far)))
         .unwrap();
-    let before = dynreg_bcap::monotonic_ns();
+    let before = dynreg_bb::clock::now_ns();
     c.variable_put_value(hp0, Variant::R8Array(p_array(&home)))
         .unwrap();
 

@@ -20,6 +20,8 @@
 
 use core::time::Duration;
 
+use dynreg_bb::Backoff;
+
 use dynreg_config::supervisor::SupervisorConfig;
 use dynreg_runtime::ExitReason;
 
@@ -162,7 +164,7 @@ enum State {
 pub struct StageLife {
     policy: RestartPolicy,
     heartbeats: bool,
-    backoff: Duration,
+    backoff: Backoff,
     ipc_failures: u32,
     state: State,
 }
@@ -178,7 +180,7 @@ impl StageLife {
         Self {
             policy,
             heartbeats,
-            backoff: policy.backoff_min,
+            backoff: Backoff::new(policy.backoff_min, policy.backoff_max),
             ipc_failures: 0,
             state: State::Down,
         }
@@ -255,7 +257,7 @@ impl StageLife {
         if let State::Running { since_ns, .. } = self.state
             && now_ns.saturating_sub(since_ns) >= ns(HEALTHY_AFTER)
         {
-            self.backoff = self.policy.backoff_min;
+            self.backoff.reset();
             self.ipc_failures = 0;
         }
         match exit.reason() {
@@ -286,11 +288,10 @@ impl StageLife {
     }
 
     fn wait_backoff(&mut self, now_ns: u64) -> Duration {
-        let after = self.backoff;
+        let after = self.backoff.next_delay();
         self.state = State::Waiting {
             at_ns: now_ns.saturating_add(ns(after)),
         };
-        self.backoff = (self.backoff * 2).min(self.policy.backoff_max);
         after
     }
 
@@ -318,7 +319,7 @@ impl StageLife {
     /// backoff and the failure count started over, whether it was parked, waiting or
     /// running (the caller has stopped the running process).
     pub fn rearm(&mut self) {
-        self.backoff = self.policy.backoff_min;
+        self.backoff.reset();
         self.ipc_failures = 0;
         self.state = State::Down;
     }

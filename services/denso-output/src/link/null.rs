@@ -20,7 +20,7 @@ pub struct NullLink {
 impl NullLink {
     /// A null link whose robot starts at `home`.
     pub fn new(home: ActualPose) -> Self {
-        Self::with_clock(home, dynreg_bcap::monotonic_ns)
+        Self::with_clock(home, dynreg_bb::clock::now_ns)
     }
 
     /// The same with a given clock for `t_sent` (tests).

@@ -2,31 +2,24 @@
 
 use std::time::Duration;
 
+use dynreg_bb::Backoff;
+
 /// When the next connection attempt may start: at once the first time, then after `min`,
 /// doubling after each failure up to `max`; a success resets it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Reconnect {
-    min_ns: u64,
-    max_ns: u64,
-    delay_ns: u64,
+    backoff: Backoff,
     next_ns: u64,
     failures: u32,
-}
-
-fn ns(d: Duration) -> u64 {
-    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 impl Reconnect {
     /// A policy with delays from `min` to `max` (`max` below `min` is raised to `min`; a zero
     /// `min` becomes 1 ms so a failing controller is never hammered).
     pub fn new(min: Duration, max: Duration) -> Self {
-        let min_ns = ns(min).max(1_000_000);
-        let max_ns = ns(max).max(min_ns);
+        let min = min.max(Duration::from_millis(1));
         Self {
-            min_ns,
-            max_ns,
-            delay_ns: min_ns,
+            backoff: Backoff::new(min, max.max(min)),
             next_ns: 0,
             failures: 0,
         }
@@ -45,14 +38,14 @@ impl Reconnect {
     /// Records a failed attempt (or a lost connection) at `now_ns`: the next attempt waits the
     /// current delay, which then doubles (up to the maximum).
     pub fn failed(&mut self, now_ns: u64) {
-        self.next_ns = now_ns.saturating_add(self.delay_ns);
-        self.delay_ns = self.delay_ns.saturating_mul(2).min(self.max_ns);
+        let delay = self.backoff.next_delay();
+        self.next_ns = now_ns.saturating_add(u64::try_from(delay.as_nanos()).unwrap_or(u64::MAX));
         self.failures = self.failures.saturating_add(1);
     }
 
     /// Records a successful connection: the next failure waits the minimum again.
     pub fn succeeded(&mut self) {
-        self.delay_ns = self.min_ns;
+        self.backoff.reset();
         self.failures = 0;
     }
 
@@ -63,7 +56,7 @@ impl Reconnect {
 
     /// The delay the next failure will wait.
     pub fn current_delay(&self) -> Duration {
-        Duration::from_nanos(self.delay_ns)
+        self.backoff.current()
     }
 }
 
