@@ -8,8 +8,8 @@ use dynreg_analysis::synthetic::{Reach, TYPICAL_HOPS_NS, record_sample, uniform_
 use dynreg_messages::Source;
 use dynreg_recording::read::{ReadError, Recording, Tail};
 use dynreg_recording::replay::JointStream;
-use dynreg_recording::segments::recording_files;
-use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions, segment_path};
+use dynreg_recording::segments::{recording_files, segment_path};
+use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions};
 
 const SESSION: u64 = 0x5E55_0000_0000_0001;
 const LATE_SESSION: u64 = 0x5E55_0000_0000_0002;

@@ -123,7 +123,7 @@ fn read(data: &[u8]) -> Result<Option<Read>, Inconsistency> {
                 && let Some(clock) = ClockAnchor::from_metadata(map)
             {
                 let _ = clock.realtime_of(clock.monotonic_ns);
-                let _ = crate::writer::rfc3339_utc(clock.realtime_unix_ns);
+                let _ = dynreg_bb::Utc::from_unix_ns(clock.realtime_unix_ns).rfc3339_millis();
                 if ClockAnchor::from_metadata(&clock.to_metadata()) != Some(clock) {
                     return Err(Inconsistency::Metadata(format!(
                         "dynreg.clock {clock:?} does not survive its own map"

@@ -32,26 +32,29 @@
 //! A recorder restarted with the same path (killed, then restarted by its supervisor) must
 //! neither refuse nor overwrite: [`Recorder::create_segment`] continues the run's recording
 //! in the next segment, `recording.mcap`, `recording-001.mcap`, `recording-002.mcap`, ...
-//! (see [`segment_path`]). Readers put the segments back together in that order.
+//! (see [`crate::segments::segment_path`]). Readers put the segments back together in that order.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
-use std::os::unix::ffi::OsStrExt;
 use std::path::{Path, PathBuf};
 
 use dynreg_messages::service::{Instance, Topic};
+
+use crate::segments::{MAX_SEGMENT, next_segment, segment_path};
 use dynreg_messages::{
     Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth,
 };
 
 mod clock;
+mod error;
 mod gaps;
 pub mod json;
 mod recordable;
 pub mod schema;
 
-pub use clock::{CLOCK_METADATA, ClockAnchor, file_stamp_utc, monotonic_now_ns, rfc3339_utc};
+pub use clock::{CLOCK_METADATA, ClockAnchor};
+pub use error::RecordError;
 pub use gaps::{ChannelGaps, GAPS_METADATA, GapCounter, GapReport};
 pub use recordable::{Recordable, topic_index, topic_of_schema, topic_of_suffix};
 
@@ -124,180 +127,6 @@ impl Default for RecorderOptions {
             clock: None,
             segment: 0,
         }
-    }
-}
-
-/// Why recording failed.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    /// The file exists and overwriting was not asked for.
-    #[error("{path}: already exists (refusing to overwrite a recording)")]
-    Exists {
-        /// The path.
-        path: PathBuf,
-    },
-    /// The file (or its folder) could not be created.
-    #[error("{path}: cannot create: {source}")]
-    Create {
-        /// The path.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The MCAP writer failed (usually an I/O error: disk full, file removed).
-    #[error("{path}: cannot write: {}", describe_mcap(.source))]
-    Write {
-        /// The path.
-        path: PathBuf,
-        /// Why.
-        source: mcap::McapError,
-    },
-    /// A payload could not be encoded as JSON (cannot happen for the wire types).
-    #[error("{topic}: cannot encode message: {source}")]
-    Encode {
-        /// The channel.
-        topic: String,
-        /// Why.
-        source: serde_json::Error,
-    },
-    /// The options are unusable.
-    #[error("invalid recorder options: {0}")]
-    Options(String),
-    /// Every segment name of a base path is taken.
-    #[error("{base}: all {MAX_SEGMENT} segment names are taken")]
-    SegmentsExhausted {
-        /// The base path (`recording.mcap`).
-        base: PathBuf,
-    },
-    /// The data could not be synced to the disk.
-    #[error("{path}: cannot sync to disk: {source}")]
-    Sync {
-        /// The path.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-}
-
-impl RecordError {
-    /// True when the storage itself failed: the folder cannot be created or written, the
-    /// disk is full or gone. Restarting the recorder cannot cure that; an operator must.
-    pub fn is_storage(&self) -> bool {
-        match self {
-            RecordError::Create { .. }
-            | RecordError::Sync { .. }
-            | RecordError::SegmentsExhausted { .. } => true,
-            RecordError::Write { source, .. } => matches!(source, mcap::McapError::Io(_)),
-            RecordError::Exists { .. } | RecordError::Encode { .. } | RecordError::Options(_) => {
-                false
-            }
-        }
-    }
-}
-
-impl RecordError {
-    /// The error with the file's name instead of its whole path, the cause first kept: for
-    /// a heartbeat's 64-byte `detail` (the log line has the full path).
-    pub fn brief(&self) -> String {
-        let name = |p: &Path| {
-            p.file_name().map_or_else(
-                || p.display().to_string(),
-                |n| n.to_string_lossy().into_owned(),
-            )
-        };
-        match self {
-            RecordError::Exists { path } => format!("{}: already exists", name(path)),
-            RecordError::Create { path, source } => {
-                format!("{}: cannot create: {source}", name(path))
-            }
-            RecordError::Write { path, source } => {
-                format!("{}: cannot write: {}", name(path), describe_mcap(source))
-            }
-            RecordError::Sync { path, source } => {
-                format!("{}: cannot sync: {source}", name(path))
-            }
-            RecordError::SegmentsExhausted { base } => {
-                format!("{}: all segment names taken", name(base))
-            }
-            other => other.to_string(),
-        }
-    }
-}
-
-/// The highest segment number: `recording-999.mcap`.
-pub const MAX_SEGMENT: u32 = 999;
-
-/// The path of segment `n` of the recording `base`: `n` = 0 is `base` itself
-/// (`recording.mcap`), then `recording-001.mcap`, `recording-002.mcap`, ... (three digits, so
-/// the names sort in segment order up to [`MAX_SEGMENT`]).
-pub fn segment_path(base: &Path, n: u32) -> PathBuf {
-    if n == 0 {
-        return base.to_owned();
-    }
-    let stem = base.file_stem().unwrap_or_default().to_string_lossy();
-    let name = match base.extension() {
-        Some(ext) => format!("{stem}-{n:03}.{}", ext.to_string_lossy()),
-        None => format!("{stem}-{n:03}"),
-    };
-    base.with_file_name(name)
-}
-
-/// The segment number of the file called `name` if it is a segment of a recording whose
-/// base name is `base_name` (`recording.mcap` → 0, `recording-007.mcap` → 7).
-pub fn segment_number(base_name: &str, name: &str) -> Option<u32> {
-    if name == base_name {
-        return Some(0);
-    }
-    let (stem, ext) = match base_name.rsplit_once('.') {
-        Some((stem, ext)) => (stem, Some(ext)),
-        None => (base_name, None),
-    };
-    let rest = name.strip_prefix(stem)?.strip_prefix('-')?;
-    let digits = match ext {
-        Some(ext) => rest.strip_suffix(ext)?.strip_suffix('.')?,
-        None => rest,
-    };
-    if digits.len() < 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    digits.parse().ok().filter(|n| *n >= 1 && *n <= MAX_SEGMENT)
-}
-
-/// The segment to write next for `base`: one past the highest existing segment (the first
-/// free name on a normal run), so a later segment never sorts before an earlier one even if
-/// an operator removed `recording.mcap`.
-pub fn next_segment(base: &Path) -> Result<u32, std::io::Error> {
-    let dir = match base.parent().filter(|d| !d.as_os_str().is_empty()) {
-        Some(d) => d,
-        None => Path::new("."),
-    };
-    let Some(base_name) = base.file_name().map(|n| n.to_string_lossy().into_owned()) else {
-        return Ok(0);
-    };
-    let entries = match std::fs::read_dir(dir) {
-        Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
-        Err(e) => return Err(e),
-    };
-    let mut next = 0;
-    for entry in entries {
-        let entry = entry?;
-        let name = entry.file_name();
-        let Ok(name) = std::str::from_utf8(name.as_bytes()) else {
-            continue;
-        };
-        if let Some(n) = segment_number(&base_name, name) {
-            next = next.max(n + 1);
-        }
-    }
-    Ok(next)
-}
-
-/// The MCAP error with its I/O cause, which the MCAP error's own message leaves out.
-pub(crate) fn describe_mcap(e: &mcap::McapError) -> String {
-    match e {
-        mcap::McapError::Io(io) => io.to_string(),
-        other => other.to_string(),
     }
 }
 
@@ -812,13 +641,4 @@ impl Drop for Recorder {
             let _ = w.finish();
         }
     }
-}
-
-/// A file name for a recording started at `anchor`: `<instance>-YYYYMMDDTHHMMSSZ.mcap`.
-pub fn recording_file_name(instance: &Instance, anchor: &ClockAnchor) -> String {
-    format!(
-        "{}-{}.mcap",
-        instance.as_str(),
-        file_stamp_utc(anchor.realtime_unix_ns)
-    )
 }

@@ -5,9 +5,8 @@ use std::path::Path;
 
 use dynreg_messages::JointSample;
 use dynreg_recording::read::Recording;
-use dynreg_recording::writer::{
-    MAX_SEGMENT, RecordError, Recorder, RecorderOptions, next_segment, segment_number, segment_path,
-};
+use dynreg_recording::segments::{MAX_SEGMENT, next_segment, segment_number, segment_path};
+use dynreg_recording::writer::{RecordError, Recorder, RecorderOptions};
 
 fn sample(seq: u64) -> JointSample {
     let mut s = JointSample::default();
