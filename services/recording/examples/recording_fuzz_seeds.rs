@@ -1,7 +1,7 @@
 //! Writes the reader's fuzz seed corpus with the recorder's own writer: small segments,
 //! complete, left by a killed recorder, and cut off at several points.
 //!
-//! `cargo run -p dynreg-recording --example fuzz_seeds` rewrites
+//! `cargo run -p dynreg-recording --example recording_fuzz_seeds` rewrites
 //! `services/recording/fuzz/corpus/decode/`. tests/fuzz_corpus.rs holds the expected outcome
 //! of each seed; regenerate only with a reason, and update that table.
 

@@ -1,5 +1,5 @@
 //! The reader's fuzz entry point on the committed seed corpus (fuzz/corpus/decode/, written
-//! by the recorder's writer through `examples/fuzz_seeds.rs`), each seed with its expected
+//! by the recorder's writer through `examples/recording_fuzz_seeds.rs`), each seed with its expected
 //! outcome; a killed recorder's segment cut at every byte; and mutated seeds and random
 //! bytes: what the cargo-fuzz target does, on a budget, in every CI run.
 
