@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use dynreg_analysis::synthetic::{Reach, TYPICAL_HOPS_NS, record_sample, uniform_run};
 use dynreg_bb::clock::now_ns;
 use dynreg_messages::Source;
-use dynreg_recording::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions};
 
 fn main() -> ExitCode {
     let mut args = std::env::args_os().skip(1);
@@ -27,14 +27,14 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let options = RecorderOptions {
+    let options = McapWriterOptions {
         arm: BTreeMap::from([(
             "T_D6_tool".to_string(),
             "[1,0,0,0, 0,1,0,0, 0,0,1,120]".to_string(),
         )]),
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     };
-    let mut rec = match Recorder::create(&out, options) {
+    let mut rec = match McapWriter::create(&out, options) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("{e}");

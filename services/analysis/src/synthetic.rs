@@ -11,7 +11,7 @@ use dynreg_messages::{
     Command, Feedback, GateMode, GateState, Header, HeaderFlags, JointSample, OutputMode,
     OutputStatus, PoseRows, Source, Target, TargetFlags, Timeline,
 };
-use dynreg_recording::writer::{RecordError, Recorder};
+use dynreg_recording::writer::{McapWriter, RecordError};
 
 /// How far down the pipeline a sample got.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -113,7 +113,7 @@ pub const ROBOT_LAG_S: f64 = 0.03;
 /// Writes one sample's messages (joints, target, command, feedback as far as it reached and
 /// was recorded), each logged 1 µs after its stage sent it.
 pub fn record_sample(
-    recorder: &mut Recorder,
+    recorder: &mut McapWriter,
     session: u64,
     source: Source,
     s: &SyntheticSample,

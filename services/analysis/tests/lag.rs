@@ -16,7 +16,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{Feedback, HeaderFlags, OutputStatus, ProcessKind, Source, StageStatus};
 use dynreg_recording::read::{ReadError, Recording, Tail};
 use dynreg_recording::replay::JointStream;
-use dynreg_recording::writer::{ClockAnchor, RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::writer::{ClockAnchor, McapWriter, McapWriterOptions, RecordCompression};
 
 const SESSION_A: u64 = 0xA000_0000_0000_000A;
 const SESSION_B: u64 = 0xB;
@@ -24,8 +24,8 @@ const T0_A: u64 = 10_000_000_000;
 const T0_B: u64 = 13_000_000_000;
 const PERIOD: u64 = 2_000_000;
 
-fn options() -> RecorderOptions {
-    RecorderOptions {
+fn options() -> McapWriterOptions {
+    McapWriterOptions {
         clock: Some(ClockAnchor {
             monotonic_ns: T0_A,
             realtime_unix_ns: 1_700_000_000_000_000_000,
@@ -35,7 +35,7 @@ fn options() -> RecorderOptions {
             "[1,0,0,0, 0,1,0,0, 0,0,1,120]".to_string(),
         )]),
         compression: RecordCompression::None,
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     }
 }
 
@@ -70,8 +70,8 @@ fn session_a() -> Vec<SyntheticSample> {
     run
 }
 
-fn write_scenario(path: &Path, finish: bool) -> Option<Recorder> {
-    let mut rec = Recorder::create(path, options()).unwrap();
+fn write_scenario(path: &Path, finish: bool) -> Option<McapWriter> {
+    let mut rec = McapWriter::create(path, options()).unwrap();
     for s in session_a() {
         if s.seq == 400 {
             continue; // never published
@@ -398,7 +398,7 @@ fn unreadable_inputs_are_clear_errors() {
     ));
 
     let empty = d.path().join("empty.mcap");
-    Recorder::create(&empty, options())
+    McapWriter::create(&empty, options())
         .unwrap()
         .finish()
         .unwrap();
@@ -406,7 +406,7 @@ fn unreadable_inputs_are_clear_errors() {
     assert!(matches!(e, LagError::NoSamples { .. }), "{e}");
 
     let only_status = d.path().join("status.mcap");
-    let mut rec = Recorder::create(&only_status, options()).unwrap();
+    let mut rec = McapWriter::create(&only_status, options()).unwrap();
     rec.record(&StageStatus::default(), 1).unwrap();
     rec.finish().unwrap();
     let e = analyze_file(&only_status, LagOptions::default()).unwrap_err();
@@ -424,7 +424,7 @@ fn unreadable_inputs_are_clear_errors() {
 fn missing_channels_are_noted() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("joints-only.mcap");
-    let mut rec = Recorder::create(&path, options()).unwrap();
+    let mut rec = McapWriter::create(&path, options()).unwrap();
     for mut s in uniform_run(1, 200, T0_A, PERIOD, TYPICAL_HOPS_NS) {
         s.reach = Reach::Joints;
         record_sample(&mut rec, SESSION_A, Source::Sim, &s).unwrap();

@@ -7,7 +7,7 @@ use std::path::Path;
 use dynreg_analysis::lag::{ASSUMED_PERIOD_NS, LagOptions, LagReport, PeriodSource, analyze_file};
 use dynreg_analysis::synthetic::{TYPICAL_HOPS_NS, record_sample, uniform_run};
 use dynreg_messages::{ProcessKind, Source, StageStatus};
-use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordCompression};
 
 const KHZ_SESSION: u64 = 0x1000;
 const OTHER_SESSION: u64 = 0x2000;
@@ -18,7 +18,7 @@ const MS: u64 = 1_000_000;
 /// 500 Hz), every hundredth 2.5 ms (late either way). `heartbeat_period_ns`: what the
 /// acquisition's heartbeats say (0: recorded before they said it), sent after the first
 /// 100 samples, so that lags seen before it wait for it.
-fn write_khz(rec: &mut Recorder, heartbeat_period_ns: u64) {
+fn write_khz(rec: &mut McapWriter, heartbeat_period_ns: u64) {
     for (i, mut s) in uniform_run(1, 1000, T0, MS, TYPICAL_HOPS_NS)
         .into_iter()
         .enumerate()
@@ -44,12 +44,12 @@ fn write_khz(rec: &mut Recorder, heartbeat_period_ns: u64) {
     }
 }
 
-fn recorder(path: &Path) -> Recorder {
-    Recorder::create(
+fn recorder(path: &Path) -> McapWriter {
+    McapWriter::create(
         path,
-        RecorderOptions {
+        McapWriterOptions {
             compression: RecordCompression::None,
-            ..RecorderOptions::default()
+            ..McapWriterOptions::default()
         },
     )
     .unwrap()

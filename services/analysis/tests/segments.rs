@@ -9,17 +9,17 @@ use dynreg_messages::Source;
 use dynreg_recording::read::{ReadError, Recording, Tail};
 use dynreg_recording::replay::JointStream;
 use dynreg_recording::segments::{recording_files, segment_path};
-use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordCompression};
 
 const SESSION: u64 = 0x5E55_0000_0000_0001;
 const LATE_SESSION: u64 = 0x5E55_0000_0000_0002;
 const T0: u64 = 10_000_000_000;
 const PERIOD: u64 = 2_000_000;
 
-fn options() -> RecorderOptions {
-    RecorderOptions {
+fn options() -> McapWriterOptions {
+    McapWriterOptions {
         compression: RecordCompression::None,
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     }
 }
 
@@ -28,7 +28,7 @@ fn options() -> RecorderOptions {
 /// session that starts only there, finished.
 fn write_run(dir: &Path) -> PathBuf {
     let base = dir.join("recording.mcap");
-    let mut first = Recorder::create_segment(&base, options()).unwrap();
+    let mut first = McapWriter::create_segment(&base, options()).unwrap();
     for mut s in uniform_run(1, 1000, T0, PERIOD, TYPICAL_HOPS_NS) {
         if s.seq > 997 {
             s.reach = Reach::Joints;
@@ -39,7 +39,7 @@ fn write_run(dir: &Path) -> PathBuf {
     // A killed recorder: no summary, no footer (dropping it would finish the file).
     std::mem::forget(first);
 
-    let mut second = Recorder::create_segment(&base, options()).unwrap();
+    let mut second = McapWriter::create_segment(&base, options()).unwrap();
     assert_eq!(second.path(), segment_path(&base, 1));
     let t = T0 + 1250 * PERIOD;
     for s in uniform_run(1251, 750, t, PERIOD, TYPICAL_HOPS_NS) {

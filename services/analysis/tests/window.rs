@@ -7,7 +7,7 @@ use dynreg_analysis::lag::{LagOptions, LagReport, analyze_file};
 use dynreg_analysis::synthetic::{Reach, SyntheticSample, TYPICAL_HOPS_NS, record_sample};
 use dynreg_messages::Source;
 use dynreg_messages::service::Topic;
-use dynreg_recording::writer::{RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordCompression};
 
 const SESSION: u64 = 0x50A4;
 const T0: u64 = 20_000_000_000;
@@ -52,11 +52,11 @@ fn samples() -> Vec<SyntheticSample> {
 }
 
 fn write(path: &Path) {
-    let mut rec = Recorder::create(
+    let mut rec = McapWriter::create(
         path,
-        RecorderOptions {
+        McapWriterOptions {
             compression: RecordCompression::None,
-            ..RecorderOptions::default()
+            ..McapWriterOptions::default()
         },
     )
     .unwrap();

@@ -10,7 +10,7 @@ use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::{self, from_translation_xyz_fixed_deg};
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::{Feedback, JointSample, ModelOrigin};
-use dynreg_recording::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions};
 use nalgebra::Point3;
 
 const SESSION: u64 = 7;
@@ -30,7 +30,7 @@ fn dynreg(args: &[&str]) -> Output {
 /// each joint vector of `presses`.
 fn touches_recording(path: &Path, config: &CellConfig, presses: &[Vec<f64>]) {
     let _ = std::fs::remove_file(path);
-    let mut rec = Recorder::create(path, RecorderOptions::default()).unwrap();
+    let mut rec = McapWriter::create(path, McapWriterOptions::default()).unwrap();
     let mut model = model_from_chain(
         &config.digitizer_chain(),
         config.counts_per_rev(),
@@ -181,7 +181,7 @@ fn calibrate_pivot_drill_recovers_the_tip_from_the_robots_poses() {
     let tip = nalgebra::Vector3::new(0.4, -0.3, 209.5);
     let pivot = Point3::new(780.0, 10.0, 250.0);
     let recording = dir.path().join("pivot.mcap");
-    let mut rec = Recorder::create(&recording, RecorderOptions::default()).unwrap();
+    let mut rec = McapWriter::create(&recording, McapWriterOptions::default()).unwrap();
     for i in 0..60 {
         let a = i as f64 * 0.7;
         // Tilted 15-25° about varying axes, the tool pointing down.

@@ -7,7 +7,7 @@ use dynreg_analysis::synthetic::{
     Reach, SyntheticSample, TYPICAL_HOPS_NS, record_sample, uniform_run,
 };
 use dynreg_messages::Source;
-use dynreg_recording::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions};
 
 fn dynreg(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dynreg"))
@@ -25,7 +25,7 @@ fn os(s: &str) -> &std::ffi::OsStr {
 /// one deadline miss; returns the file.
 fn recording(dir: &Path) -> PathBuf {
     let path = dir.join("run.mcap");
-    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let mut rec = McapWriter::create(&path, McapWriterOptions::default()).unwrap();
     let mut x: u64 = 12345;
     for mut s in uniform_run(1, 1500, 50_000_000_000, 2_000_000, TYPICAL_HOPS_NS) {
         // A small linear-congruential wobble: 0..255 µs in the output hop.
@@ -194,7 +194,7 @@ fn lag_errors_are_one_clear_line() {
     );
 
     let empty = d.path().join("empty.mcap");
-    Recorder::create(&empty, RecorderOptions::default())
+    McapWriter::create(&empty, McapWriterOptions::default())
         .unwrap()
         .finish()
         .unwrap();
@@ -261,7 +261,7 @@ fn plot_writes_valid_pngs() {
 fn a_single_sample_recording_still_plots() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("one.mcap");
-    let mut rec = Recorder::create(&path, RecorderOptions::default()).unwrap();
+    let mut rec = McapWriter::create(&path, McapWriterOptions::default()).unwrap();
     let s = SyntheticSample::new(1, 1_000_000_000, TYPICAL_HOPS_NS);
     record_sample(&mut rec, 1, Source::Sim, &s).unwrap();
     rec.finish().unwrap();

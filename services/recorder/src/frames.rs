@@ -2,7 +2,7 @@
 //! (`dynreg_recording::frames`: which frames, at what rate, in Foxglove's units).
 
 use dynreg_recording::frames::{CellFrames, FrameTransform};
-use dynreg_recording::writer::{RecordError, Recorder};
+use dynreg_recording::writer::{McapWriter, RecordError};
 
 /// The frames of a cell, or none when the configuration could not be read (the recording
 /// then holds the payloads only).
@@ -23,7 +23,7 @@ impl FrameRecorder {
     /// Records what `make` derives from one payload received at `log_ns`.
     pub fn record(
         &mut self,
-        recorder: &mut Recorder,
+        recorder: &mut McapWriter,
         log_ns: u64,
         make: impl FnOnce(&mut CellFrames, &mut Vec<FrameTransform>),
     ) -> Result<(), RecordError> {

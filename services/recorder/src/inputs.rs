@@ -4,7 +4,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{
     Command, DigitizerModel, Feedback, JointSample, RequestRecord, StageStatus, Target, Truth, qos,
 };
-use dynreg_recording::writer::{RecordError, Recorder};
+use dynreg_recording::writer::{McapWriter, RecordError};
 use dynreg_runtime::{PolledSubscriber, Ports, PortsError, now_ns};
 
 use crate::frames::FrameRecorder;
@@ -66,7 +66,7 @@ impl Inputs {
     /// little as possible. Returns how many messages were handled.
     pub fn drain_all(
         &self,
-        recorder: &mut Recorder,
+        recorder: &mut McapWriter,
         frames: &mut FrameRecorder,
         watch: &mut StageWatch,
     ) -> Result<u64, StepError> {

@@ -11,7 +11,7 @@ use dynreg_recorder::frames::FrameRecorder;
 use dynreg_recorder::inputs::{Inputs, StepError};
 use dynreg_recorder::stop::{FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, process_alive};
 use dynreg_recording::frames::CellFrames;
-use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordCompression, RecordError};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{ExitReason, Failure, Ports, Shutdown, now_ns, run_stage, trace};
@@ -57,7 +57,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     let inputs = Inputs::open(&ports)?;
     // The tool transform lets `dynreg plot` track the drill tip rather than the flange.
     let mut arm = std::collections::BTreeMap::new();
-    let mut options = RecorderOptions::default();
+    let mut options = McapWriterOptions::default();
     let mut cell_frames = None;
     let mut calibration = None;
     match dynreg_config::CellConfig::load(&args.stage.config) {
@@ -84,7 +84,7 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
             };
         }
     }
-    let options = RecorderOptions {
+    let options = McapWriterOptions {
         instance,
         overwrite: args.overwrite,
         config,
@@ -94,9 +94,9 @@ fn run(args: Args) -> Result<ExitReason, Failure> {
     };
     let mut heartbeat = Heartbeat::new(&ports, ProcessKind::Recorder)?;
     let created = if args.overwrite {
-        Recorder::create(&args.out, options)
+        McapWriter::create(&args.out, options)
     } else {
-        Recorder::create_segment(&args.out, options)
+        McapWriter::create_segment(&args.out, options)
     };
     let mut recorder = created.map_err(|e| fail(&mut heartbeat, e))?;
     tracing::info!(file = %recorder.path().display(), "recording");

@@ -5,12 +5,12 @@
 use std::time::Instant;
 
 use dynreg_messages::{Feedback, JointSample};
-use dynreg_recording::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions};
 
 fn main() {
     let dir = std::env::args().nth(1).unwrap_or_else(|| "/tmp".into());
     let path = std::path::Path::new(&dir).join(format!("flush-cost-{}.mcap", std::process::id()));
-    let mut r = match Recorder::create(&path, RecorderOptions::default()) {
+    let mut r = match McapWriter::create(&path, McapWriterOptions::default()) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("flush_cost: {e}");

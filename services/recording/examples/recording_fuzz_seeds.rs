@@ -12,10 +12,10 @@ use dynreg_messages::{
     Command, DigitizerModel, Feedback, GateState, Header, JointSample, Source, StageStatus, Target,
     Text, Timeline,
 };
-use dynreg_recording::writer::{ClockAnchor, RecordCompression, Recorder, RecorderOptions};
+use dynreg_recording::writer::{ClockAnchor, McapWriter, McapWriterOptions, RecordCompression};
 
-fn options(compression: RecordCompression) -> RecorderOptions {
-    RecorderOptions {
+fn options(compression: RecordCompression) -> McapWriterOptions {
+    McapWriterOptions {
         compression,
         flush_interval_ns: 1_000_000_000,
         clock: Some(ClockAnchor {
@@ -27,7 +27,7 @@ fn options(compression: RecordCompression) -> RecorderOptions {
             "[recorder]\nflush_interval_ms = 500\n".into(),
         )),
         arm: BTreeMap::from([("T_D6_tool".into(), "[1,0,0,0,0,1,0,0,0,0,1,120.5]".into())]),
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     }
 }
 
@@ -53,7 +53,7 @@ fn header(seq: u64, base: u64) -> Header {
 
 /// One sample through the whole chain (joints, target, command, feedback), at 2 ms steps;
 /// `nan` puts a NaN in the joint angles (written as JSON null).
-fn chain(rec: &mut Recorder, seq: u64, nan: bool) {
+fn chain(rec: &mut McapWriter, seq: u64, nan: bool) {
     let base = 5_000_000_000 + 2_000_000 * seq;
     let mut j = JointSample {
         header: header(seq, base),
@@ -96,7 +96,7 @@ fn chain(rec: &mut Recorder, seq: u64, nan: bool) {
     rec.record_feedback(&f, base + 78).expect("feedback");
 }
 
-fn status(rec: &mut Recorder, beat: u64) {
+fn status(rec: &mut McapWriter, beat: u64) {
     let s = StageStatus {
         stage: 3,
         pid: 4242,
@@ -110,7 +110,7 @@ fn status(rec: &mut Recorder, beat: u64) {
     rec.record_status(&s, s.t_ns + 5).expect("status");
 }
 
-fn digitizer(rec: &mut Recorder) {
+fn digitizer(rec: &mut McapWriter) {
     let mut m = DigitizerModel {
         header: header(0, 5_000_000_000),
         n_joints: 6,
@@ -124,8 +124,8 @@ fn digitizer(rec: &mut Recorder) {
 
 /// A recorder at `path` after two flushed chunks of `per_chunk` chain samples each (a
 /// status and the digitizer model in the first), and the file's length after the first.
-fn two_chunks(path: &Path, compression: RecordCompression, per_chunk: u64) -> (Recorder, usize) {
-    let mut rec = Recorder::create(path, options(compression)).expect("create");
+fn two_chunks(path: &Path, compression: RecordCompression, per_chunk: u64) -> (McapWriter, usize) {
+    let mut rec = McapWriter::create(path, options(compression)).expect("create");
     digitizer(&mut rec);
     status(&mut rec, 1);
     for seq in 1..=per_chunk {
@@ -155,7 +155,7 @@ fn main() {
 
     // Just created: header, schemas, channels and the start metadata, nothing recorded.
     let p = tmp.path().join("created.mcap");
-    let rec = Recorder::create(&p, options(RecordCompression::Zstd)).expect("create");
+    let rec = McapWriter::create(&p, options(RecordCompression::Zstd)).expect("create");
     let created = std::fs::read(&p).expect("read");
     write(&out, "created_empty", &created);
     // (dropping a recorder finishes its file)

@@ -1,4 +1,4 @@
-//! The recording format, in one place: the MCAP writer ([`writer::Recorder`]), the reader
+//! The recording format, in one place: the MCAP writer ([`writer::McapWriter`]), the reader
 //! ([`read`]), a run's segments ([`segments`]) and the joint stream the replay source plays
 //! ([`replay`]).
 //!

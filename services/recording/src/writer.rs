@@ -15,22 +15,22 @@
 //!   (monotonic ↔ wall clock at start), `dynreg.config` (the run's config text, when given),
 //!   `dynreg.arm` (arm parameters, when given), `dynreg.calibration` (the calibration
 //!   files in use with their quality, when the configuration was read), and `dynreg.gaps` (gap counts: a snapshot at
-//!   each flush after they changed, and the final one at [`Recorder::finish`]).
+//!   each flush after they changed, and the final one at [`McapWriter::finish`]).
 //!
 //! # Crash safety
 //! The file is written directly at its final path (no temporary name to rename: a killed
 //! recorder must leave its data where the operator looks for it). Chunks are assembled in
 //! memory and written whole, at least every `flush_interval_ns` (driven by
-//! [`Recorder::maybe_flush`]) or every `flush_every_messages` messages, so a killed recorder
+//! [`McapWriter::maybe_flush`]) or every `flush_every_messages` messages, so a killed recorder
 //! leaves a file readable up to its last flush; it lacks only the summary and footer, which a
 //! streaming reader (e.g. [`crate::read`]) does not need. An existing file is never
-//! overwritten unless [`RecorderOptions::overwrite`] says so. Every flush is followed by
+//! overwritten unless [`McapWriterOptions::overwrite`] says so. Every flush is followed by
 //! `fdatasync`, so a power loss, too, takes at most what came since the last flush; the
 //! folder is synced once the file is created, so a new segment's name survives one too.
 //!
 //! # Segments
 //! A recorder restarted with the same path (killed, then restarted by its supervisor) must
-//! neither refuse nor overwrite: [`Recorder::create_segment`] continues the run's recording
+//! neither refuse nor overwrite: [`McapWriter::create_segment`] continues the run's recording
 //! in the next segment, `recording.mcap`, `recording-001.mcap`, `recording-002.mcap`, ...
 //! (see [`crate::segments::segment_path`]). Readers put the segments back together in that order.
 
@@ -86,12 +86,12 @@ pub enum RecordCompression {
 
 /// How to record.
 #[derive(Debug, Clone)]
-pub struct RecorderOptions {
+pub struct McapWriterOptions {
     /// The instance whose topic names become the channel names.
     pub instance: Instance,
     /// Chunk compression.
     pub compression: RecordCompression,
-    /// Longest time between chunk flushes that [`Recorder::maybe_flush`] allows, ns.
+    /// Longest time between chunk flushes that [`McapWriter::maybe_flush`] allows, ns.
     pub flush_interval_ns: u64,
     /// Also flush after this many messages (0 = by time only).
     pub flush_every_messages: u64,
@@ -112,7 +112,7 @@ pub struct RecorderOptions {
     pub segment: u32,
 }
 
-impl Default for RecorderOptions {
+impl Default for McapWriterOptions {
     fn default() -> Self {
         Self {
             instance: Instance::default(),
@@ -142,7 +142,7 @@ pub struct RecordingSummary {
 }
 
 /// An open recording.
-pub struct Recorder {
+pub struct McapWriter {
     path: PathBuf,
     writer: Option<mcap::Writer<BufWriter<File>>>,
     /// The same file, for `fdatasync` after each flush (the writer owns the other handle).
@@ -163,21 +163,24 @@ pub struct Recorder {
     frames_sequence: u32,
 }
 
-impl std::fmt::Debug for Recorder {
+impl std::fmt::Debug for McapWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Recorder")
+        f.debug_struct("McapWriter")
             .field("path", &self.path)
             .field("messages", &self.messages)
             .finish_non_exhaustive()
     }
 }
 
-impl Recorder {
+impl McapWriter {
     /// Creates the next segment of the recording `base` (see [`segment_path`]): `base`
     /// itself when no segment exists, else the one after the highest. Never overwrites: a
     /// name taken meanwhile (another recorder) moves on to the next. The segment number
     /// goes into `dynreg.recording` (`segment`).
-    pub fn create_segment(base: &Path, options: RecorderOptions) -> Result<Recorder, RecordError> {
+    pub fn create_segment(
+        base: &Path,
+        options: McapWriterOptions,
+    ) -> Result<McapWriter, RecordError> {
         // A folder that cannot be made is named as such (its own error, e.g. "File exists"
         // when a component is a file, says little with the file's path).
         let dir = base.parent().filter(|d| !d.as_os_str().is_empty());
@@ -190,12 +193,12 @@ impl Recorder {
         }
         let mut n = next_segment(base).map_err(folder_err)?;
         while n <= MAX_SEGMENT {
-            let options = RecorderOptions {
+            let options = McapWriterOptions {
                 overwrite: false,
                 segment: n,
                 ..options.clone()
             };
-            match Recorder::create(&segment_path(base, n), options) {
+            match McapWriter::create(&segment_path(base, n), options) {
                 Err(RecordError::Exists { .. }) => n += 1,
                 other => return other,
             }
@@ -207,7 +210,7 @@ impl Recorder {
 
     /// Creates the file at `path` (refusing an existing one unless `options.overwrite`),
     /// writes the schemas, channels and start metadata, and flushes them to disk.
-    pub fn create(path: &Path, options: RecorderOptions) -> Result<Recorder, RecordError> {
+    pub fn create(path: &Path, options: McapWriterOptions) -> Result<McapWriter, RecordError> {
         if options.flush_interval_ns == 0 {
             return Err(RecordError::Options(
                 "flush_interval_ns must be positive".into(),
@@ -322,7 +325,7 @@ impl Recorder {
             .map_err(write_err)?;
 
         let anchor = options.clock.unwrap_or_else(ClockAnchor::now);
-        let mut recorder = Recorder {
+        let mut recorder = McapWriter {
             path: path.to_owned(),
             writer: Some(writer),
             sync,
@@ -628,8 +631,8 @@ impl Recorder {
     }
 }
 
-impl Drop for Recorder {
-    /// A recorder dropped without [`Recorder::finish`] (an error path) still closes its
+impl Drop for McapWriter {
+    /// A recorder dropped without [`McapWriter::finish`] (an error path) still closes its
     /// file properly, best effort.
     fn drop(&mut self) {
         if let Some(mut w) = self.writer.take() {

@@ -14,7 +14,7 @@ use dynreg_messages::service::Instance;
 use dynreg_messages::{Target, TargetFlags};
 use dynreg_recording::frames::{CellFrames, FRAME_TRANSFORM_SCHEMA, FrameTransform};
 use dynreg_recording::read::Recording;
-use dynreg_recording::writer::{Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions};
 
 fn manifest() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -27,11 +27,11 @@ const HOW: &str = "python3 -m pip install --target target/pydeps mcap==1.6.0 \
 fn python_mcap_reads_the_frame_transforms_the_recorder_wrote() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("frames.mcap");
-    let options = RecorderOptions {
+    let options = McapWriterOptions {
         instance: Instance::new("fx").unwrap(),
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     };
-    let mut recorder = Recorder::create(&path, options).unwrap();
+    let mut recorder = McapWriter::create(&path, options).unwrap();
     let mut cell = CellFrames::new(
         from_translation_xyz_fixed_deg([400.0, -200.0, 0.0], [0.0, 0.0, 90.0]),
         from_translation_xyz_fixed_deg([0.0, 0.0, 150.0], [0.0, 0.0, 0.0]),

@@ -6,7 +6,7 @@ use std::path::Path;
 use dynreg_messages::JointSample;
 use dynreg_recording::read::Recording;
 use dynreg_recording::segments::{MAX_SEGMENT, next_segment, segment_number, segment_path};
-use dynreg_recording::writer::{RecordError, Recorder, RecorderOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordError};
 
 fn sample(seq: u64) -> JointSample {
     let mut s = JointSample::default();
@@ -66,7 +66,7 @@ fn a_restart_continues_in_the_next_segment_and_never_overwrites() {
     let base = dir.path().join("run/recording.mcap");
     let mut paths = Vec::new();
     for k in 0..3u64 {
-        let mut r = Recorder::create_segment(&base, RecorderOptions::default()).unwrap();
+        let mut r = McapWriter::create_segment(&base, McapWriterOptions::default()).unwrap();
         r.record_joints(&sample(k), 1_000 + k).unwrap();
         paths.push(r.path().to_owned());
         r.finish().unwrap();
@@ -96,7 +96,7 @@ fn the_next_segment_follows_the_highest_even_after_a_removal() {
     std::fs::write(segment_path(&base, 2), b"x").unwrap();
     std::fs::write(dir.path().join("recording-notes.mcap"), b"x").unwrap();
     assert_eq!(next_segment(&base).unwrap(), 3);
-    let r = Recorder::create_segment(&base, RecorderOptions::default()).unwrap();
+    let r = McapWriter::create_segment(&base, McapWriterOptions::default()).unwrap();
     assert_eq!(r.path(), segment_path(&base, 3));
     assert!(!base.exists(), "no segment 0 written after segment 2");
     assert_eq!(
@@ -113,7 +113,7 @@ fn an_unwritable_folder_is_a_storage_fault() {
     std::fs::write(&file, b"not a folder").unwrap();
     // A folder that cannot be made (its parent is a file): refused whoever runs the test,
     // root included, unlike a permission bit.
-    let e = Recorder::create_segment(&file.join("recording.mcap"), RecorderOptions::default())
+    let e = McapWriter::create_segment(&file.join("recording.mcap"), McapWriterOptions::default())
         .unwrap_err();
     assert!(
         matches!(&e, RecordError::Create { path, .. } if *path == file),

@@ -11,17 +11,17 @@ use dynreg_messages::{
 };
 use dynreg_recording::read::{Recording, Tail};
 use dynreg_recording::writer::{
-    ClockAnchor, GAPS_METADATA, GapReport, RecordCompression, RecordError, Recorder,
-    RecorderOptions,
+    ClockAnchor, GAPS_METADATA, GapReport, McapWriter, McapWriterOptions, RecordCompression,
+    RecordError,
 };
 
-fn options() -> RecorderOptions {
-    RecorderOptions {
+fn options() -> McapWriterOptions {
+    McapWriterOptions {
         clock: Some(ClockAnchor {
             monotonic_ns: 1_000,
             realtime_unix_ns: 1_709_210_096_789_000_000,
         }),
-        ..RecorderOptions::default()
+        ..McapWriterOptions::default()
     }
 }
 
@@ -112,7 +112,7 @@ fn dir() -> tempfile::TempDir {
 fn every_payload_type_round_trips_through_the_reader() {
     let d = dir();
     let path = d.path().join("run.mcap");
-    let mut rec = Recorder::create(&path, options()).unwrap();
+    let mut rec = McapWriter::create(&path, options()).unwrap();
     let mut expected = Vec::new();
     for seq in 1..=5 {
         let p = payloads(seq);
@@ -161,9 +161,9 @@ fn the_mcap_crate_reads_the_file_strictly() {
     let d = dir();
     let path = d.path().join("strict.mcap");
     let instance = Instance::new("bench2").unwrap();
-    let mut rec = Recorder::create(
+    let mut rec = McapWriter::create(
         &path,
-        RecorderOptions {
+        McapWriterOptions {
             instance,
             config: Some(("config/dynreg.toml".into(), "[gate]\n".into())),
             arm: BTreeMap::from([("T_D6_tool".into(), "[1,0,0,0,0,1,0,0,0,0,1,120]".into())]),
@@ -252,13 +252,13 @@ fn an_existing_file_is_refused_unless_overwrite() {
     let d = dir();
     let path = d.path().join("exists.mcap");
     std::fs::write(&path, b"precious").unwrap();
-    let e = Recorder::create(&path, options()).unwrap_err();
+    let e = McapWriter::create(&path, options()).unwrap_err();
     assert!(matches!(e, RecordError::Exists { .. }), "{e}");
     assert!(e.to_string().contains("already exists"), "{e}");
     assert_eq!(std::fs::read(&path).unwrap(), b"precious");
-    let rec = Recorder::create(
+    let rec = McapWriter::create(
         &path,
-        RecorderOptions {
+        McapWriterOptions {
             overwrite: true,
             ..options()
         },
@@ -273,7 +273,7 @@ fn an_uncreatable_path_is_one_clear_error() {
     let d = dir();
     let blocker = d.path().join("file");
     std::fs::write(&blocker, b"x").unwrap();
-    let e = Recorder::create(&blocker.join("sub/run.mcap"), options()).unwrap_err();
+    let e = McapWriter::create(&blocker.join("sub/run.mcap"), options()).unwrap_err();
     assert!(matches!(e, RecordError::Create { .. }), "{e}");
     assert!(e.to_string().contains("cannot create"), "{e}");
 }
@@ -282,10 +282,10 @@ fn an_uncreatable_path_is_one_clear_error() {
 fn gaps_are_counted_per_channel_and_session_and_written() {
     let d = dir();
     let path = d.path().join("gaps.mcap");
-    let mut rec = Recorder::create(&path, options()).unwrap();
+    let mut rec = McapWriter::create(&path, options()).unwrap();
     let (j, _, c, _, s) = payloads(1);
     let mut t = 0;
-    let mut joints = |rec: &mut Recorder, session: u64, seq: u64| {
+    let mut joints = |rec: &mut McapWriter, session: u64, seq: u64| {
         let mut x = j;
         x.header.seq = seq;
         x.header.session = session;
@@ -351,9 +351,9 @@ fn snapshot(path: &Path, to: &Path) -> PathBuf {
 fn a_killed_recorder_leaves_a_file_readable_up_to_its_last_flush() {
     let d = dir();
     let path = d.path().join("killed.mcap");
-    let mut rec = Recorder::create(
+    let mut rec = McapWriter::create(
         &path,
-        RecorderOptions {
+        McapWriterOptions {
             flush_interval_ns: 1_000_000_000,
             ..options()
         },
@@ -433,9 +433,9 @@ fn a_killed_recorder_leaves_a_file_readable_up_to_its_last_flush() {
 fn flush_every_n_messages() {
     let d = dir();
     let path = d.path().join("every.mcap");
-    let mut rec = Recorder::create(
+    let mut rec = McapWriter::create(
         &path,
-        RecorderOptions {
+        McapWriterOptions {
             flush_every_messages: 10,
             compression: RecordCompression::None,
             ..options()
@@ -458,7 +458,7 @@ fn a_dropped_recorder_still_closes_its_file() {
     let d = dir();
     let path = d.path().join("dropped.mcap");
     {
-        let mut rec = Recorder::create(&path, options()).unwrap();
+        let mut rec = McapWriter::create(&path, options()).unwrap();
         let (j, ..) = payloads(1);
         rec.record(&j, 1).unwrap();
         rec.add_overflow(Topic::Joints, 1);
@@ -474,9 +474,9 @@ fn a_dropped_recorder_still_closes_its_file() {
 #[test]
 fn bad_options_are_refused() {
     let d = dir();
-    let e = Recorder::create(
+    let e = McapWriter::create(
         &d.path().join("x.mcap"),
-        RecorderOptions {
+        McapWriterOptions {
             flush_interval_ns: 0,
             ..options()
         },
