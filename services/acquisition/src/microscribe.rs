@@ -22,6 +22,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use dynreg_bb::Backoff;
 use dynreg_hci::{ArmInfo, ArmSample, HciError, Microscribe, Timeouts, protocol};
 use dynreg_kinematics::DhRow;
 use dynreg_messages::model::model_from_chain;
@@ -358,7 +359,7 @@ fn reader(arm: Microscribe, options: MicroscribeOptions, tx: Sender<Event>, stop
     let mut arm = Some(arm);
     let mut reconnected = false;
     let mut last_fresh = Instant::now();
-    let mut backoff = options.backoff_initial;
+    let mut backoff = Backoff::new(options.backoff_initial, options.backoff_max);
     let mut next_attempt = Instant::now();
     let mut bauds = options.bauds.clone();
     // never block longer than this, so `stop` is seen
@@ -384,8 +385,8 @@ fn reader(arm: Microscribe, options: MicroscribeOptions, tx: Sender<Event>, stop
                     };
                     // the port is dropped without END: the link is not to be trusted
                     arm = None;
-                    backoff = options.backoff_initial;
-                    next_attempt = Instant::now() + backoff;
+                    backoff.reset();
+                    next_attempt = Instant::now() + backoff.current();
                     if tx.send(Event::LinkDown(why)).is_err() {
                         break;
                     }
@@ -410,14 +411,13 @@ fn reader(arm: Microscribe, options: MicroscribeOptions, tx: Sender<Event>, stop
                         arm = Some(a);
                         reconnected = true;
                         last_fresh = Instant::now();
-                        backoff = options.backoff_initial;
+                        backoff.reset();
                         if tx.send(Event::Connected(Box::new(info))).is_err() {
                             break;
                         }
                     }
                     Err(e) => {
-                        next_attempt = Instant::now() + backoff;
-                        backoff = (backoff * 2).min(options.backoff_max);
+                        next_attempt = Instant::now() + backoff.next_delay();
                         if tx.send(Event::LinkDown(e.to_string())).is_err() {
                             break;
                         }
