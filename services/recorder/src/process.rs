@@ -9,7 +9,7 @@ use std::time::Duration;
 use dynreg_config::CellConfig;
 use dynreg_messages::Health;
 use dynreg_recording::frames::CellFrames;
-use dynreg_recording::writer::{RecordCompression, RecordError, Recorder, RecorderOptions};
+use dynreg_recording::writer::{RecordCompression, RecordError, McapWriter, McapWriterOptions};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::process::{Process, Start};
 use dynreg_runtime::wake::{Flow, LoopError, timer_loop};
@@ -56,7 +56,7 @@ pub fn run(start: Start, out: &Output) -> Result<ExitReason, Failure> {
     let inputs = Inputs::open(&ports)?;
     // Read after the subscribers are open: they record from the first moment.
     let cell = start.config();
-    let mut options = RecorderOptions::default();
+    let mut options = McapWriterOptions::default();
     let mut cell_frames = None;
     let mut arm = BTreeMap::new();
     let mut calibration = None;
@@ -73,7 +73,7 @@ pub fn run(start: Start, out: &Output) -> Result<ExitReason, Failure> {
             options = recorded.options;
         }
     }
-    let options = RecorderOptions {
+    let options = McapWriterOptions {
         instance,
         overwrite: out.overwrite,
         config,
@@ -82,9 +82,9 @@ pub fn run(start: Start, out: &Output) -> Result<ExitReason, Failure> {
         ..options
     };
     let created = if out.overwrite {
-        Recorder::create(&out.path, options)
+        McapWriter::create(&out.path, options)
     } else {
-        Recorder::create_segment(&out.path, options)
+        McapWriter::create_segment(&out.path, options)
     };
     let mut recorder = created.map_err(|e| fail(&mut heartbeat, e))?;
     tracing::info!(file = %recorder.path().display(), "recording");
@@ -167,7 +167,7 @@ pub struct RecordedCell {
     /// The tool transform (`T_D6_tool`, rows), so `dynreg plot` tracks the drill tip.
     pub arm: BTreeMap<String, String>,
     /// `[recorder]`: flush interval, chunk size, compression.
-    pub options: RecorderOptions,
+    pub options: McapWriterOptions,
     /// The cell's frames for Foxglove's 3D panel (docs/foxglove.md).
     pub frames: CellFrames,
     /// The calibration files in use, with their quality and provenance.
@@ -182,14 +182,14 @@ impl RecordedCell {
         let mut arm = BTreeMap::new();
         arm.insert("T_D6_tool".to_owned(), format!("[{}]", text.join(",")));
         // `[recorder]`, validated by the config (flush_interval_ms 10..=1000).
-        let options = RecorderOptions {
+        let options = McapWriterOptions {
             flush_interval_ns: cell.recorder.flush_interval_ns(),
             chunk_max_bytes: cell.recorder.chunk_bytes(),
             compression: match cell.recorder.compression {
                 dynreg_config::recorder::RecorderCompression::Zstd => RecordCompression::Zstd,
                 dynreg_config::recorder::RecorderCompression::None => RecordCompression::None,
             },
-            ..RecorderOptions::default()
+            ..McapWriterOptions::default()
         };
         Self {
             arm,
