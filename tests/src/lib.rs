@@ -417,14 +417,9 @@ impl Set {
         let client = ports.control_client(service).unwrap();
         let deadline = Instant::now() + timeout;
         let request = ControlRequest {
-            op: op.code(),
             arg,
-            token: 1,
             registration_id,
-            pid: std::process::id(),
-            // SAFETY: getuid has no preconditions.
-            uid: unsafe { libc::getuid() },
-            ..ControlRequest::default()
+            ..ControlRequest::from_this_process(op, 1)
         };
         loop {
             let result = client.request(request, Duration::from_secs(2));

@@ -97,18 +97,8 @@ pub fn sim_period_ns(args: &SourceArgs, config: &CellConfig) -> Result<u64, Fail
 
 /// `n` comma-separated finite numbers given to `flag` (`shape` names them for the error).
 pub fn numbers(flag: &str, text: &str, n: usize, shape: &str) -> Result<Vec<f64>, Failure> {
-    let v: Vec<f64> = text
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .unwrap_or_default();
-    if v.len() != n || v.iter().any(|x| !x.is_finite()) {
-        return Err(Failure::new(
-            ExitReason::Config,
-            format!("{flag} {text:?}: expected {n} finite comma-separated numbers {shape}"),
-        ));
-    }
-    Ok(v)
+    dynreg_bb::numbers::numbers_n(flag, text, n, shape)
+        .map_err(|e| Failure::new(ExitReason::Config, e))
 }
 
 /// A pose given as "x,y,z,rx,ry,rz" to `flag` (mm, degrees XYZ fixed).
@@ -378,10 +368,20 @@ mod tests {
             numbers("--pivot-about", " 1, -2.5,3 ", 3, "x,y,z (mm)").unwrap(),
             vec![1.0, -2.5, 3.0]
         );
-        for bad in ["1,2", "1,2,3,4", "1,x,3", "1,inf,3", "", "1,,3"] {
+        for (bad, says) in [
+            (
+                "1,2",
+                "expected 3 comma-separated values (x,y,z (mm)), got 2",
+            ),
+            ("1,2,3,4", "got 4"),
+            ("1,x,3", "value 2 `x` is not a number"),
+            ("1,inf,3", "value 2 is not finite"),
+            ("", "value 1 `` is not a number"),
+            ("1,,3", "value 2 `` is not a number"),
+        ] {
             let m = refused(numbers("--pivot-about", bad, 3, "x,y,z (mm)"));
             assert!(m.starts_with("--pivot-about"), "{m}");
-            assert!(m.contains("expected 3 finite"), "{m}");
+            assert!(m.contains(says), "{bad:?}: {m}");
         }
         let m = refused(pose_arg("--true-T-M0-CT", "1,2,3"));
         assert!(m.contains("x,y,z,rx,ry,rz"), "{m}");

@@ -241,14 +241,8 @@ impl Set {
     ) -> anyhow::Result<Option<ControlReply>> {
         let client = self.ports.control_client(service)?;
         let request = ControlRequest {
-            op: op.code(),
-            arg: 0,
-            token: now_ns(),
             registration_id,
-            pid: std::process::id(),
-            // SAFETY: getuid has no preconditions.
-            uid: unsafe { libc::getuid() },
-            ..ControlRequest::default()
+            ..ControlRequest::from_this_process(op, now_ns())
         };
         Ok(client.request(request, Duration::from_secs(1)).ok())
     }

@@ -27,13 +27,6 @@ fn device(name: &str) -> Result<DeviceName, Failure> {
     DeviceName::new(name).map_err(|e| Failure::new(ExitReason::Config, e))
 }
 
-fn unix_now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
-
 /// The task as `[igtl]` sets it up; a device name that OpenIGTLink cannot carry is refused.
 pub fn task_from_config(config: &CellConfig) -> Result<IgtlTask, Failure> {
     let igtl = &config.igtl;
@@ -141,7 +134,7 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
         task.process(
             &Input {
                 now_ns: now,
-                unix_ns: unix_now_ns(),
+                unix_ns: dynreg_bb::clock::unix_now_ns(),
                 targets: &t,
                 commands: &c,
                 feedback: &f,
@@ -169,8 +162,8 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
         }
         if let Some(plan) = output.plan_update {
             let peer = clients.as_ref().and_then(|c| c.peer(plan.client));
-            // SAFETY: getuid has no preconditions.
-            let request = plan.request(peer, std::process::id(), unsafe { libc::getuid() }, now);
+            let me = dynreg_bb::Identity::this_process();
+            let request = plan.request(peer, me.pid, me.uid, now);
             let peer = peer.map(|p| p.to_string());
             let answer = match control.request(request, PLAN_ANSWER_TIMEOUT) {
                 Ok(reply) => {
@@ -188,9 +181,10 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
                     PlanAnswer::NoAnswer(e.to_string())
                 }
             };
-            output
-                .to_client
-                .push((plan.client, task.plan_answer(&answer, unix_now_ns())));
+            output.to_client.push((
+                plan.client,
+                task.plan_answer(&answer, dynreg_bb::clock::unix_now_ns()),
+            ));
         }
         if let Some(clients) = clients.as_mut() {
             for frame in &output.broadcast {

@@ -9,7 +9,7 @@ use std::time::Duration;
 use dynreg_config::CellConfig;
 use dynreg_messages::Health;
 use dynreg_recording::frames::CellFrames;
-use dynreg_recording::writer::{RecordCompression, RecordError, McapWriter, McapWriterOptions};
+use dynreg_recording::writer::{McapWriter, McapWriterOptions, RecordCompression, RecordError};
 use dynreg_runtime::heartbeat::Heartbeat;
 use dynreg_runtime::process::{Process, Start};
 use dynreg_runtime::wake::{Flow, LoopError, timer_loop};

@@ -116,7 +116,7 @@ pub fn run(start: Start, store: Option<PathBuf>) -> Result<ExitReason, Failure> 
                 }
             }
             control.serve(|request| {
-                let reply = stage.control(request, now_ns(), unix_now_s());
+                let reply = stage.control(request, now_ns(), dynreg_bb::clock::unix_now_s());
                 // Who asked (the pid as iceoryx2 records the client's node, the uid as the
                 // client reports it): every request is logged.
                 tracing::info!(
@@ -250,11 +250,4 @@ pub fn stage_from_config(
         );
     }
     Ok((stage, calibration))
-}
-
-fn unix_now_s() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0)
 }
