@@ -33,6 +33,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 [ -n "$out" ] || out="runs/demo-$(run_stamp)"
+refuse_used_run_folder demo.sh "$out"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 instance="demo$$"

@@ -65,3 +65,16 @@ register_and_arm() {
   echo "$(basename "$0"): arming was refused: $reply" >&2
   return 1
 }
+
+# refuse_used_run_folder SCRIPT DIR: exits 2 when DIR already holds a run's recording. A
+# second run there would record into recording-001.mcap beside the first, and the report,
+# which reads the folder's segments as one recording, would mix the two runs.
+refuse_used_run_folder() {
+  local script=$1 dir=$2 found
+  found=$(ls "$dir" 2>/dev/null | grep -E '^recording(-[0-9]+)?\.mcap$' | head -1 || true)
+  if [ -n "$found" ]; then
+    echo "$script: $dir already holds a run ($found): give a new --out folder (or remove that one)" >&2
+    exit 2
+  fi
+}
+

@@ -41,6 +41,7 @@ seconds=$(awk -v m="$minutes" 'BEGIN { printf "%d", m * 60 }')
 [ "$seconds" -gt 0 ] || { echo "soak.sh: --minutes must be positive" >&2; exit 2; }
 
 [ -n "$out" ] || out="runs/soak-$(run_stamp)"
+refuse_used_run_folder soak.sh "$out"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 instance="soak$$"

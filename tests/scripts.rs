@@ -258,4 +258,31 @@ fn the_demo_runs_the_set_armed_and_reports_from_its_recording() {
             .any(|c| c.payload.state == dynreg_messages::GateState::Tracking.code()),
         "the gate never tracked in the demo"
     );
+
+    // A second demo into the same folder is refused before it starts anything: its report
+    // would otherwise read both runs as one recording. The first run's files stay as they are.
+    let files = |dir: &Path| {
+        let mut names: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (e.file_name(), e.metadata().unwrap().len())
+            })
+            .collect();
+        names.sort();
+        names
+    };
+    let before = files(&out);
+    let again = Command::new(repo().join("scripts/demo.sh"))
+        .args(["--seconds", "2", "--out", &out_s, "--config", &config_s])
+        .env("DYNREG_NO_BUILD", "1")
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(again.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("already holds a run (recording.mcap)"),
+        "{said}"
+    );
+    assert_eq!(files(&out), before, "the first run's folder changed");
 }
