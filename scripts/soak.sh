@@ -90,6 +90,28 @@ snapshot() {
   printf '%s\t%s\t%s\t%s\t%s\t%s\n' "$now" "$elapsed" "$label" "$l1" "$l5" "$l15" >>"$out/load.tsv"
 }
 
+# report_window LABEL ELAPSED: one line as a window closes: how far the soak is, the loss and
+# the end-to-end lag of the window that just closed (`dynreg lag --window`, read from the
+# recording so far) and the set's resident memory at this snapshot.
+report_window() {
+  local label=$1 elapsed=$2 rss window
+  rss=$(awk -F'\t' -v l="$label" '$3 == l && $6 ~ /^[0-9]+$/ { s += $6 } END { printf "%d", s / 1024 }' "$out/procs.tsv")
+  window=$("$bin/dynreg" lag --window "$every_s" --json "$out" 2>/dev/null | python3 -c '
+import json, sys
+rows = (json.load(sys.stdin).get("windows") or {}).get("rows") or []
+closed = rows[:-1] if len(rows) > 1 else rows
+if not closed:
+    print("no window closed yet")
+else:
+    r = closed[-1]
+    e = r["e2e_us"]
+    f = lambda v: "-" if v is None else "%.0f" % v
+    print("window %.0f-%.0f s: %d samples, loss %d, held %d, e2e p50 %s / p99 %s / max %s us"
+          % (r["start_s"], r["end_s"], r["samples"], r["loss"], r["held"], f(e["p50"]), f(e["p99"]), f(e["max"])))
+' 2>/dev/null || echo "window: the recording could not be read yet")
+  echo "soak: $(awk -v e="$elapsed" -v t="$seconds" 'BEGIN { printf "%d of %d s (%d%%)", e, t, 100 * e / t }'): $window; RSS $rss MiB"
+}
+
 # The run folder's files, as its layout names them.
 sup_pid=$(plan_file "$bin/dynreg" supervisor_pid --config "$config" --run "$out")
 pids=$(plan_file "$bin/dynreg" pids --config "$config" --run "$out")
@@ -134,7 +156,9 @@ while :; do
   wake=$(( next < end ? next : end ))
   sleep $(( wake - now > 0 ? wake - now : 1 ))
   if [ "$(date +%s)" -ge "$next" ] && [ "$(date +%s)" -lt "$end" ]; then
-    snapshot "t+$(( $(date +%s) - t0 ))s"
+    el=$(( $(date +%s) - t0 ))
+    snapshot "t+${el}s"
+    report_window "t+${el}s" "$el"
     next=$(( next + every_s ))
   fi
 done

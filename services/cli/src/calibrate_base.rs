@@ -19,6 +19,8 @@ use dynreg_calibration::file::Kind;
 use dynreg_calibration::record::{self, Provenance};
 use dynreg_calibration::rigid;
 use dynreg_kinematics::{Pose, pose};
+
+use crate::progress_display::Display;
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
     ControlOp, ControlReply, ControlRequest, DigitizerModel, Feedback, JointSample, ReplyCode,
@@ -339,8 +341,10 @@ fn measure(
 ) -> anyhow::Result<Vec<Pair>> {
     let mut armed: Option<u64> = None;
     let mut pairs = Vec::new();
+    let mut display = Display::new("calibrate base", pattern.len() as u64);
     for (index, (wanted, name)) in pattern.iter().zip(names).enumerate() {
         let index = index + 1;
+        display.begin(&format!("pose {index} ({name}): moving"));
         // The orientation the robot has now; the tip goes to the pattern's position.
         let start = Instant::now();
         let (flange_now, tip_now) = loop {
@@ -373,7 +377,7 @@ fn measure(
             }
             .into());
         }
-        eprintln!("{name}: {message}");
+        display.say(&format!("{name}: {message}"));
         if armed.is_none() {
             let id = calibration_id(&message).ok_or(BaseError::NoCalibrationId(message))?;
             arm(live, id)?;
@@ -416,6 +420,9 @@ fn measure(
             live.sleep();
         }
         // The press: samples with the button held and nothing wrong with them.
+        display.begin(&format!(
+            "pose {index} ({name}): press the stylus button on the tool tip"
+        ));
         let start = Instant::now();
         let mut held: Vec<Point3<f64>> = Vec::new();
         let mut robot: Vec<Point3<f64>> = Vec::new();
@@ -480,6 +487,7 @@ fn measure(
             tool_D0,
             samples: held.len(),
         });
+        display.done();
     }
     Ok(pairs)
 }

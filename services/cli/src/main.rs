@@ -25,6 +25,7 @@ mod ops;
 mod plan_cmd;
 mod plan_print;
 mod plot;
+mod progress_display;
 mod request;
 mod set_args;
 mod status;

@@ -131,15 +131,25 @@ pub fn run(options: &Options) -> anyhow::Result<Report> {
     let mut injections = Vec::new();
     let mut round = 0;
     while round == 0 || started.elapsed() < Duration::from_secs(options.seconds) {
-        for kind in schedule::round(options.seed, round) {
+        let kinds = schedule::round(options.seed, round);
+        let in_round = kinds.len();
+        for (i, kind) in kinds.into_iter().enumerate() {
             let injection = inject(&mut set, kind)?;
+            // How far the suite is: the round's injections, and the time it runs for (a
+            // round once begun is finished, so the last one may run past it).
             println!(
-                "faults: {:<22} resumed {}",
+                "faults: {:<22} resumed {:<14} [round {}, {} of {in_round}; {}]",
                 injection.kind,
                 match injection.resumed_ns {
                     Some(t) => format!("after {:.0} ms", (t - injection.t_ns) as f64 / 1e6),
                     None => "NEVER".into(),
-                }
+                },
+                round + 1,
+                i + 1,
+                dynreg_bb::progress::of_time(
+                    started.elapsed().as_secs_f64(),
+                    options.seconds as f64
+                ),
             );
             writeln!(log, "{}", serde_json::to_string(&injection)?)?;
             let resumed = injection.resumed_ns.is_some();
