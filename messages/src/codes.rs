@@ -312,6 +312,19 @@ wire_enum! {
 }
 
 wire_enum! {
+    /// How a process is scheduled (`StageStatus.scheduling`; docs/realtime.md).
+    Scheduling {
+        /// Normal priority: real-time is off (`[realtime] enabled = false`), or the process
+        /// is not a pipeline stage (the recorder, the viewers).
+        Normal = 1 => "normal",
+        /// `SCHED_FIFO` at `StageStatus.rt_priority`.
+        Fifo = 2 => "fifo",
+        /// `SCHED_FIFO` was asked for and refused: normal priority.
+        Refused = 3 => "refused",
+    }
+}
+
+wire_enum! {
     /// A stage's own verdict on its health.
     Health {
         /// Starting up, no input yet.

@@ -351,6 +351,13 @@ pub struct StageStatus {
     pub period_ns: u64,
     /// A short human-readable note (UTF-8), e.g. the last error.
     pub detail: Text<64>,
+    /// [`Scheduling`] code: normal, `SCHED_FIFO`, or refused (0 in recordings made before
+    /// this field).
+    #[serde(default)]
+    pub scheduling: u32,
+    /// The `SCHED_FIFO` priority when `scheduling` is `fifo`, else 0.
+    #[serde(default)]
+    pub rt_priority: u32,
 }
 
 /// An operator request (`dynreg/control/gate` and `dynreg/control/registration`).
@@ -557,7 +564,7 @@ const _: () = {
     assert!(size_of::<Truth>() == 96 + 16 + 96 + 64 && align_of::<Truth>() == 8);
     assert!(size_of::<Command>() == 96 + 16 + 96 + 48 + 8 + 48 + 16);
     assert!(size_of::<Feedback>() == 96 + 16 + 96 + 48 + 48 + 16 + 8 + 96 + 8 + 8);
-    assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64);
+    assert!(size_of::<StageStatus>() == 8 + 24 + 16 + 32 + 32 + 16 + 64 + 8);
     assert!(size_of::<ControlRequest>() == 32 + 96 + 8 + 24);
     assert!(size_of::<ControlReply>() == 16 + 8 + 16 + 120);
     assert!(size_of::<DhRowWire>() == 64 + 8);
@@ -678,6 +685,8 @@ impl Default for StageStatus {
             cpu_ns: 0,
             period_ns: 0,
             detail: Text::default(),
+            scheduling: Scheduling::Normal as u32,
+            rt_priority: 0,
         }
     }
 }

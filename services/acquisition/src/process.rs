@@ -19,7 +19,7 @@ pub fn run(start: Start, args: &SourceArgs) -> Result<ExitReason, Failure> {
         ports,
         mut heartbeat,
         ..
-    } = start.open()?;
+    } = start.open_realtime(&config.realtime)?;
     let mut source = open_source(args, start.config_path(), &config, &ports)?;
     let publisher = ports.publisher::<JointSample>(Topic::Joints)?;
     let model_publisher = ports.publisher::<DigitizerModel>(Topic::Digitizer)?;

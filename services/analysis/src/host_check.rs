@@ -272,7 +272,7 @@ fn cpus(root: &Path) -> Check {
             FACT,
             found,
             Verdict::Change,
-            "give the four pipeline stages cores of their own: at least 5 CPUs, 4 isolated (isolcpus=managed_irq,domain,1-4 nohz_full=1-4 rcu_nocbs=1-4), the stages pinned there (taskset or a cpuset)",
+            "give the four pipeline stages cores of their own: at least 5 CPUs, 4 isolated (isolcpus=managed_irq,domain,1-4 nohz_full=1-4 rcu_nocbs=1-4), the stages pinned there (`[realtime] cpus`)",
         )
     }
 }

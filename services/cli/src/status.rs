@@ -19,7 +19,7 @@ use anyhow::bail;
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
     Command, Feedback, GateMode, GateState, Health, OutputMode, OutputStatus, ProcessKind, Reasons,
-    SampleQuality, Source, StageStatus, Target,
+    SampleQuality, Scheduling, Source, StageStatus, Target,
 };
 use dynreg_runtime::ports::Svc;
 use dynreg_runtime::ports::{ipc_config, node_name};
@@ -97,6 +97,8 @@ struct StageView {
     rate_hz: f64,
     /// % of one core over the heartbeats heard (their CPU clock), when two were heard.
     cpu_pct: Option<f64>,
+    /// How it is scheduled: `normal`, `fifo 30`, `refused` (asked for real-time, refused).
+    scheduling: String,
     input_age_ms: Option<f64>,
     heartbeat_age_ms: Option<f64>,
     samples: u64,
@@ -379,6 +381,7 @@ fn stage_view(
             health: if alive { "silent" } else { "not running" }.into(),
             rate_hz: 0.0,
             cpu_pct: None,
+            scheduling: "-".into(),
             input_age_ms: None,
             heartbeat_age_ms: None,
             samples: 0,
@@ -421,6 +424,11 @@ fn stage_view(
         health: Health::from_code(b.health).map_or("?", |h| h.name()).into(),
         rate_hz: b.rate_hz,
         cpu_pct: b.cpu_share_pct(oldest),
+        scheduling: match Scheduling::from_code(b.scheduling) {
+            Some(Scheduling::Fifo) => format!("fifo {}", b.rt_priority),
+            Some(s) => s.name().into(),
+            None => "?".into(),
+        },
         input_age_ms: (b.input_age_ns != u64::MAX).then(|| b.input_age_ns as f64 / 1e6),
         heartbeat_age_ms: Some(now.saturating_sub(b.t_ns) as f64 / 1e6),
         samples: b.samples,
@@ -472,8 +480,8 @@ fn print_report(out: &mut impl Write, report: &Report) -> std::io::Result<()> {
     }
     writeln!(
         out,
-        "{:<13} {:>7} {:<5} {:<11} {:>8} {:>6} {:>10} {:>9}  state",
-        "stage", "pid", "alive", "health", "rate Hz", "cpu %", "input ms", "samples"
+        "{:<13} {:>7} {:<5} {:<11} {:>8} {:>6} {:<8} {:>10} {:>9}  state",
+        "stage", "pid", "alive", "health", "rate Hz", "cpu %", "sched", "input ms", "samples"
     )?;
     for v in &report.stages {
         let pid = v.pid.map_or("-".into(), |p| p.to_string());
@@ -491,13 +499,14 @@ fn print_report(out: &mut impl Write, report: &Report) -> std::io::Result<()> {
         }
         writeln!(
             out,
-            "{:<13} {:>7} {:<5} {:<11} {:>8.1} {:>6} {:>10} {:>9}  {}",
+            "{:<13} {:>7} {:<5} {:<11} {:>8.1} {:>6} {:<8} {:>10} {:>9}  {}",
             v.stage,
             pid,
             if v.alive { "yes" } else { "no" },
             v.health,
             v.rate_hz,
             cpu,
+            v.scheduling,
             age,
             v.samples,
             state.trim()

@@ -26,6 +26,7 @@ pub mod gate;
 pub mod igtl;
 pub mod output;
 pub mod plan;
+pub mod realtime;
 pub mod recorder;
 pub mod robot;
 pub mod supervisor;
@@ -95,6 +96,8 @@ struct RawCellConfig {
     #[serde(default)]
     wake: wake::RawWakeConfig,
     #[serde(default)]
+    realtime: realtime::RealtimeConfig,
+    #[serde(default)]
     calibration: calibration::CalibrationConfig,
     #[serde(default)]
     igtl: igtl::IgtlConfig,
@@ -128,6 +131,8 @@ pub struct CellConfig {
     pub supervisor: supervisor::SupervisorConfig,
     /// How the paced stages wait for their input (defaults when absent).
     pub wake: wake::WakeConfig,
+    /// How the pipeline stages are scheduled (real-time where allowed, when absent).
+    pub realtime: realtime::RealtimeConfig,
     /// The calibration files in use (their transforms are already in `cell`) and the
     /// thresholds of `dynreg calibrate`.
     pub calibration: calibration::CalibrationConfig,
@@ -184,6 +189,7 @@ impl CellConfig {
             recorder: raw.recorder,
             supervisor: raw.supervisor,
             wake,
+            realtime: raw.realtime,
             calibration: raw.calibration,
             nominal_cell,
             igtl: raw.igtl,
@@ -301,6 +307,7 @@ impl RawCellConfig {
         self.wake
             .resolve(self.acquisition.period_us)
             .validate(self.acquisition.period_us, check);
+        self.realtime.validate(check);
         self.calibration.validate(check);
         // A calibration move must never look like jaw motion to the gate (docs/calibration.md).
         check.require(

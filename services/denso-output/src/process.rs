@@ -75,7 +75,7 @@ pub fn run(start: Start, overrides: &Overrides) -> Result<ExitReason, Failure> {
         ports,
         mut heartbeat,
         ..
-    } = start.open()?;
+    } = start.open_realtime(&config.realtime)?;
     let commands = ports.subscriber::<Command>(Topic::Command, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let feedback = ports.publisher::<Feedback>(Topic::Feedback)?;
     heartbeat.status_mut().mode = mode.code();

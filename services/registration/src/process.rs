@@ -31,7 +31,7 @@ pub fn run(start: Start, store: Option<PathBuf>) -> Result<ExitReason, Failure> 
         ports,
         mut heartbeat,
         ..
-    } = start.open()?;
+    } = start.open_realtime(&config.realtime)?;
     let joints = ports.subscriber::<JointSample>(Topic::Joints, qos::STAGE_SUBSCRIBER_BUFFER)?;
     // Paced by the joints alone: the feedback and the session's model are read on each
     // wake-up (acquisition sends a model before the session's first sample), so they cost no

@@ -10,6 +10,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use dynreg_config::CellConfig;
+use dynreg_config::realtime::RealtimeConfig;
 use dynreg_config::wake::WakeMode;
 use dynreg_messages::ProcessKind;
 use dynreg_messages::service::Instance;
@@ -18,6 +19,7 @@ use crate::args::ProcessArgs;
 use crate::exit::{ExitReason, Failure, run_process};
 use crate::heartbeat::Heartbeat;
 use crate::ports::Ports;
+use crate::realtime::Scheduled;
 use crate::signals::Shutdown;
 use crate::wake::Pacing;
 
@@ -65,17 +67,34 @@ impl Start {
         Ok(self.args.instance()?)
     }
 
-    /// Opens the process, in this order: the SIGINT/SIGTERM handler, `SCHED_FIFO` at the
-    /// kind's priority when asked for ([`crate::realtime::request`]), the ports under this
-    /// process's node name, the heartbeat.
+    /// Opens a process that is never real-time (the recorder, the viewers): the
+    /// SIGINT/SIGTERM handler, the ports under this process's node name, the heartbeat.
     pub fn open(&self) -> Result<Process, Failure> {
+        self.open_scheduled(None)
+    }
+
+    /// Opens a pipeline stage: as [`Start::open`], scheduled as `[realtime]` says at the
+    /// kind's priority ([`crate::realtime::apply`]: `SCHED_FIFO`, locked memory) before its
+    /// ports are opened, so they are mapped into locked memory; the heartbeat says how it
+    /// ended up scheduled.
+    pub fn open_realtime(&self, realtime: &RealtimeConfig) -> Result<Process, Failure> {
+        self.open_scheduled(Some(realtime))
+    }
+
+    fn open_scheduled(&self, realtime: Option<&RealtimeConfig>) -> Result<Process, Failure> {
         let instance = self.instance()?;
         let shutdown = Shutdown::install()?;
-        if let Some(priority) = self.kind.realtime_priority() {
-            crate::realtime::request(self.kind.name(), priority);
-        }
+        let scheduled = match (self.kind.realtime_priority(), realtime) {
+            (Some(priority), Some(config)) => {
+                crate::realtime::apply(self.kind.name(), priority, config)
+            }
+            _ => Scheduled::NORMAL,
+        };
         let ports = Ports::new(instance.clone(), self.kind.name())?;
-        let heartbeat = Heartbeat::new(&ports, self.kind)?;
+        let mut heartbeat = Heartbeat::new(&ports, self.kind)?;
+        let status = heartbeat.status_mut();
+        status.scheduling = scheduled.scheduling.code();
+        status.rt_priority = scheduled.priority;
         Ok(Process {
             kind: self.kind,
             instance,

@@ -1,42 +1,188 @@
-//! Real-time scheduling for the pipeline stages, when the system allows it.
+//! Real-time scheduling for the pipeline stages, where the machine allows it (`[realtime]`,
+//! on by default; docs/realtime.md).
 //!
-//! On a shared two-core machine a normally scheduled stage can wait several milliseconds for
-//! a core, which is longer than the gate's hold time. `SCHED_FIFO` lets a stage that wakes
-//! (a sample arrived, a stale-input tick) run at once. Every stage sleeps between samples, so
-//! a real-time stage never starves the machine. Refusal (no privilege, a container without
-//! `CAP_SYS_NICE`) is not an error: the stage runs normally and says so.
+//! On a shared machine a normally scheduled stage can wait several milliseconds for a core,
+//! longer than the gate's hold time; measured here, `SCHED_FIFO` kept the set's e2e p99 near
+//! 150 µs beside two CPU-bound processes against 1.2-1.5 ms without it. Every stage sleeps
+//! between samples, so a real-time stage does not starve the machine, and the kernel's RT
+//! throttling (`kernel.sched_rt_runtime_us`, which `dynreg host-check` checks) bounds one
+//! that spins: the supervisor, at normal priority, still runs and kills it as hung.
+//!
+//! A refusal (no privilege, a container without `CAP_SYS_NICE`) is not an error: the stage
+//! runs normally, says so once in its log and in every heartbeat (`StageStatus.scheduling`).
 
-/// Asks for `SCHED_FIFO` at `priority` (1..=99) for the whole process when
-/// `DYNREG_REALTIME=1` is set (off by default: see docs/ARCHITECTURE.md, "Scheduling").
-/// Returns whether it was granted. Under `dynreg up` the plan's priority, passed in
-/// `DYNREG_RT_PRIORITY`, replaces `priority` (the process runner passes
-/// `ProcessKind::realtime_priority`, the same number, for a process started by hand).
-pub fn request(stage: &str, priority: i32) -> bool {
-    let priority = std::env::var("DYNREG_RT_PRIORITY")
+use dynreg_config::realtime::RealtimeConfig;
+use dynreg_messages::Scheduling;
+
+/// `DYNREG_REALTIME`: `1` asks for real-time whatever `[realtime] enabled` says, `0` turns it
+/// off (a test or a bench run that compares both).
+pub const REALTIME_ENV: &str = "DYNREG_REALTIME";
+/// `DYNREG_RT_PRIORITY`: the priority the supervisor hands over from the process plan.
+pub const RT_PRIORITY_ENV: &str = "DYNREG_RT_PRIORITY";
+
+/// How a process ended up scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Scheduled {
+    /// Normal, real-time, or real-time refused.
+    pub scheduling: Scheduling,
+    /// The `SCHED_FIFO` priority (0 when not real-time).
+    pub priority: u32,
+    /// Whether its memory is locked.
+    pub memory_locked: bool,
+}
+
+impl Scheduled {
+    /// A process that never asks (the recorder, the viewers, the tools).
+    pub const NORMAL: Scheduled = Scheduled {
+        scheduling: Scheduling::Normal,
+        priority: 0,
+        memory_locked: false,
+    };
+}
+
+/// Whether real-time is asked for: `DYNREG_REALTIME` when set to 0 or 1, else `enabled`.
+pub fn wanted(env: Option<&str>, enabled: bool) -> bool {
+    match env.map(str::trim) {
+        Some("1") => true,
+        Some("0") => false,
+        _ => enabled,
+    }
+}
+
+/// Schedules this process as `config` says for a stage of `priority` (1..=99; the plan's,
+/// replaced by `DYNREG_RT_PRIORITY` when the supervisor set it): `SCHED_FIFO`, the minimal
+/// timer slack, the CPUs of `[realtime] cpus`, and locked, pre-faulted memory.
+pub fn apply(stage: &str, priority: i32, config: &RealtimeConfig) -> Scheduled {
+    let priority = std::env::var(RT_PRIORITY_ENV)
         .ok()
         .and_then(|v| v.trim().parse::<i32>().ok())
-        .unwrap_or(priority);
-    if !std::env::var("DYNREG_REALTIME").is_ok_and(|v| v == "1") {
-        tracing::debug!(
-            stage,
-            "normal scheduling (set DYNREG_REALTIME=1 to ask for SCHED_FIFO)"
-        );
-        return false;
+        .unwrap_or(priority)
+        .clamp(1, 99);
+    let env = std::env::var(REALTIME_ENV).ok();
+    if !wanted(env.as_deref(), config.enabled) {
+        tracing::info!(stage, "normal scheduling ([realtime] enabled = false)");
+        return Scheduled::NORMAL;
     }
     let param = libc::sched_param {
-        sched_priority: priority.clamp(1, 99),
+        sched_priority: priority,
     };
     // SAFETY: plain syscall on this process (pid 0) with a valid sched_param.
     let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc == 0 {
-        tracing::info!(stage, priority, "running with SCHED_FIFO");
-        true
-    } else {
+    if rc != 0 {
         let e = std::io::Error::last_os_error();
         tracing::warn!(
             stage,
-            "real-time scheduling refused ({e}); running with normal priority"
+            priority,
+            "real-time scheduling refused ({e}); running with normal priority (docs/realtime.md)"
         );
-        false
+        return Scheduled {
+            scheduling: Scheduling::Refused,
+            priority: 0,
+            memory_locked: false,
+        };
+    }
+    // The default 50 µs timer slack would be added to every timed wait.
+    // SAFETY: prctl with PR_SET_TIMERSLACK takes one integer argument.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+    if !config.cpus.is_empty() {
+        pin(stage, &config.cpus);
+    }
+    let memory_locked = config.lock_memory && lock_memory(stage);
+    tracing::info!(stage, priority, memory_locked, "running with SCHED_FIFO");
+    Scheduled {
+        scheduling: Scheduling::Fifo,
+        priority: priority as u32,
+        memory_locked,
+    }
+}
+
+fn pin(stage: &str, cpus: &[u32]) {
+    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET only write inside it, and
+    // sched_setaffinity reads it for this process.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        for &cpu in cpus {
+            libc::CPU_SET(cpu as usize, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc != 0 {
+        let e = std::io::Error::last_os_error();
+        tracing::warn!(
+            stage,
+            ?cpus,
+            "[realtime] cpus refused ({e}); running on any CPU"
+        );
+    }
+}
+
+/// Locks the process's memory, present and future, when it may, and pre-faults the stack:
+/// a page faulted in or swapped out at run time is a stall. Without `CAP_IPC_LOCK` and an
+/// unlimited `RLIMIT_MEMLOCK` it does nothing (one warning): with a limit, every later
+/// mapping (iceoryx2's segments) would count against it and could fail.
+fn lock_memory(stage: &str) -> bool {
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes the struct it is given.
+    let unlimited = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut limit) } == 0
+        && limit.rlim_cur == libc::RLIM_INFINITY;
+    if !(unlimited || has_cap_ipc_lock()) {
+        tracing::warn!(
+            stage,
+            "memory not locked: no CAP_IPC_LOCK and RLIMIT_MEMLOCK is limited (docs/realtime.md)"
+        );
+        return false;
+    }
+    // SAFETY: mlockall takes flags only.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        let e = std::io::Error::last_os_error();
+        tracing::warn!(stage, "memory not locked ({e})");
+        return false;
+    }
+    prefault_stack();
+    true
+}
+
+fn has_cap_ipc_lock() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("CapEff:"))
+                .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
+        })
+        // CAP_IPC_LOCK is capability 14.
+        .is_some_and(|caps| caps & (1 << 14) != 0)
+}
+
+/// Touches 256 KiB of stack now, so that the loop's deepest call finds its pages present.
+#[inline(never)]
+fn prefault_stack() {
+    let mut stack = [0u8; 256 * 1024];
+    for i in (0..stack.len()).step_by(4096) {
+        // SAFETY: a volatile write inside the array, so the compiler keeps every touch.
+        unsafe { std::ptr::write_volatile(stack.as_mut_ptr().add(i), 1) };
+    }
+    std::hint::black_box(&stack);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_environment_overrides_the_configuration_either_way() {
+        assert!(wanted(None, true));
+        assert!(!wanted(None, false));
+        assert!(wanted(Some("1"), false));
+        assert!(!wanted(Some("0"), true));
+        assert!(
+            wanted(Some("yes"), true),
+            "anything else: the configuration"
+        );
+        assert!(!wanted(Some(""), false));
     }
 }

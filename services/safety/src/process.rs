@@ -44,7 +44,7 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
         ports,
         mut heartbeat,
         ..
-    } = start.open()?;
+    } = start.open_realtime(&config.realtime)?;
     let targets = ports.subscriber::<Target>(Topic::Target, qos::STAGE_SUBSCRIBER_BUFFER)?;
     // Paced by the targets: the output's feedback is read on every wake-up, and its
     // timeout is a deadline of the loop (`next_deadline_ns`), so it needs no wake-up.

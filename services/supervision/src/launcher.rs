@@ -27,8 +27,8 @@ use crate::process::SUPERVISOR_BINARY;
 use crate::run_dir::RunDir;
 
 /// The environment variable that carries a stage's `SCHED_FIFO` priority
-/// ([`ProcessKind::realtime_priority`]); read by `dynreg_runtime::realtime`.
-pub const RT_PRIORITY_ENV: &str = "DYNREG_RT_PRIORITY";
+/// ([`ProcessKind::realtime_priority`]), as `dynreg_runtime::realtime` reads it.
+pub use dynreg_runtime::realtime::RT_PRIORITY_ENV;
 
 /// How often a stop looks whether the process has exited.
 const STOP_POLL: Duration = Duration::from_millis(10);

@@ -8,7 +8,7 @@
 
 use dynreg_messages::{
     ControlOp, GateMode, GateState, HeaderFlags, Health, ModelOrigin, OutputMode, OutputRefusal,
-    OutputStatus, ProcessKind, Reasons, ReplyCode, SampleQuality, Source, TargetFlags,
+    OutputStatus, ProcessKind, Reasons, ReplyCode, SampleQuality, Scheduling, Source, TargetFlags,
 };
 use serde_json::{Map, Value, json};
 
@@ -275,6 +275,13 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
             "GateMode (gate), OutputMode (output) or Source (acquisition) code.".into()
         }
         ("dynreg.StageStatus", "health") => format!("Health code: {}.", code_list!(Health)),
+        ("dynreg.StageStatus", "scheduling") => format!(
+            "Scheduling code (0 = not recorded): {}.",
+            code_list!(Scheduling)
+        ),
+        ("dynreg.StageStatus", "rt_priority") => {
+            "The SCHED_FIFO priority when scheduling is fifo, else 0.".into()
+        }
         ("dynreg.StageStatus", "samples") => "Samples handled since start.".into(),
         ("dynreg.StageStatus", "late_periods") => "Periods skipped as too late.".into(),
         ("dynreg.StageStatus", "errors") => "Errors since start.".into(),
