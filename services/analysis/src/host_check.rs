@@ -112,6 +112,12 @@ fn check(fact: &'static str, found: String, verdict: Verdict, advice: &str) -> C
     }
 }
 
+/// `good`, or to change with `advice`.
+fn judged(fact: &'static str, found: String, good: bool, advice: &str) -> Check {
+    let verdict = if good { Verdict::Good } else { Verdict::Change };
+    check(fact, found, verdict, advice)
+}
+
 fn unknown(fact: &'static str, what: &str) -> Check {
     Check {
         fact,
@@ -167,16 +173,12 @@ fn kernel(root: &Path) -> Check {
     };
     let release = read(root, "proc/sys/kernel/osrelease").unwrap_or_default();
     let found = format!("{release} {version}").trim().to_owned();
-    if realtime || version.contains("PREEMPT_RT") {
-        check(FACT, found, Verdict::Good, "")
-    } else {
-        check(
-            FACT,
-            found,
-            Verdict::Change,
-            "boot a PREEMPT_RT kernel (Debian: linux-image-rt-amd64): without it a real-time stage still waits for non-preemptible kernel sections",
-        )
-    }
+    judged(
+        FACT,
+        found,
+        realtime || version.contains("PREEMPT_RT"),
+        "boot a PREEMPT_RT kernel (Debian: linux-image-rt-amd64): without it a real-time stage still waits for non-preemptible kernel sections",
+    )
 }
 
 fn throttling(root: &Path) -> Check {
@@ -209,16 +211,12 @@ fn rt_priority(l: Limits) -> Check {
         if l.cap_sys_nice { "yes" } else { "no" }
     );
     // The gate asks for 30, the highest of the plan's priorities.
-    if l.cap_sys_nice || l.rtprio >= 30 {
-        check(FACT, found, Verdict::Good, "")
-    } else {
-        check(
-            FACT,
-            found,
-            Verdict::Change,
-            "let the operator's group use SCHED_FIFO up to 30 (/etc/security/limits.d: `@dynreg - rtprio 30`), or the stages run at normal priority",
-        )
-    }
+    judged(
+        FACT,
+        found,
+        l.cap_sys_nice || l.rtprio >= 30,
+        "let the operator's group use SCHED_FIFO up to 30 (/etc/security/limits.d: `@dynreg - rtprio 30`), or the stages run at normal priority",
+    )
 }
 
 fn memlock(l: Limits) -> Check {
@@ -233,16 +231,12 @@ fn memlock(l: Limits) -> Check {
         if l.cap_ipc_lock { "yes" } else { "no" }
     );
     // A stage's resident set is a few tens of MiB (iceoryx2's segments included).
-    if l.cap_ipc_lock || l.memlock_bytes >= 256 << 20 {
-        check(FACT, found, Verdict::Good, "")
-    } else {
-        check(
-            FACT,
-            found,
-            Verdict::Change,
-            "allow locking memory (/etc/security/limits.d: `@dynreg - memlock unlimited`), so no page of a stage is paged out or faulted in at run time",
-        )
-    }
+    judged(
+        FACT,
+        found,
+        l.cap_ipc_lock || l.memlock_bytes >= 256 << 20,
+        "allow locking memory (/etc/security/limits.d: `@dynreg - memlock unlimited`), so no page of a stage is paged out or faulted in at run time",
+    )
 }
 
 fn cpus(root: &Path) -> Check {
@@ -265,16 +259,12 @@ fn cpus(root: &Path) -> Check {
         nohz
     );
     // Acquisition, registration, gate and output, and one core for everything else.
-    if online.len() >= 5 && isolated.len() >= 4 {
-        check(FACT, found, Verdict::Good, "")
-    } else {
-        check(
-            FACT,
-            found,
-            Verdict::Change,
-            "give the four pipeline stages cores of their own: at least 5 CPUs, 4 isolated (isolcpus=managed_irq,domain,1-4 nohz_full=1-4 rcu_nocbs=1-4), the stages pinned there (`[realtime] cpus`)",
-        )
-    }
+    judged(
+        FACT,
+        found,
+        online.len() >= 5 && isolated.len() >= 4,
+        "give the four pipeline stages cores of their own: at least 5 CPUs, 4 isolated (isolcpus=managed_irq,domain,1-4 nohz_full=1-4 rcu_nocbs=1-4), the stages pinned there (`[realtime] cpus`)",
+    )
 }
 
 fn governor(root: &Path) -> Check {
@@ -307,16 +297,12 @@ fn governor(root: &Path) -> Check {
         );
     }
     let found = governors.join(", ");
-    if governors.iter().all(|g| g == "performance") {
-        check(FACT, found, Verdict::Good, "")
-    } else {
-        check(
-            FACT,
-            found,
-            Verdict::Change,
-            "set the governor to performance (cpupower frequency-set -g performance): a core that clocks down wakes up slower",
-        )
-    }
+    judged(
+        FACT,
+        found,
+        governors.iter().all(|g| g == "performance"),
+        "set the governor to performance (cpupower frequency-set -g performance): a core that clocks down wakes up slower",
+    )
 }
 
 fn idle(root: &Path) -> Check {
