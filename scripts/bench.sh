@@ -5,7 +5,14 @@
 # and restart-to-first-sample per stage. Prints the table; writes OUT/bench.json,
 # OUT/bench.png, OUT/bench.txt and each round's folder (OUT/rounds/).
 #
-#   scripts/bench.sh [--bin-dir DIR] [--config FILE] [--out DIR] [--label TEXT] [-- dynreg-bench OPTIONS]
+#   scripts/bench.sh [--bin-dir DIR] [--config FILE] [--out DIR] [--label TEXT]
+#                    [--load N] [--realtime on|off] [-- dynreg-bench OPTIONS]
+#
+# --load N: N CPU-bound processes and a writer that fsyncs 1 MiB at a time run beside both
+# chains for the whole benchmark (started and stopped by this script), as a busy cell PC.
+# --realtime on|off: both chains real-time (the pipeline's stages and the UDP chain's
+# stand-ins at the same SCHED_FIFO priorities) or both normally scheduled; default: as
+# `[realtime]` says (on). The label says which.
 #
 # --bin-dir: the dynreg binaries to measure (e.g. another checkout's target/release);
 # default: this checkout's release build (built first). They are copied into OUT/bin first,
@@ -23,14 +30,18 @@ bin_dir=""
 config=""
 out=""
 label=""
+load=0
+realtime=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --bin-dir) bin_dir=$2; shift 2 ;;
     --config) config=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --label) label=$2; shift 2 ;;
+    --load) load=$2; shift 2 ;;
+    --realtime) realtime=$2; shift 2 ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     *) echo "bench.sh: unknown option $1 (dynreg-bench options go after --)" >&2; exit 2 ;;
   esac
 done
@@ -59,7 +70,30 @@ for b in $(plan_binaries "$bin_dir/dynreg" --config "$config" --output null); do
   cp "$bin_dir/$b" "$out/bin/"
 done
 cp "$bin/dynreg-bench" "$bin/dynreg-bench-udp" "$out/bin/"
-trap 'rm -rf "$out/bin"' EXIT
+case "$load" in ''|*[!0-9]*) echo "bench.sh: --load N: expected a number of processes" >&2; exit 2 ;; esac
+case "$realtime" in
+  '') ;;
+  on) export DYNREG_REALTIME=1; label="$label, real-time on" ;;
+  off) export DYNREG_REALTIME=0; label="$label, real-time off" ;;
+  *) echo "bench.sh: --realtime on|off, not $realtime" >&2; exit 2 ;;
+esac
+load_pids=()
+stop_load() {
+  for p in "${load_pids[@]}"; do kill "$p" 2>/dev/null || true; done
+  for p in "${load_pids[@]}"; do wait "$p" 2>/dev/null || true; done
+  rm -f "$out/load.fsync"
+}
+trap 'stop_load; rm -rf "$out/bin"' EXIT
+if [ "$load" -gt 0 ]; then
+  for _ in $(seq 1 "$load"); do
+    sh -c 'while :; do :; done' &
+    load_pids+=($!)
+  done
+  sh -c "while :; do dd if=/dev/zero of='$out/load.fsync' bs=64k count=16 conv=fsync status=none; done" &
+  load_pids+=($!)
+  label="$label, load $load CPU + fsync"
+  echo "== load: $load CPU-bound processes and an fsync writer (pids ${load_pids[*]})" >&2
+fi
 
 "$out/bin/dynreg-bench" --bin-dir "$out/bin" --udp-bin "$out/bin/dynreg-bench-udp" \
   --config "$config" --out "$out" --label "$label" "$@"

@@ -1,6 +1,7 @@
 //! One baseline chain for one round: `dynreg-bench-udp` as sink, two relays and source,
 //! started downstream first so that each knows where to send.
 
+use dynreg_runtime::realtime::RT_PRIORITY_ENV;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -65,6 +66,10 @@ impl UdpChain {
                          announces: bool|
          -> Result<Option<u16>, BenchError> {
             let mut c = Command::new(udp_bin);
+            // The priority of the pipeline stage in its place, so that the two chains are
+            // compared at the same priority (both real-time, or neither: `[realtime]`,
+            // `DYNREG_REALTIME`).
+            c.env(RT_PRIORITY_ENV, udp::stand_in_for(name).to_string());
             c.args(&args)
                 .stdin(Stdio::null())
                 .stdout(if announces {

@@ -287,6 +287,20 @@ pub fn trace_of(source: (&Path, &str), sink: (&Path, &str)) -> Result<Trace, Udp
     Ok(Trace { sent, arrived })
 }
 
+/// The `SCHED_FIFO` priority of the pipeline stage a process of the chain stands in for:
+/// the source for the acquisition, relay 1 for registration, relay 2 for the gate, the sink
+/// for the output (as `ProcessKind::realtime_priority` gives them).
+pub fn stand_in_for(name: &str) -> i32 {
+    use dynreg_messages::ProcessKind;
+    let kind = match name {
+        "source" => ProcessKind::Acquisition,
+        "relay-1" => ProcessKind::Registration,
+        "relay-2" => ProcessKind::Safety,
+        _ => ProcessKind::Output,
+    };
+    kind.realtime_priority().unwrap_or(1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -328,5 +342,15 @@ mod tests {
         assert_eq!((r.expected, r.delivered, r.lost), (3, 2, 1));
         let e = trace_of((p, "1 100\n2\n"), (p, "")).unwrap_err();
         assert!(matches!(e, UdpError::BadRecord { line: 2, .. }), "{e}");
+    }
+
+    #[test]
+    fn each_stand_in_has_the_priority_of_the_stage_in_its_place() {
+        use dynreg_messages::ProcessKind;
+        let p = |k: ProcessKind| k.realtime_priority().unwrap();
+        assert_eq!(stand_in_for("source"), p(ProcessKind::Acquisition));
+        assert_eq!(stand_in_for("relay-1"), p(ProcessKind::Registration));
+        assert_eq!(stand_in_for("relay-2"), p(ProcessKind::Safety));
+        assert_eq!(stand_in_for("sink"), p(ProcessKind::Output));
     }
 }

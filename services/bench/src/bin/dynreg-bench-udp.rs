@@ -53,6 +53,18 @@ enum Role {
 }
 
 fn run(args: Args) -> Result<(), udp::UdpError> {
+    // Scheduled as the pipeline stage it stands in for (`dynreg-bench` passes that stage's
+    // priority; `DYNREG_REALTIME=0` turns it off for both chains).
+    let name = match &args.role {
+        Role::Source { .. } => "source",
+        Role::Relay { .. } => "relay",
+        Role::Sink { .. } => "sink",
+    };
+    dynreg_runtime::realtime::apply(
+        name,
+        udp::stand_in_for(name),
+        &dynreg_config::realtime::RealtimeConfig::default(),
+    );
     match args.role {
         Role::Source {
             to,
