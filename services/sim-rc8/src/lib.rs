@@ -61,6 +61,8 @@ pub mod arm;
 pub mod call_log;
 mod controller;
 pub mod motion_log;
+pub mod options;
+pub mod process;
 pub mod truth;
 
 use std::net::SocketAddr;

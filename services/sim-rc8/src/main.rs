@@ -12,15 +12,11 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc;
-use std::time::Duration;
 
-use anyhow::Context;
 use clap::Parser;
-use dynreg_config::CellConfig;
 use dynreg_kinematics::denso::AngleConvention;
-use dynreg_sim_rc8::{ControllerConvention, SimConfig, SimController};
+use dynreg_sim_rc8::ControllerConvention;
+use dynreg_sim_rc8::options::{Options, Transports};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -65,146 +61,43 @@ struct Args {
     instance: Option<String>,
 }
 
-/// Set by SIGUSR1: drop every connection.
-static DISCONNECT: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigusr1(_: libc::c_int) {
-    // Only an atomic store: async-signal-safe.
-    DISCONNECT.store(true, Ordering::SeqCst);
+impl Args {
+    fn into_options(self) -> Options {
+        Options {
+            listen: self.listen,
+            transports: Transports::from_flags(self.udp, self.udp_only),
+            config: self.config,
+            no_program: self.no_program,
+            motion_log: self.motion_log,
+            call_log: self.call_log,
+            flip_joint: self.flip_joint,
+            p_angles: self.p_angles,
+            instance: self.instance,
+        }
+    }
 }
-
-/// Set by SIGUSR2: a servo error.
-static SERVO_ERROR: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigusr2(_: libc::c_int) {
-    // Only an atomic store: async-signal-safe.
-    SERVO_ERROR.store(true, Ordering::SeqCst);
-}
-
-/// How long the controller keeps serving after its supervisor died (see `run`).
-const STOP_GRACE: std::time::Duration = std::time::Duration::from_millis(300);
 
 fn main() {
-    if let Err(e) = run() {
+    let options = Args::parse().into_options();
+    if let Err(e) = dynreg_sim_rc8::process::run(&options) {
         eprintln!("dynreg-sim-rc8: {}", one_line(&e));
         std::process::exit(1);
     }
 }
 
 /// The error and its causes on one line, skipping a cause its parent already quotes.
-fn one_line(e: &anyhow::Error) -> String {
+fn one_line(e: &dyn std::error::Error) -> String {
     let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
+    let mut cause = Some(e);
+    while let Some(e) = cause {
+        let text = e.to_string();
         if !out.contains(&text) {
             if !out.is_empty() {
                 out.push_str(": ");
             }
             out.push_str(&text);
         }
+        cause = e.source();
     }
     out
-}
-
-fn run() -> anyhow::Result<()> {
-    let args = Args::parse();
-    // Under `dynreg up`: SIGTERM (the clean stop below) when the supervisor dies.
-    let supervisor = dynreg_runtime::parent::exit_with_supervisor()?;
-    let cell = CellConfig::load(&args.config)?;
-    let mut config = SimConfig::from_cell(&cell);
-    if args.no_program {
-        config.program_variable = None;
-    }
-    config.motion_log = args.motion_log.clone();
-    config.call_log = args.call_log.clone();
-    config.convention.flip_joint = args.flip_joint;
-    if let Some(angles) = args.p_angles {
-        config.convention.p_angles = angles;
-    }
-    let sim = SimController::new(config).context("cannot build the simulated controller")?;
-    let (tx, rx) = mpsc::channel();
-    ctrlc::set_handler(move || {
-        let _ = tx.send(());
-    })
-    .context("cannot install the signal handler")?;
-    // SAFETY: the handler only stores to an atomic.
-    let handler = on_sigusr1 as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    if unsafe { libc::signal(libc::SIGUSR1, handler) } == libc::SIG_ERR {
-        anyhow::bail!("cannot install the SIGUSR1 handler");
-    }
-    let handler2 = on_sigusr2 as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    // SAFETY: the handler only stores to an atomic.
-    if unsafe { libc::signal(libc::SIGUSR2, handler2) } == libc::SIG_ERR {
-        anyhow::bail!("cannot install the SIGUSR2 handler");
-    }
-    let truth = match &args.instance {
-        Some(name) => {
-            let instance = dynreg_messages::service::Instance::new(name)
-                .map_err(|e| anyhow::anyhow!("--instance: {e}"))?;
-            Some(dynreg_sim_rc8::truth::TruthPublisher::start(
-                sim.clone(),
-                instance,
-            ))
-        }
-        None => None,
-    };
-    let mut servers = serve(&sim, &args, args.listen)?;
-    // The port actually bound (after a port-0 bind): a disconnect serves that one again.
-    let listen = servers.first().map_or(args.listen, |s| s.local_addr());
-    // Until SIGINT/SIGTERM, checking for a disconnect every 20 ms.
-    // Until SIGINT/SIGTERM, checking for a servo error every 20 ms too.
-    while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(Duration::from_millis(20)) {
-        if SERVO_ERROR.swap(false, Ordering::SeqCst) {
-            let was = sim.servo_error();
-            eprintln!(
-                "dynreg-sim-rc8: SIGUSR2: servo error (slave mode {}, motors off)",
-                if was { "ended" } else { "was off" }
-            );
-        }
-        if DISCONNECT.swap(false, Ordering::SeqCst) {
-            for s in servers.drain(..) {
-                s.stop();
-            }
-            eprintln!("dynreg-sim-rc8: SIGUSR1: dropped every connection");
-            servers = serve(&sim, &args, listen)?;
-        }
-    }
-    // A real controller outlives the set. When the supervisor died, every stage got SIGTERM
-    // at once: keep serving a moment so the output's final hold still reaches the arm.
-    if supervisor.is_some_and(dynreg_runtime::parent::supervisor_gone) {
-        std::thread::sleep(STOP_GRACE);
-    }
-    for s in servers {
-        s.stop();
-    }
-    if let Some(t) = truth {
-        t.stop();
-    }
-    Ok(())
-}
-
-/// Serves TCP (unless `--udp-only`) and UDP (with `--udp`/`--udp-only`) on `listen`.
-fn serve(
-    sim: &SimController,
-    args: &Args,
-    listen: SocketAddr,
-) -> anyhow::Result<Vec<dynreg_bcap::server::ServerHandle>> {
-    let mut servers = Vec::new();
-    if !args.udp_only {
-        let s = sim
-            .serve_tcp(listen)
-            .with_context(|| format!("cannot listen on {listen} (tcp)"))?;
-        println!("listening on {} (tcp)", s.local_addr());
-        servers.push(s);
-    }
-    if args.udp || args.udp_only {
-        // Same port as TCP (after a port-0 TCP bind, the port TCP got).
-        let addr = servers.first().map_or(listen, |s| s.local_addr());
-        let s = sim
-            .serve_udp(addr)
-            .with_context(|| format!("cannot listen on {addr} (udp)"))?;
-        println!("listening on {} (udp)", s.local_addr());
-        servers.push(s);
-    }
-    Ok(servers)
 }
