@@ -19,6 +19,9 @@ use dynreg_hci::protocol::{
 };
 use dynreg_hci::{DataPacket, HciError};
 
+pub mod options;
+pub mod process;
+pub mod profile_motion;
 pub mod pty;
 
 /// Angles an arm can report (0..5 joints, 6 = rotary table).
