@@ -183,10 +183,12 @@ pub fn arm_spec(cell: &CellConfig, serial: &str) -> Result<ArmSpec, OptionsError
         std::array::from_fn(|i| (rows[i].alpha_rad, rows[i].a_mm, rows[i].d_mm));
     let cpr = cell.counts_per_rev();
     let counts: [u32; 6] = std::array::from_fn(|i| cpr.get(i).copied().unwrap_or(0));
-    let mut spec = ArmSpec::from_table(&table, rows[BETA_ROW].beta_rad, counts)
-        .map_err(|source| OptionsError::Wire {
-            file: file(),
-            source,
+    let mut spec =
+        ArmSpec::from_table(&table, rows[BETA_ROW].beta_rad, counts).map_err(|source| {
+            OptionsError::Wire {
+                file: file(),
+                source,
+            }
         })?;
     spec.serial_number = serial.to_owned();
     Ok(spec)
@@ -301,9 +303,11 @@ mod tests {
         // BETA on the first row: the configuration allows it, the HCI wire does not
         assert_ne!(BETA_ROW, 0);
         let file = repo_config();
-        let text = std::fs::read_to_string(&file)
-            .unwrap()
-            .replacen("[[digitizer.dh]]", "[[digitizer.dh]]\nbeta_deg = 0.5", 1);
+        let text = std::fs::read_to_string(&file).unwrap().replacen(
+            "[[digitizer.dh]]",
+            "[[digitizer.dh]]\nbeta_deg = 0.5",
+            1,
+        );
         let cell = CellConfig::parse(&text, &file).unwrap();
         let e = arm_spec(&cell, "EMU-0001").unwrap_err();
         assert!(matches!(e, OptionsError::Beta { row: 0, .. }), "{e:?}");

@@ -104,7 +104,10 @@ mod tests {
                 let step = std::f64::consts::TAU / f64::from(cpr[i]);
                 let counts = q[i] / step;
                 // whole counts, near home (noise is a few counts at most)
-                assert!((counts - counts.round()).abs() < 1e-6, "joint {i}: {counts}");
+                assert!(
+                    (counts - counts.round()).abs() < 1e-6,
+                    "joint {i}: {counts}"
+                );
                 assert!((q[i] - home[i]).abs() < 20.0 * step, "joint {i}");
             }
         }

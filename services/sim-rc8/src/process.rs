@@ -271,7 +271,16 @@ mod tests {
         let e = Serving::start(sim(), Transports::Tcp, addr)
             .err()
             .expect("the address is taken");
-        assert!(matches!(e, ProcessError::Listen { transport: "tcp", .. }), "{e:?}");
+        assert!(
+            matches!(
+                e,
+                ProcessError::Listen {
+                    transport: "tcp",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
         assert_eq!(e.to_string(), format!("cannot listen on {addr} (tcp)"));
     }
 }
