@@ -238,7 +238,9 @@ fn collect(instance: &Instance, run_dir: Option<&Path>) -> anyhow::Result<Report
     };
     let mut registration_to_arm = None;
     let mut gate_armed_with = None;
-    for stage in ProcessKind::ALL {
+    // The processes with a heartbeat (the simulated controller has none: it is watched as a
+    // process by the supervisor, not here).
+    for stage in ProcessKind::ALL.iter().filter(|k| k.has_heartbeat()) {
         let node = nodes
             .iter()
             .find(|(n, _, alive)| n == stage.name() && *alive);
