@@ -35,18 +35,21 @@ plan_file() {
     python3 -c 'import json, sys; print(json.load(sys.stdin)["run_dir"][sys.argv[1]])' "$name"
 }
 
-# register_and_arm BIN: captures a registration (retrying for up to 10 s while the set comes
-# up: `dynreg register` is refused until registration has samples) and arms exactly that one,
+# register_and_arm BIN: captures a registration (retrying for about 10 s while the set comes
+# up and until the jaw is still: `dynreg register` is refused until then) and arms exactly that one,
 # by the id `dynreg register` prints. Prints both replies; fails naming the last reply.
 register_and_arm() {
   local bin=$1 reply="" registration=""
-  for _ in $(seq 1 50); do
+  # Every 20 ms: a moving profile (the soak's sinusoid) is still long enough for a capture
+  # only near its turning points (`[registration.capture] still_ms`), which a slower retry
+  # can miss every time.
+  for _ in $(seq 1 500); do
     if reply=$("$bin/dynreg" register); then
       echo "$reply"
       registration=$(printf '%s\n' "$reply" | sed -n 's/^arm it with: dynreg arm --registration \([0-9a-f]\{16\}\)$/\1/p')
       break
     fi
-    sleep 0.2
+    sleep 0.02
   done
   [ -n "$registration" ] || { echo "$(basename "$0"): registration was refused: $reply" >&2; return 1; }
   # A passing refusal (the newest target older than the hold bound, as when a busy host
