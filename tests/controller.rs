@@ -13,7 +13,7 @@ use dynreg_messages::{Command, ControlOp, GateState, ProcessKind, Reasons, Reply
 use dynreg_recording::read::Recording;
 use dynreg_runtime::{Ports, TopicSubscriber, now_ns};
 use dynreg_sim_rc8::motion_log::{self, LoggedTarget};
-use dynreg_system_tests::{Set, commission_robot, point_config_at, repo};
+use dynreg_system_tests::{HostWitness, Set, commission_robot, point_config_at, repo};
 
 /// Every command seen so far, and a way to wait on them.
 struct Watch {
@@ -292,6 +292,7 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
     }
 
     // The attack: the acquisition swapped for the replay while armed.
+    let witness = HostWitness::start();
     set.stop("acquisition");
     let copy_s = copy.display().to_string();
     let t_swap = now_ns();
@@ -341,17 +342,40 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
         replayed.iter().all(|c| c.motion_allowed == 0),
         "a replayed sample was commanded with motion allowed"
     );
+    let late = witness.max_late_ns_within(t_swap, t_end);
     set.stop_all();
 
-    // The arm's side: nothing accepted from the disarm on.
-    // (The output's final hold at the stop writes P0 where the arm stands: after t_end.)
+    // The wire: the output sent the controller no command the gate made from the disarm on
+    // (each feedback names the command it answers; `t_out_sent_ns` set: it went out).
+    let recording = Recording::read(&recording).expect("the recording");
+    let sent_after: Vec<u64> = recording
+        .feedback
+        .iter()
+        .map(|f| f.payload.header.timeline)
+        .filter(|t| {
+            t.t_out_sent_ns != 0 && t.t_gate_send_ns >= t_disarmed && t.t_gate_send_ns < t_end
+        })
+        .map(|t| t.t_gate_send_ns)
+        .collect();
+    assert!(
+        sent_after.is_empty(),
+        "{} commands made after the replay took over went to the controller",
+        sent_after.len()
+    );
+    // The arm's side: what it accepted after the disarm was in flight before it: accepted
+    // within the output's timeout of it, plus however late the host ran a normal-priority
+    // process meanwhile (the simulated controller is one; the gate and the output are
+    // real-time). (The output's final hold at the stop writes P0 where the arm stands: after
+    // t_end.)
+    let in_flight_ns = (20.0e6) as u64 + late;
     let after: Vec<LoggedTarget> = wire(&set)
         .into_iter()
-        .filter(|t| t.t_ns >= t_disarmed && t.t_ns < t_end)
+        .filter(|t| t.t_ns >= t_disarmed + in_flight_ns && t.t_ns < t_end)
         .collect();
     assert!(
         after.is_empty(),
-        "{} targets reached the arm after the replay took over",
-        after.len()
+        "{} targets reached the arm more than {:.1} ms after the replay took over",
+        after.len(),
+        in_flight_ns as f64 / 1e6
     );
 }
