@@ -61,34 +61,17 @@ pub struct Limits {
 impl Limits {
     /// This process's.
     pub fn of_this_process(root: &Path) -> Limits {
-        let limit = |resource| {
-            let mut r = libc::rlimit {
-                rlim_cur: 0,
-                rlim_max: 0,
-            };
-            // SAFETY: getrlimit writes the struct it is given; the resource is a valid one.
-            if unsafe { libc::getrlimit(resource, &mut r) } == 0 {
-                if r.rlim_cur == libc::RLIM_INFINITY {
-                    u64::MAX
-                } else {
-                    r.rlim_cur
-                }
-            } else {
-                0
-            }
+        use dynreg_bb::privileges::{
+            CAP_IPC_LOCK, CAP_SYS_NICE, effective_capabilities, has, soft_limit,
         };
         let caps = read(root, "proc/self/status")
-            .and_then(|s| {
-                s.lines()
-                    .find_map(|l| l.strip_prefix("CapEff:"))
-                    .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
-            })
+            .map(|s| effective_capabilities(&s))
             .unwrap_or(0);
         Limits {
-            rtprio: limit(libc::RLIMIT_RTPRIO),
-            memlock_bytes: limit(libc::RLIMIT_MEMLOCK),
-            cap_sys_nice: caps & (1 << 23) != 0,
-            cap_ipc_lock: caps & (1 << 14) != 0,
+            rtprio: soft_limit(libc::RLIMIT_RTPRIO).unwrap_or(0),
+            memlock_bytes: soft_limit(libc::RLIMIT_MEMLOCK).unwrap_or(0),
+            cap_sys_nice: has(caps, CAP_SYS_NICE),
+            cap_ipc_lock: has(caps, CAP_IPC_LOCK),
         }
     }
 }

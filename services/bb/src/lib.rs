@@ -6,12 +6,14 @@
 //! - [`utc`]: a Unix time as a UTC calendar date and time, and its text forms;
 //! - [`backoff`]: an exponential backoff (doubling delays up to a maximum);
 //! - [`numbers`]: comma-separated number arguments (`x,y,z,rx,ry,rz` poses, joint lists);
+//! - [`privileges`]: this process's resource limits and capabilities;
 //! - [`process`]: this process's identity (pid and uid), as requests carry it;
 //! - [`progress`]: how far long work is, and the time left, in words.
 
 pub mod backoff;
 pub mod clock;
 pub mod numbers;
+pub mod privileges;
 pub mod process;
 pub mod progress;
 pub mod utc;

@@ -122,14 +122,9 @@ fn pin(stage: &str, cpus: &[u32]) {
 /// unlimited `RLIMIT_MEMLOCK` it does nothing (one warning): with a limit, every later
 /// mapping (iceoryx2's segments) would count against it and could fail.
 fn lock_memory(stage: &str) -> bool {
-    let mut limit = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit writes the struct it is given.
-    let unlimited = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut limit) } == 0
-        && limit.rlim_cur == libc::RLIM_INFINITY;
-    if !(unlimited || has_cap_ipc_lock()) {
+    use dynreg_bb::privileges::{CAP_IPC_LOCK, has, soft_limit, this_process_capabilities};
+    let unlimited = soft_limit(libc::RLIMIT_MEMLOCK) == Some(u64::MAX);
+    if !(unlimited || has(this_process_capabilities(), CAP_IPC_LOCK)) {
         tracing::warn!(
             stage,
             "memory not locked: no CAP_IPC_LOCK and RLIMIT_MEMLOCK is limited (docs/realtime.md)"
@@ -144,18 +139,6 @@ fn lock_memory(stage: &str) -> bool {
     }
     prefault_stack();
     true
-}
-
-fn has_cap_ipc_lock() -> bool {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("CapEff:"))
-                .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())
-        })
-        // CAP_IPC_LOCK is capability 14.
-        .is_some_and(|caps| caps & (1 << 14) != 0)
 }
 
 /// Touches 256 KiB of stack now, so that the loop's deepest call finds its pages present.
