@@ -6,6 +6,13 @@
 #
 #   scripts/soak.sh --minutes N [--out DIR] [--profile NAME (default sinusoid)]
 #                   [--config FILE] [--window-s S (default 300)] [--every-s S (default 300)]
+#                   [--stall AT_S:MS[:set]]...
+#
+# --stall AT_S:MS stops the acquisition (SIGSTOP) for MS milliseconds AT_S seconds into the soak,
+# as a host stall would; `:set` stops every process of the set at once instead (but the
+# simulated controller, which stands for the robot's own computer). A stall shorter
+# than `[safety] fault_after_ms` must end in a hold and then tracking again, without an operator
+# (docs/gate.md); the report says how long the gate took to track again after each one.
 #
 # The binaries and the configuration are copied into DIR/bin and DIR/config first, so that a
 # rebuild or an edit in the working tree meanwhile cannot change the set under the soak.
@@ -24,6 +31,7 @@ profile=sinusoid   # periodic for ever, slower than the gate's motion limits: th
 config=config/dynreg.toml
 window_s=300
 every_s=300
+stalls=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --minutes) minutes=$2; shift 2 ;;
@@ -32,13 +40,22 @@ while [ $# -gt 0 ]; do
     --config) config=$2; shift 2 ;;
     --window-s) window_s=$2; shift 2 ;;
     --every-s) every_s=$2; shift 2 ;;
-    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+    --stall) stalls+=("$2"); shift 2 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "soak.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
 case "$minutes" in ''|*[!0-9.]*) echo "soak.sh: --minutes N is required (a number)" >&2; exit 2 ;; esac
 seconds=$(awk -v m="$minutes" 'BEGIN { printf "%d", m * 60 }')
 [ "$seconds" -gt 0 ] || { echo "soak.sh: --minutes must be positive" >&2; exit 2; }
+for st in "${stalls[@]}"; do
+  case "$st" in
+    [0-9]*:[0-9]*|[0-9]*:[0-9]*:set) ;;
+    *) echo "soak.sh: --stall AT_S:MS[:set], not $st" >&2; exit 2 ;;
+  esac
+  at=${st%%:*}
+  [ "$at" -lt "$seconds" ] || { echo "soak.sh: --stall $st: $at s is past the soak's end" >&2; exit 2; }
+done
 
 [ -n "$out" ] || out="runs/soak-$(run_stamp)"
 refuse_used_run_folder soak.sh "$out"
@@ -119,6 +136,61 @@ events=$(plan_file "$bin/dynreg" events --config "$config" --run "$out")
 recording=$(plan_file "$bin/dynreg" recording --config "$config" --run "$out")
 sup_log=$(plan_file "$bin/dynreg" supervisor_log --config "$config" --run "$out")
 
+# gate_state: the gate's state as `dynreg status` reports it (`tracking`, `holding`, ...).
+gate_state() {
+  "$bin/dynreg" status --instance "$instance" --json 2>/dev/null | python3 -c '
+import json, sys
+for s in json.load(sys.stdin)["stages"]:
+    if s["stage"] == "safety":
+        print((s["state"] or "-").split(" ")[0])
+' 2>/dev/null || echo "-"
+}
+
+# stall SPEC: stop the acquisition (or, with :set, every process of the set) for MS ms, then
+# report how long the gate took to track again (polled every 20 ms, for up to 30 s).
+stall() {
+  local spec=$1 ms who victims f pid t_cont t_back state
+  ms=${spec#*:}; who=acquisition
+  case "$ms" in *:set) ms=${ms%:set}; who=set ;; esac
+  victims=()
+  if [ "$who" = set ]; then
+    # The simulated controller stands for the robot's own computer: it does not stall with
+    # the cell PC.
+    for f in "$pids"/*.pid; do
+      [ "$(basename "$f")" != sim-rc8.pid ] || continue
+      pid=$(cat "$f" 2>/dev/null || true); [ -n "$pid" ] && victims+=("$pid")
+    done
+  else
+    victims+=("$(cat "$pids/acquisition.pid")")
+  fi
+  kill -STOP "${victims[@]}"
+  sleep "$(awk -v m="$ms" 'BEGIN { printf "%.3f", m / 1000 }')"
+  kill -CONT "${victims[@]}"
+  t_cont=$(date +%s%N)
+  # The heartbeats come at ~10 Hz: first the hold (a heartbeat sent before the stall may still
+  # say tracking), then tracking again.
+  state=-; held=-
+  while [ $(( $(date +%s%N) - t_cont )) -lt 2000000000 ]; do
+    state=$(gate_state)
+    [ "$state" = tracking ] || { held=$state; break; }
+    sleep 0.02
+  done
+  while [ $(( $(date +%s%N) - t_cont )) -lt 30000000000 ]; do
+    state=$(gate_state)
+    [ "$state" = tracking ] && break
+    sleep 0.02
+  done
+  t_back=$(date +%s%N)
+  local what="stall ($who stopped $ms ms at t+$(( $(date +%s) - t0 ))s)"
+  if [ "$held" = - ]; then
+    echo "soak: $what: no heartbeat showed a hold; the gate is $state" | tee -a "$out/stalls.txt"
+  elif [ "$state" = tracking ]; then
+    echo "soak: $what: the gate was $held, and tracks again $(( (t_back - t_cont) / 1000000 )) ms after it" | tee -a "$out/stalls.txt"
+  else
+    echo "soak: $what: the gate was $held, and is $state 30 s after it" | tee -a "$out/stalls.txt"
+  fi
+}
+
 stop() { "$bin/dynreg" down --run "$out" >/dev/null 2>&1 || true; }
 trap stop EXIT
 
@@ -146,14 +218,27 @@ t0=$(date +%s)
 snapshot start
 end=$(( t0 + seconds ))
 next=$(( t0 + every_s ))
+pending=("${stalls[@]}")
 while :; do
   now=$(date +%s)
   [ "$now" -lt "$end" ] || break
+  # Stalls fall between snapshots: the loop wakes for whichever is due first.
+  left=()
+  for st in "${pending[@]}"; do
+    if [ "$now" -ge $(( t0 + ${st%%:*} )) ]; then stall "$st"; else left+=("$st"); fi
+  done
+  pending=("${left[@]}")
+  for st in "${pending[@]}"; do
+    [ $(( t0 + ${st%%:*} )) -lt "$next" ] && next_stall=$(( t0 + ${st%%:*} )) || true
+  done
   if ! kill -0 "$sup" 2>/dev/null; then
     echo "soak.sh: dynreg up exited during the soak (see $events)" >&2
     break
   fi
   wake=$(( next < end ? next : end ))
+  if [ -n "${next_stall:-}" ] && [ "$next_stall" -lt "$wake" ]; then wake=$next_stall; fi
+  next_stall=""
+  now=$(date +%s)
   sleep $(( wake - now > 0 ? wake - now : 1 ))
   if [ "$(date +%s)" -ge "$next" ] && [ "$(date +%s)" -lt "$end" ]; then
     el=$(( $(date +%s) - t0 ))
@@ -198,4 +283,6 @@ restarts=$(grep -c 'restart' "$events" 2>/dev/null || true)
     "$out/load.tsv" "$out/procs.tsv"
   echo
   echo "supervisor events mentioning a restart: ${restarts:-0} (see $events)"
+  [ ! -f "$out/stalls.txt" ] || { echo; cat "$out/stalls.txt"; }
+  echo "the gate at the end: $(grep -m1 '^ *safety' "$out/status-end.txt" 2>/dev/null || echo unknown)"
 } | tee "$out/soak.txt"
