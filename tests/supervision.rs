@@ -1,6 +1,8 @@
 //! Nothing runs unsupervised: `dynreg up` killed with SIGKILL takes its whole set with it,
 //! the gate and the output leaving a hold on the wire, and `dynreg down` afterwards tells
-//! the truth.
+//! the truth. It dies beside two CPU-bound processes, as on a busy cell PC: the recorder
+//! (normally scheduled, like the loops) must still finish after the stages it records, so
+//! their final holds are the recording's last messages (issue 18).
 
 use std::process::Command;
 use std::time::Duration;
@@ -8,7 +10,7 @@ use std::time::Duration;
 use dynreg_messages::{HeaderFlags, OutputMode};
 use dynreg_recording::read::Recording;
 use dynreg_sim_rc8::motion_log::{self, MotionKind};
-use dynreg_system_tests::{Set, bin, free_port, run_processes, wait_until_exited};
+use dynreg_system_tests::{CpuLoad, Set, bin, free_port, run_processes, wait_until_exited};
 
 #[test]
 fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_the_wire() {
@@ -61,6 +63,7 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
         processes.len() >= 7,
         "expected the supervisor and six stages, found {processes:?}"
     );
+    let load = CpuLoad::start(2);
     up.kill().unwrap();
     up.wait().unwrap();
     match wait_until_exited(&processes, Duration::from_secs(1)) {
@@ -70,6 +73,8 @@ fn killing_the_supervisor_stops_every_stage_within_a_second_with_a_hold_last_on_
         ),
         Err(running) => panic!("still running 1 s after the supervisor died: {running:?}"),
     }
+
+    drop(load);
 
     // `dynreg down` now: nothing of the run is alive, and it says the supervisor died.
     let down = Command::new(bin("dynreg"))

@@ -609,6 +609,35 @@ pub fn wait_for_tcp(address: &str, timeout: Duration) -> bool {
     dynreg_supervision::wait_listening(address, timeout)
 }
 
+/// CPU-bound processes beside a test, as a busy cell PC has (`sh -c 'while :; do :; done'`,
+/// normally scheduled), killed when dropped.
+pub struct CpuLoad(Vec<Child>);
+
+impl CpuLoad {
+    /// Starts `n` CPU-bound loops.
+    pub fn start(n: usize) -> CpuLoad {
+        CpuLoad(
+            (0..n)
+                .map(|_| {
+                    Command::new("sh")
+                        .args(["-c", "while :; do :; done"])
+                        .spawn()
+                        .expect("a CPU-bound loop")
+                })
+                .collect(),
+        )
+    }
+}
+
+impl Drop for CpuLoad {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 /// A witness of the host's punctuality: a thread of the test process that sleeps to 1 ms
 /// absolute deadlines and records how late it woke. A timing bound on a stage is about
 /// dynreg only when the host ran things on time; the witness says when it did not, from
