@@ -379,3 +379,40 @@ fn a_replay_swapped_in_while_armed_never_moves_a_real_controller() {
         in_flight_ns as f64 / 1e6
     );
 }
+
+/// The configuration calls the controller simulated (loopback only), and the output is
+/// started with `--address` naming a remote one: it refuses to start (exit 2, naming the
+/// key; the check comes before any port opens or any connection), so the gate can never track synthetic data or
+/// arm uncommissioned against a real arm reached through a command-line override.
+#[test]
+fn an_address_override_cannot_make_a_remote_controller_simulated() {
+    let set = Set::new("addrov", |t| t);
+    let mut child = std::process::Command::new(dynreg_system_tests::bin("dynreg-denso-output"))
+        .arg("--config")
+        .arg(&set.config)
+        .args(["--instance", &set.instance, "--mode", "variable"])
+        .args(["--address", "192.0.2.10:5007"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the output ran on with the override"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    let said =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert_eq!(status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("output.controller") && said.contains("192.0.2.10:5007"),
+        "the refusal does not name the key and the address: {said}"
+    );
+}

@@ -233,6 +233,16 @@ impl OutputConfig {
         self.controller == ControllerKind::Simulated
     }
 
+    /// The same checks as at load, for a section a process changed after loading (the
+    /// output's `--address` and `--mode`): an override cannot point a "simulated"
+    /// controller at a remote, real one, which the gate would then let track synthetic data
+    /// and arm uncommissioned.
+    pub fn recheck(&self, file: &std::path::Path) -> Result<(), crate::ConfigError> {
+        let mut check = Check::new(file);
+        self.validate(&mut check);
+        check.finish()
+    }
+
     pub(crate) fn validate(&self, check: &mut Check) {
         check.require(
             "output.controller",
@@ -375,6 +385,21 @@ mod tests {
         cfg.validate(&mut check);
         check.finish().map_err(|e| e.to_string())?;
         Ok(cfg)
+    }
+
+    #[test]
+    fn an_override_that_points_a_simulated_controller_away_from_loopback_is_refused() {
+        let mut c = parse("controller = \"simulated\"\naddress = \"127.0.0.1:5007\"").unwrap();
+        assert!(c.recheck(std::path::Path::new("t.toml")).is_ok());
+        c.address = "192.168.0.10:5007".into();
+        let e = c
+            .recheck(std::path::Path::new("t.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("output.controller") && e.contains("192.168.0.10:5007"),
+            "{e}"
+        );
     }
 
     #[test]

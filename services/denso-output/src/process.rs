@@ -50,6 +50,9 @@ pub fn run(start: Start, overrides: &Overrides) -> Result<ExitReason, Failure> {
     if let Some(address) = &overrides.address {
         output_config.address = address.clone();
     }
+    output_config
+        .recheck(config.file())
+        .map_err(|e| Failure::new(ExitReason::Config, format!("after the command line: {e}")))?;
     let mode = output_config.mode.0;
 
     // The null sink starts at the robot's home pose, as the simulated controller does.
