@@ -123,8 +123,9 @@ else:
     r = closed[-1]
     e = r["e2e_us"]
     f = lambda v: "-" if v is None else "%.0f" % v
-    print("window %.0f-%.0f s: %d samples, loss %d, held %d, e2e p50 %s / p99 %s / max %s us"
-          % (r["start_s"], r["end_s"], r["samples"], r["loss"], r["held"], f(e["p50"]), f(e["p99"]), f(e["max"])))
+    print("window %.0f-%.0f s: %d samples, loss %d, held %d, superseded %d, e2e p50 %s / p99 %s / max %s us"
+          % (r["start_s"], r["end_s"], r["samples"], r["loss"], r["held"], r.get("superseded", 0),
+             f(e["p50"]), f(e["p99"]), f(e["max"])))
 ' 2>/dev/null || echo "window: the recording could not be read yet")
   echo "soak: $(awk -v e="$elapsed" -v t="$seconds" 'BEGIN { printf "%d of %d s (%d%%)", e, t, 100 * e / t }'): $window; RSS $rss MiB"
 }
@@ -218,27 +219,21 @@ t0=$(date +%s)
 snapshot start
 end=$(( t0 + seconds ))
 next=$(( t0 + every_s ))
-pending=("${stalls[@]}")
+# Each stall runs on its own, so a slow window report never delays one.
+stallers=()
+for st in "${stalls[@]}"; do
+  ( sleep $(( t0 + ${st%%:*} - $(date +%s) )); stall "$st" ) &
+  stallers+=($!)
+done
 while :; do
   now=$(date +%s)
   [ "$now" -lt "$end" ] || break
-  # Stalls fall between snapshots: the loop wakes for whichever is due first.
-  left=()
-  for st in "${pending[@]}"; do
-    if [ "$now" -ge $(( t0 + ${st%%:*} )) ]; then stall "$st"; else left+=("$st"); fi
-  done
-  pending=("${left[@]}")
-  for st in "${pending[@]}"; do
-    [ $(( t0 + ${st%%:*} )) -lt "$next" ] && next_stall=$(( t0 + ${st%%:*} )) || true
-  done
   if ! kill -0 "$sup" 2>/dev/null; then
     echo "soak.sh: dynreg up exited during the soak (see $events)" >&2
+    kill "${stallers[@]}" 2>/dev/null || true
     break
   fi
   wake=$(( next < end ? next : end ))
-  if [ -n "${next_stall:-}" ] && [ "$next_stall" -lt "$wake" ]; then wake=$next_stall; fi
-  next_stall=""
-  now=$(date +%s)
   sleep $(( wake - now > 0 ? wake - now : 1 ))
   if [ "$(date +%s)" -ge "$next" ] && [ "$(date +%s)" -lt "$end" ]; then
     el=$(( $(date +%s) - t0 ))
@@ -247,6 +242,7 @@ while :; do
     next=$(( next + every_s ))
   fi
 done
+for p in "${stallers[@]}"; do wait "$p" || true; done
 snapshot end
 "$bin/dynreg" status >"$out/status-end.txt" 2>&1 || true
 

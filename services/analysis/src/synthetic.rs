@@ -42,6 +42,9 @@ pub struct SyntheticSample {
     pub unrecorded: Vec<Topic>,
     /// Header flags of the command and feedback (e.g. [`HeaderFlags::SYNTHETIC`]).
     pub downstream_flags: u32,
+    /// The output answered it without sending it to the controller (held or superseded):
+    /// its feedback has no sent and no ack stamp.
+    pub unsent: bool,
 }
 
 impl SyntheticSample {
@@ -54,6 +57,7 @@ impl SyntheticSample {
             reach: Reach::Feedback,
             unrecorded: Vec::new(),
             downstream_flags: 0,
+            unsent: false,
         }
     }
 
@@ -186,8 +190,13 @@ pub fn record_sample(
     }
     if recorded(Topic::Feedback) {
         let actual = pose_at(jaw_position_mm(t_s - ROBOT_LAG_S));
+        let mut answered = full;
+        if s.unsent {
+            answered.t_out_sent_ns = 0;
+            answered.t_out_ack_ns = 0;
+        }
         let f = Feedback {
-            header: header(full, s.downstream_flags),
+            header: header(answered, s.downstream_flags),
             output_mode: OutputMode::Null.code(),
             status: OutputStatus::Ok.code(),
             pose_valid: 1,

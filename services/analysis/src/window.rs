@@ -34,7 +34,11 @@ pub struct WindowRow {
     pub at_edges: u64,
     /// `lost + unseen`: the samples not through.
     pub loss: u64,
-    /// Through, but with no end-to-end lag: the output sent nothing to the controller for
+    /// Through, but the output sent a newer command in their place (the feedback says
+    /// `superseded`: they queued while the controller's call was out), so they are not in
+    /// `e2e_us`. Not a hold: the robot went on tracking.
+    pub superseded: u64,
+    /// Through, neither sent nor superseded: the output sent nothing to the controller for
     /// them (the gate held or faulted: motion not allowed), so they are not in `e2e_us`.
     pub held: u64,
     /// End-to-end lag of the non-synthetic feedback in the window, µs.
@@ -111,6 +115,12 @@ impl WindowAcc {
         self.e2e[i].add(lag_ns);
     }
 
+    /// One sample the output answered as superseded, read at `t_sample_ns`.
+    pub(crate) fn superseded(&mut self, t_sample_ns: u64) {
+        let i = self.index(t_sample_ns);
+        self.rows[i].superseded += 1;
+    }
+
     /// One sample's fate.
     pub(crate) fn count(&mut self, t_sample_ns: u64, fate: Fate) {
         let i = self.index(t_sample_ns);
@@ -146,7 +156,10 @@ impl WindowAcc {
         for (r, d) in self.rows.iter_mut().zip(&self.e2e) {
             r.loss = r.lost + r.unseen;
             r.e2e_us = d.stats();
-            r.held = r.through.saturating_sub(r.e2e_us.count);
+            r.held = r
+                .through
+                .saturating_sub(r.e2e_us.count)
+                .saturating_sub(r.superseded);
         }
         Windows {
             window_s: self.window_ns as f64 / 1e9,
@@ -163,14 +176,14 @@ impl Windows {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "window (s)        samples    loss  (lost unseen) edges     held   e2e p50     p99   p99.9      max (µs)"
+            "window (s)        samples    loss  (lost unseen) edges     held superseded   e2e p50     p99   p99.9      max (µs)"
         );
         for r in &self.rows {
             let e = &r.e2e_us;
             let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));
             let _ = writeln!(
                 s,
-                "{:>7.0}-{:<7.0} {:>9} {:>7}  ({:>4} {:>6}) {:>5} {:>8} {:>9} {:>7} {:>7} {:>8}",
+                "{:>7.0}-{:<7.0} {:>9} {:>7}  ({:>4} {:>6}) {:>5} {:>8} {:>10} {:>9} {:>7} {:>7} {:>8}",
                 r.start_s,
                 r.end_s,
                 r.samples,
@@ -179,6 +192,7 @@ impl Windows {
                 r.unseen,
                 r.at_edges,
                 r.held,
+                r.superseded,
                 f(e.p50),
                 f(e.p99),
                 f(e.p999),

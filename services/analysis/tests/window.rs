@@ -172,3 +172,42 @@ fn wider_windows_sum_the_narrow_ones_and_no_window_means_none() {
         .is_err()
     );
 }
+
+/// A second of samples where the output sent only some: 40 were superseded (a newer command
+/// went out while the controller's call was out) and 25 were answered without a send (the
+/// gate held). The window tells the two apart: only the second is a hold.
+#[test]
+fn superseded_samples_are_not_counted_as_held() {
+    use dynreg_messages::HeaderFlags;
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("superseded.mcap");
+    let mut rec = McapWriter::create(
+        &path,
+        McapWriterOptions {
+            compression: RecordCompression::None,
+            ..McapWriterOptions::default()
+        },
+    )
+    .unwrap();
+    for seq in 1..=500u64 {
+        let mut s = SyntheticSample::new(seq, T0 + (seq - 1) * PERIOD, TYPICAL_HOPS_NS);
+        match seq {
+            100..=139 => {
+                s.unsent = true;
+                s.downstream_flags = HeaderFlags::SUPERSEDED.bits();
+            }
+            300..=324 => s.unsent = true,
+            _ => {}
+        }
+        record_sample(&mut rec, SESSION, Source::Sim, &s).unwrap();
+    }
+    rec.finish().unwrap();
+    let r = report(&path, 1);
+    let w = r.windows.as_ref().unwrap();
+    let row = &w.rows[0];
+    assert_eq!(row.through, 500, "{}", w.to_text());
+    assert_eq!(row.superseded, 40, "{}", w.to_text());
+    assert_eq!(row.held, 25, "{}", w.to_text());
+    assert_eq!(row.e2e_us.count, 500 - 40 - 25);
+    assert!(w.to_text().contains("superseded"));
+}

@@ -318,6 +318,11 @@ impl LagAnalyzer {
                 if tl.t_out_ack_ns != 0 {
                     self.hop(7, tl.t_out_sent_ns, tl.t_out_ack_ns);
                 }
+                if HeaderFlags(h.flags).contains(HeaderFlags::SUPERSEDED)
+                    && let Some(w) = &mut self.windows
+                {
+                    w.superseded(tl.t_sample_ns);
+                }
                 if tl.t_sample_ns != 0
                     && tl.t_out_sent_ns != 0
                     && let Some(lag) = tl.end_to_end_ns()
