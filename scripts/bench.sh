@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The benchmark of issue 11, in one run: the pipeline (dynreg up --output null) against a UDP
 # chain of the same shape (4 processes, 3 hops, the same payload sizes and rate), interleaved
-# in rounds; then system calls per sample per stage (strace), a rate sweep (500 Hz .. 4 kHz)
-# and restart-to-first-sample per stage. Prints the table; writes OUT/bench.json,
+# in rounds; then system calls per sample per stage (strace), a rate sweep (500 Hz .. 4 kHz),
+# restart-to-first-sample per stage, and a tracking round (variable mode against
+# dynreg-sim-rc8: the drill tip against the truth). Prints the table; writes OUT/bench.json,
 # OUT/bench.png, OUT/bench.txt and each round's folder (OUT/rounds/).
 #
 #   scripts/bench.sh [--bin-dir DIR] [--config FILE] [--out DIR] [--label TEXT]
@@ -20,7 +21,9 @@
 # --config: the configuration those binaries read; default: DIR/../../config/dynreg.toml when
 # DIR is a checkout's target/release, else this checkout's config/dynreg.toml.
 # dynreg-bench options: --rounds N (3), --round-seconds S (10), --strace-seconds S (3),
-# --sweep-periods-us 2000,1000,500,250, --sweep-seconds S (5), --no-restarts, --profile NAME;
+# --sweep-periods-us 2000,1000,500,250, --sweep-seconds S (5), --no-restarts, --profile NAME,
+# --tracking-seconds S (10: variable mode against dynreg-sim-rc8 on output.address, the drill
+# tip against the truth; 0: none), --tracking-profile NAME (sinusoid);
 # target/release/dynreg-bench --help lists them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -183,18 +183,10 @@ pub fn tool_point(recording: &Recording) -> Result<TrackedPoint, String> {
 }
 
 impl Tracking {
-    /// Extracts the series (the tool transform, when unusable, falls back to the flange and
-    /// the error is returned beside the series).
-    pub fn from_recording(recording: &Recording) -> (Tracking, Option<String>) {
-        let (point, warning) = match tool_point(recording) {
-            Ok(p) => (p, None),
-            Err(e) => (TrackedPoint::Flange, Some(e)),
-        };
-        let tool = match point {
-            TrackedPoint::Flange => [0.0; 3],
-            TrackedPoint::ToolTip { t_D6_tool_mm } => t_D6_tool_mm,
-        };
-        let t0 = recording
+    /// Where the series' time 0 is (CLOCK_MONOTONIC ns): the recording's first sample stamp
+    /// (the first feedback's log time when it has none).
+    pub fn origin_ns(recording: &Recording) -> u64 {
+        recording
             .joints
             .iter()
             .map(|s| s.payload.header.timeline.t_sample_ns)
@@ -207,7 +199,21 @@ impl Tracking {
             .filter(|&t| t != 0)
             .min()
             .or_else(|| recording.feedback.iter().map(|s| s.log_time_ns).min())
-            .unwrap_or(0);
+            .unwrap_or(0)
+    }
+
+    /// Extracts the series (the tool transform, when unusable, falls back to the flange and
+    /// the error is returned beside the series).
+    pub fn from_recording(recording: &Recording) -> (Tracking, Option<String>) {
+        let (point, warning) = match tool_point(recording) {
+            Ok(p) => (p, None),
+            Err(e) => (TrackedPoint::Flange, Some(e)),
+        };
+        let tool = match point {
+            TrackedPoint::Flange => [0.0; 3],
+            TrackedPoint::ToolTip { t_D6_tool_mm } => t_D6_tool_mm,
+        };
+        let t0 = Self::origin_ns(recording);
         let secs = |t: u64| (t as f64 - t0 as f64) / 1e9;
         let or_log = |t: u64, log: u64| if t != 0 { t } else { log };
 

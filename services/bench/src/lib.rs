@@ -2,7 +2,9 @@
 //! the same shape written with blocking UDP on loopback (4 processes, 3 hops, the pipeline's
 //! payload sizes, the same rate), interleaved in one run so that their ratios compare;
 //! then system calls per sample per stage (strace), a rate sweep and restart-to-first-sample
-//! per stage. `scripts/bench.sh` runs it; the README's Benchmarks section shows its table.
+//! per stage, and a tracking round (variable mode against the simulated controller: the drill
+//! tip against the truth under the same load). `scripts/bench.sh` runs it; the README's
+//! Benchmarks section shows its table.
 //!
 //! End-to-end lag is measured the same way on both sides: the sink's arrival stamp minus the
 //! source's `CLOCK_MONOTONIC` stamp (for the pipeline `t_out_sent_ns − t_sample_ns`, read
@@ -27,6 +29,7 @@ pub mod set_plan;
 pub mod stats;
 pub mod strace;
 pub mod trace;
+pub mod tracking;
 pub mod udp;
 
 pub use error::BenchError;

@@ -1,5 +1,6 @@
-//! One dynreg set for one round: `dynreg up --output null` from a binary folder, registered
-//! and armed as `scripts/demo.sh` does, stopped with `dynreg down`.
+//! One dynreg set for one round: `dynreg up --output null` (or `variable`, against the
+//! simulated controller, for the tracking round) from a binary folder, registered and armed
+//! as `scripts/demo.sh` does, stopped with `dynreg down`.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -22,13 +23,35 @@ pub struct PipelineOptions {
     pub config: PathBuf,
     /// The simulated digitizer's motion profile.
     pub profile: String,
-    /// The measured binaries' plan.
+    /// The measured binaries' plan with the null sink.
     pub plan: SetPlan,
+    /// Their plan in variable mode (with the simulated controller), for the tracking round.
+    pub tracking_plan: Option<SetPlan>,
+}
+
+/// What the set's output drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// The null sink (the latency rounds: nothing beyond the output).
+    Null,
+    /// Variable mode against dynreg-sim-rc8 (the tracking round: the truth is recorded).
+    Variable,
+}
+
+impl Output {
+    /// Its `--output` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Output::Null => "null",
+            Output::Variable => "variable",
+        }
+    }
 }
 
 /// A running set.
 pub struct PipelineSet {
     options: PipelineOptions,
+    plan: SetPlan,
     up: Child,
     run_dir: PathBuf,
     instance: String,
@@ -43,25 +66,57 @@ impl PipelineSet {
         c
     }
 
-    /// Starts `dynreg up` in `run_dir` with the acquisition at `period_us`, and waits until
-    /// every stage with a heartbeat reports.
+    /// Starts `dynreg up` in `run_dir` with the null sink and the acquisition at
+    /// `period_us`, and waits until every stage with a heartbeat reports.
     pub fn start(
         options: &PipelineOptions,
         run_dir: &Path,
         instance: &str,
         period_us: u32,
     ) -> Result<PipelineSet, BenchError> {
+        Self::start_with(
+            options,
+            Output::Null,
+            &options.profile,
+            run_dir,
+            instance,
+            period_us,
+        )
+    }
+
+    /// As [`PipelineSet::start`], with the output and the profile named.
+    pub fn start_with(
+        options: &PipelineOptions,
+        output: Output,
+        profile: &str,
+        run_dir: &Path,
+        instance: &str,
+        period_us: u32,
+    ) -> Result<PipelineSet, BenchError> {
+        let plan = match output {
+            Output::Null => options.plan.clone(),
+            Output::Variable => options.tracking_plan.clone().ok_or_else(|| {
+                BenchError::Step("no variable-mode plan was read for the tracking round".into())
+            })?,
+        };
         fs::create_dir_all(run_dir).map_err(io(run_dir))?;
         let launcher = Launcher::new(&options.bin_dir, RunDir::new(run_dir));
-        let extra: Vec<String> = ["--output", "null", "--", "--source", "sim", "--profile"]
-            .iter()
-            .map(|a| (*a).to_owned())
-            .chain([
-                options.profile.clone(),
-                "--period-us".to_owned(),
-                period_us.to_string(),
-            ])
-            .collect();
+        let extra: Vec<String> = [
+            "--output",
+            output.name(),
+            "--",
+            "--source",
+            "sim",
+            "--profile",
+        ]
+        .iter()
+        .map(|a| (*a).to_owned())
+        .chain([
+            profile.to_owned(),
+            "--period-us".to_owned(),
+            period_us.to_string(),
+        ])
+        .collect();
         let mut up = launcher.supervisor(&options.config, instance, &extra);
         up.env.push(("DYNREG_INSTANCE".into(), instance.to_owned()));
         let up = up
@@ -73,12 +128,13 @@ impl PipelineSet {
             .into_child();
         let set = PipelineSet {
             options: options.clone(),
+            plan,
             up,
             run_dir: run_dir.to_owned(),
             instance: instance.to_owned(),
             stopped: false,
         };
-        let stages = &options.plan.heartbeats;
+        let stages = &set.plan.heartbeats;
         let ready = procs::output(set.dynreg().args([
             "status",
             "--instance",
@@ -146,9 +202,9 @@ impl PipelineSet {
         self.up.id()
     }
 
-    /// The measured binaries' plan.
+    /// The plan this set was started with.
     pub fn plan(&self) -> &SetPlan {
-        &self.options.plan
+        &self.plan
     }
 
     /// The run folder.

@@ -50,6 +50,7 @@ pub fn arrived_of(f: &Feedback) -> Option<Arrived> {
         t_sample_ns: tl.t_sample_ns,
         t_end_ns,
         sent_on,
+        superseded: !sent_on && HeaderFlags(h.flags).contains(HeaderFlags::SUPERSEDED),
     })
 }
 
@@ -97,10 +98,10 @@ mod tests {
     #[test]
     fn a_held_or_superseded_sample_reached_the_output_without_a_lag() {
         let held = arrived_of(&feedback(HeaderFlags::empty(), 1000, 1500, 0)).unwrap();
-        assert!(!held.sent_on);
+        assert!(!held.sent_on && !held.superseded);
         assert_eq!(held.t_end_ns, 1500);
         let sup = arrived_of(&feedback(HeaderFlags::SUPERSEDED, 1000, 1500, 0)).unwrap();
-        assert!(!sup.sent_on);
+        assert!(!sup.sent_on && sup.superseded);
     }
 
     #[test]

@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use crate::stats::{COLUMNS, Ratios, Summary};
 use crate::strace::PerSample;
+use crate::tracking::TruthError;
 
 /// Which chain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -47,6 +48,34 @@ pub struct Round {
     /// Reached the sink but not sent on (the gate held them; counted in `e2e_us` with the
     /// output's arrival stamp).
     pub held: u64,
+    /// End-to-end lags above the period (a deadline missed).
+    pub over_period: u64,
+}
+
+/// The tracking round: the pipeline in variable mode against dynreg-sim-rc8 under the same
+/// load, the drill tip against the truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackingRound {
+    /// The simulated jaw's profile.
+    pub profile: String,
+    /// Measured seconds.
+    pub seconds: f64,
+    /// End-to-end lag (the output's send stamp; its arrival stamp for held and superseded
+    /// samples).
+    pub e2e_us: Option<Summary>,
+    /// End-to-end lags above the 2 ms period.
+    pub over_period: u64,
+    /// Samples stamped in the window.
+    pub expected: u64,
+    /// Never reached the output.
+    pub lost: u64,
+    /// Reached the output, nothing sent: the gate held them.
+    pub held: u64,
+    /// Reached the output, a newer command sent in their place (the controller's call before
+    /// was still out): not a hold.
+    pub superseded: u64,
+    /// The tracked point against the truth (`None`: no truth recorded).
+    pub truth: Option<TruthError>,
 }
 
 /// A process's CPU over the measured windows.
@@ -153,6 +182,8 @@ pub struct Report {
     pub sweep: Vec<SweepPoint>,
     /// Restart to first sample per stage.
     pub restarts: Vec<Restart>,
+    /// The tracking round (`None`: not run).
+    pub tracking: Option<TrackingRound>,
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -266,7 +297,7 @@ impl Report {
                 .map_or((None, None), |s| (Some(s.p50), Some(s.p99)));
             let _ = writeln!(
                 out,
-                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}{}",
+                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}, {} above the period{}",
                 r.index,
                 r.side.name(),
                 opt(p50, 1),
@@ -274,6 +305,7 @@ impl Report {
                 r.lost,
                 r.expected,
                 r.periods,
+                r.over_period,
                 if r.held > 0 {
                     format!(", {} held by the gate", r.held)
                 } else {
@@ -340,7 +372,41 @@ impl Report {
                     .map_or(String::new(), |n| format!("  ({n})"))
             );
         }
+        if let Some(t) = &self.tracking {
+            tracking_section(&mut out, t);
+        }
         out
+    }
+}
+
+fn tracking_section(out: &mut String, t: &TrackingRound) {
+    let _ = writeln!(
+        out,
+        "\ntracking round (variable mode against dynreg-sim-rc8, profile {}, {:.0} s):",
+        t.profile, t.seconds
+    );
+    let _ = write!(out, "{:<10}", "");
+    for c in COLUMNS {
+        let _ = write!(out, " {c:>9}");
+    }
+    let _ = writeln!(out, " {:>9}", "samples");
+    latency_row(out, "e2e µs", t.e2e_us.as_ref());
+    let _ = writeln!(
+        out,
+        "  {} above the period, lost {} of {}, held by the gate {}, superseded {}",
+        t.over_period, t.lost, t.expected, t.held, t.superseded
+    );
+    match &t.truth {
+        Some(e) => {
+            let _ = writeln!(
+                out,
+                "  drill tip against the truth: rms {:.3} mm, max {:.3} mm over {} points",
+                e.rms_mm, e.max_mm, e.points
+            );
+        }
+        None => {
+            let _ = writeln!(out, "  drill tip against the truth: no truth recorded");
+        }
     }
 }
 
@@ -379,6 +445,7 @@ mod tests {
                 expected: 5000,
                 lost: 3,
                 held: 0,
+                over_period: 2,
             }],
             baseline_e2e_us: Some(b),
             pipeline_e2e_us: Some(p),
@@ -407,6 +474,21 @@ mod tests {
                 net_ms: Some(60.0),
                 note: None,
             }],
+            tracking: Some(TrackingRound {
+                profile: "sinusoid".into(),
+                seconds: 10.0,
+                e2e_us: Some(p),
+                over_period: 0,
+                expected: 5000,
+                lost: 0,
+                held: 4,
+                superseded: 12,
+                truth: Some(TruthError {
+                    rms_mm: 0.038,
+                    max_mm: 0.131,
+                    points: 1250,
+                }),
+            }),
         };
         let text = report.to_text();
         let line = |start: &str| {
@@ -421,7 +503,9 @@ mod tests {
             line("ratio").split_whitespace().skip(1).collect::<Vec<_>>(),
             ["2.00"; 5]
         );
-        assert!(line("   2 pipeline").contains("lost 3, stamped 5000/5000"));
+        assert!(line("   2 pipeline").contains("lost 3, stamped 5000/5000, 2 above the period"));
+        assert!(text.contains("held by the gate 4, superseded 12"), "{text}");
+        assert!(line("  drill tip").contains("rms 0.038 mm, max 0.131 mm over 1250 points"));
         assert!(line("pair 1").contains("2.00"));
         assert!(text.contains("safety 2.5"));
         assert!(text.contains("strace: attach: not permitted"));

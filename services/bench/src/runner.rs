@@ -16,10 +16,12 @@ use dynreg_runtime::clock::now_ns;
 use crate::baseline::{self, UdpChain};
 use crate::error::{BenchError, io};
 use crate::events::restart_backoffs_ms;
-use crate::pipeline::{PipelineOptions, PipelineSet};
+use crate::pipeline::{Output, PipelineOptions, PipelineSet};
 use crate::procstat::{self, CpuTicks};
 use crate::recorded;
-use crate::report::{Report, Restart, Round, Side, StageCpu, StageSyscalls, SweepPoint};
+use crate::report::{
+    Report, Restart, Round, Side, StageCpu, StageSyscalls, SweepPoint, TrackingRound,
+};
 use crate::set_plan::SetPlan;
 use crate::stats::Latencies;
 use crate::strace;
@@ -56,6 +58,10 @@ pub struct Options {
     pub sweep_seconds: f64,
     /// Measure restart-to-first-sample.
     pub restarts: bool,
+    /// Measured length of the tracking round, s (0: none).
+    pub tracking_seconds: f64,
+    /// The simulated jaw's profile in the tracking round.
+    pub tracking_profile: String,
 }
 
 /// The period of the latency rounds (the acquisition's configured 500 Hz).
@@ -155,8 +161,17 @@ impl Runner {
             .bin_dir
             .canonicalize()
             .map_err(io(&options.bin_dir))?;
-        let plan = SetPlan::read(&bin_dir, &config)?;
-        for binary in &plan.binaries {
+        let plan = SetPlan::read(&bin_dir, &config, Output::Null.name())?;
+        let tracking_plan = if options.tracking_seconds > 0.0 {
+            Some(SetPlan::read(&bin_dir, &config, Output::Variable.name())?)
+        } else {
+            None
+        };
+        for binary in plan
+            .binaries
+            .iter()
+            .chain(tracking_plan.iter().flat_map(|p| &p.binaries))
+        {
             let p = bin_dir.join(binary);
             if !p.is_file() {
                 return Err(BenchError::Missing(p));
@@ -168,6 +183,7 @@ impl Runner {
                 config,
                 profile: options.profile.clone(),
                 plan,
+                tracking_plan,
             },
             options,
             rounds_dir,
@@ -206,6 +222,57 @@ impl Runner {
             result: run.trace.window(window),
             window,
             cpu,
+        })
+    }
+
+    /// The pipeline in variable mode against the simulated controller for `seconds`: the
+    /// lag and the drill tip against the truth, under whatever load runs beside it.
+    fn tracking_round(&mut self, seconds: f64) -> Result<TrackingRound, BenchError> {
+        // The simulated controller listens on the configuration's address: a controller of
+        // another set there would answer this set's output instead, and the figures would be
+        // another set's.
+        let config = dynreg_config::CellConfig::load(&self.pipeline.config)
+            .map_err(|e| BenchError::Step(e.to_string()))?;
+        let address = config.output.address.clone();
+        if std::net::TcpListener::bind(&address).is_err() {
+            return Err(BenchError::Step(format!(
+                "the tracking round's simulated controller needs {address} (output.address), \
+                 which is in use: stop the set or dynreg-sim-rc8 there, or pass --tracking-seconds 0"
+            )));
+        }
+        let (dir, instance) = self.next_dir("tracking");
+        let profile = self.options.tracking_profile.clone();
+        let set = PipelineSet::start_with(
+            &self.pipeline,
+            Output::Variable,
+            &profile,
+            &dir,
+            &instance,
+            LATENCY_PERIOD_US,
+        )?;
+        set.register_and_arm()?;
+        sleep_s(self.options.warmup_seconds);
+        let start_ns = now_ns();
+        sleep_s(seconds);
+        let window = Window {
+            start_ns,
+            end_ns: now_ns(),
+        };
+        set.stop()?;
+        let run = recorded::read_run(&dir)?;
+        let r = run.trace.window(window);
+        Ok(TrackingRound {
+            profile,
+            seconds: window.len_ns() as f64 / 1e9,
+            e2e_us: r.latencies.summary(),
+            over_period: r
+                .latencies
+                .count_above_ns(u64::from(LATENCY_PERIOD_US) * 1000),
+            expected: r.expected,
+            lost: r.lost,
+            held: r.held,
+            superseded: r.superseded,
+            truth: crate::tracking::truth_error(&dir, window)?,
         })
     }
 
@@ -471,6 +538,10 @@ impl Runner {
                     expected: r.result.expected,
                     lost: r.result.lost,
                     held: r.result.held,
+                    over_period: r
+                        .result
+                        .latencies
+                        .count_above_ns(u64::from(LATENCY_PERIOD_US) * 1000),
                 });
             }
             if let [Some(b), Some(p)] = pair {
@@ -516,6 +587,15 @@ impl Runner {
         } else {
             Vec::new()
         };
+        let tracking = if o.tracking_seconds > 0.0 {
+            say(&format!(
+                "tracking round: variable mode against dynreg-sim-rc8, {} ({} s)",
+                o.tracking_profile, o.tracking_seconds
+            ));
+            Some(self.tracking_round(o.tracking_seconds)?)
+        } else {
+            None
+        };
         let b = lat[0].summary();
         let p = lat[1].summary();
         let report = Report {
@@ -536,6 +616,7 @@ impl Runner {
             pipeline_syscalls,
             sweep,
             restarts,
+            tracking,
         };
         let json = o.out.join("bench.json");
         std::fs::write(&json, serde_json::to_string_pretty(&report)?).map_err(io(&json))?;

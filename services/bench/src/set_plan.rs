@@ -25,8 +25,9 @@ pub struct SetPlan {
 }
 
 impl SetPlan {
-    /// The plan `dynreg up --dry-run --json --output null` prints for `config`.
-    pub fn read(bin_dir: &Path, config: &Path) -> Result<SetPlan, BenchError> {
+    /// The plan `dynreg up --dry-run --json --output OUTPUT` prints for `config` (`null`: the
+    /// latency rounds; `variable`: the tracking round, with the simulated controller).
+    pub fn read(bin_dir: &Path, config: &Path, output: &str) -> Result<SetPlan, BenchError> {
         let dynreg = bin_dir.join(SUPERVISOR_BINARY);
         if !dynreg.is_file() {
             return Err(BenchError::Missing(dynreg));
@@ -36,7 +37,7 @@ impl SetPlan {
                 .args(["up", "--dry-run", "--json", "--instance", "bench"])
                 .arg("--config")
                 .arg(config)
-                .args(["--output", "null"]),
+                .args(["--output", output]),
         )?;
         if !out.status.success() {
             return Err(BenchError::Step(format!(

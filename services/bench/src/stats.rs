@@ -48,6 +48,16 @@ impl Latencies {
         self.hist.is_empty()
     }
 
+    /// How many latencies exceed `limit_ns` (a deadline: the sample period), at the
+    /// histogram's 0.1 % resolution.
+    pub fn count_above_ns(&self, limit_ns: u64) -> u64 {
+        if self.hist.is_empty() || self.hist.max() <= limit_ns {
+            return 0;
+        }
+        self.hist
+            .count_between(limit_ns.saturating_add(1), HIGHEST_NS)
+    }
+
     /// p50, p90, p99, p99.9 and max in µs (`None` when empty).
     pub fn summary(&self) -> Option<Summary> {
         if self.hist.is_empty() {

@@ -36,6 +36,9 @@ pub struct Arrived {
     /// The sink handed it on: for the pipeline, the output sent the command (false: the gate
     /// held it, or a newer command superseded it).
     pub sent_on: bool,
+    /// Not sent because a newer command went out in its place (the pipeline's feedback
+    /// flagged `superseded`): not a hold.
+    pub superseded: bool,
 }
 
 /// One round's samples.
@@ -77,9 +80,13 @@ pub struct WindowResult {
     pub expected: u64,
     /// Reached the sink.
     pub delivered: u64,
-    /// Reached the sink but were not sent on (the gate held them; `dynreg lag` leaves these
-    /// out of its e2e, the benchmark keeps them, with the output's arrival stamp).
+    /// Reached the sink but were not sent on, and not superseded: the gate held them
+    /// (`dynreg lag` leaves these out of its e2e, the benchmark keeps them, with the
+    /// output's arrival stamp).
     pub held: u64,
+    /// Reached the sink and not sent because a newer command went out in their place (kept
+    /// in the e2e with the output's arrival stamp, as the held ones).
+    pub superseded: u64,
     /// Never reached the sink.
     pub lost: u64,
 }
@@ -105,7 +112,9 @@ impl Trace {
             if a.t_end_ns >= a.t_sample_ns {
                 r.latencies.record_ns(a.t_end_ns - a.t_sample_ns);
             }
-            if !a.sent_on {
+            if a.superseded {
+                r.superseded += 1;
+            } else if !a.sent_on {
                 r.held += 1;
             }
         }
@@ -152,10 +161,11 @@ mod tests {
             t_sample_ns: t,
             t_end_ns: t + lag,
             sent_on,
+            superseded: false,
         }
     }
 
-    /// Ten samples every 2 ms from t = 1000 ns; 4 lost, 7 held, 2 arrives twice.
+    /// Ten samples every 2 ms from t = 1000 ns; 4 lost, 7 held, 9 superseded, 2 arrives twice.
     fn trace() -> Trace {
         let sent = (1..=10).map(|s| sent(s, 1000 + s * 2_000_000)).collect();
         let mut got: Vec<Arrived> = (1..=10)
@@ -163,6 +173,10 @@ mod tests {
             .map(|s| arrived(s, 1000 + s * 2_000_000, s * 10_000, s != 7))
             .collect();
         got.push(arrived(2, 1000 + 4_000_000, 999_000, true));
+        // 9: not sent, a newer command went out in its place.
+        let nine = got.iter_mut().find(|a| a.key.1 == 9).unwrap();
+        nine.sent_on = false;
+        nine.superseded = true;
         Trace { sent, arrived: got }
     }
 
@@ -176,7 +190,7 @@ mod tests {
         assert_eq!(r.expected, 10);
         assert_eq!(r.delivered, 9);
         assert_eq!(r.lost, 1);
-        assert_eq!(r.held, 1);
+        assert_eq!((r.held, r.superseded), (1, 1));
         // The held sample counts with its lag too.
         assert_eq!(r.latencies.len(), 9);
         // The duplicate of seq 2 (999 µs) is not a latency: the first arrival was 20 µs.

@@ -282,6 +282,7 @@ pub fn trace_of(source: (&Path, &str), sink: (&Path, &str)) -> Result<Trace, Udp
             t_sample_ns: v[1],
             t_end_ns: v[2],
             sent_on: true,
+            superseded: false,
         })
         .collect();
     Ok(Trace { sent, arrived })

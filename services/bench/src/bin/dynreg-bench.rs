@@ -53,6 +53,13 @@ struct Args {
     /// Skip restart-to-first-sample.
     #[arg(long)]
     no_restarts: bool,
+    /// Measured seconds of the tracking round (variable mode against dynreg-sim-rc8 on the
+    /// configuration's `output.address`, which must be free; 0: none).
+    #[arg(long, default_value_t = 10.0)]
+    tracking_seconds: f64,
+    /// The simulated jaw's profile in the tracking round.
+    #[arg(long, default_value = "sinusoid")]
+    tracking_profile: String,
 }
 
 fn run(args: Args) -> Result<(), BenchError> {
@@ -81,6 +88,8 @@ fn run(args: Args) -> Result<(), BenchError> {
             .collect(),
         sweep_seconds: args.sweep_seconds,
         restarts: !args.no_restarts,
+        tracking_seconds: args.tracking_seconds,
+        tracking_profile: args.tracking_profile,
     };
     let report = Runner::new(options)?.run()?;
     print!("{}", report.to_text());
