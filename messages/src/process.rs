@@ -48,17 +48,17 @@ impl ProcessKind {
     }
 
     /// The `SCHED_FIFO` priority it asks for when real-time scheduling is on: the gate above
-    /// the output above the pipeline's ends; none for the recorder, the simulated controller
-    /// and the viewers.
+    /// the output above the pipeline's ends; the simulated controller just below the output
+    /// it answers, since it stands for the robot's own computer, which the cell PC's load
+    /// does not slow (normally scheduled, a busy host made its replies, and so the output's
+    /// next send, late); none for the recorder and the viewers.
     pub fn realtime_priority(self) -> Option<i32> {
         match self {
             ProcessKind::Safety => Some(30),
             ProcessKind::Output => Some(25),
+            ProcessKind::SimRc8 => Some(24),
             ProcessKind::Registration | ProcessKind::Acquisition => Some(20),
-            ProcessKind::Recorder
-            | ProcessKind::SimRc8
-            | ProcessKind::Igtl
-            | ProcessKind::Foxglove => None,
+            ProcessKind::Recorder | ProcessKind::Igtl | ProcessKind::Foxglove => None,
         }
     }
 

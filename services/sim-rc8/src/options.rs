@@ -78,6 +78,8 @@ pub struct Settings {
     pub sim: SimConfig,
     /// The instance the arm's truth is published for, if any.
     pub truth: Option<Instance>,
+    /// `[realtime]`: how it is scheduled.
+    pub realtime: dynreg_config::realtime::RealtimeConfig,
 }
 
 /// Why the command line cannot be run.
@@ -122,6 +124,7 @@ impl Options {
             transports: self.transports,
             sim,
             truth,
+            realtime: cell.realtime.clone(),
         })
     }
 }

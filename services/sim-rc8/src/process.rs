@@ -71,6 +71,17 @@ pub fn run(options: &Options) -> Result<(), ProcessError> {
     // Under `dynreg up`: SIGTERM (the clean stop below) when the supervisor dies.
     let supervisor = parent::exit_with_supervisor()?;
     let settings = options.load()?;
+    // Before any thread starts, so the server's threads inherit it.
+    if let Some(priority) = dynreg_messages::ProcessKind::SimRc8.realtime_priority() {
+        let scheduled = dynreg_runtime::realtime::apply("sim-rc8", priority, &settings.realtime);
+        // Its own log has no tracing subscriber: the one warning goes to stderr.
+        if scheduled.scheduling == dynreg_messages::Scheduling::Refused {
+            eprintln!(
+                "dynreg-sim-rc8: real-time scheduling refused; running with normal priority \
+                 (docs/realtime.md)"
+            );
+        }
+    }
     let sim = SimController::new(settings.sim).map_err(ProcessError::Build)?;
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {
