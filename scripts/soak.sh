@@ -164,16 +164,26 @@ stall() {
   else
     victims+=("$(cat "$pids/acquisition.pid")")
   fi
+  state=-; held=-
   kill -STOP "${victims[@]}"
-  sleep "$(awk -v m="$ms" 'BEGIN { printf "%.3f", m / 1000 }')"
+  local t_stop t_end
+  t_stop=$(date +%s%N); t_end=$(( t_stop + ms * 1000000 ))
+  # During the stall (the gate runs unless the whole set is stopped): its heartbeats, ~10 Hz.
+  while [ "$(date +%s%N)" -lt $(( t_end - 150000000 )) ]; do
+    [ "$who" = set ] && break
+    state=$(gate_state)
+    [ "$state" = tracking ] || [ "$state" = - ] || { held=$state; break; }
+    sleep 0.02
+  done
+  now_ns=$(date +%s%N)
+  [ "$now_ns" -ge "$t_end" ] || sleep "$(awk -v n=$(( t_end - now_ns )) 'BEGIN { printf "%.3f", n / 1e9 }')"
   kill -CONT "${victims[@]}"
   t_cont=$(date +%s%N)
-  # The heartbeats come at ~10 Hz: first the hold (a heartbeat sent before the stall may still
-  # say tracking), then tracking again.
-  state=-; held=-
-  while [ $(( $(date +%s%N) - t_cont )) -lt 2000000000 ]; do
+  # After it: the hold, if not seen yet (a heartbeat sent before the stall may still say
+  # tracking), then tracking again.
+  while [ "$held" = - ] && [ $(( $(date +%s%N) - t_cont )) -lt 2000000000 ]; do
     state=$(gate_state)
-    [ "$state" = tracking ] || { held=$state; break; }
+    [ "$state" = tracking ] || [ "$state" = - ] || { held=$state; break; }
     sleep 0.02
   done
   while [ $(( $(date +%s%N) - t_cont )) -lt 30000000000 ]; do
