@@ -243,8 +243,14 @@ impl Set {
     /// `up.log`. The caller owns the supervisor: it stops or kills it.
     pub fn spawn_up(&self, run: &Path, args: &[&str]) -> Child {
         bin(SUPERVISOR_BINARY);
+        self.spawn_up_from(&bin_dir(), run, args)
+    }
+
+    /// As [`Set::spawn_up`], with the supervisor and the stages' binaries from `bins`
+    /// (`--bin-dir`): a test swaps one stage's binary for a test-only one there.
+    pub fn spawn_up_from(&self, bins: &Path, run: &Path, args: &[&str]) -> Child {
         let args: Vec<String> = args.iter().map(|a| (*a).to_owned()).collect();
-        let mut launch = Launcher::new(bin_dir(), RunDir::new(run))
+        let mut launch = Launcher::new(bins.to_path_buf(), RunDir::new(run))
             .env("RUST_LOG", "info")
             .supervisor(&self.config, &self.instance, &args);
         // A new log each time.
