@@ -252,7 +252,8 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
 
     // The watchdog killed the spinning process (not a crash, not the test).
     assert!(
-        log.contains("acquisition: hung (no heartbeat for") && log.contains(&format!("killing pid {spun_pid} (SIGKILL)")),
+        log.contains("acquisition: hung (no heartbeat for")
+            && log.contains(&format!("killing pid {spun_pid} (SIGKILL)")),
         "the watchdog did not kill pid {spun_pid}:\n{log}"
     );
     // SAFETY: kill(pid, 0) only asks whether it exists.
@@ -273,8 +274,10 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
     // The machine was not starved: a normal thread ran on time enough to tell (well within
     // the watchdog's bound: it is what lets the supervisor act), and the spun CPU's own
     // normal thread got the share RT throttling leaves at least once a period.
+    // (On a single CPU the spun one is all there is: the pinned witness's bound below is
+    // the whole claim.)
     assert!(
-        late < 500_000_000,
+        cpu == 0 || late < 500_000_000,
         "the test's witness was {} ms late: the machine starved",
         late / 1_000_000
     );
