@@ -8,9 +8,16 @@
 //!   until an operator arms exactly that id (`dynreg arm --registration ID`), having read the
 //!   step, its depth and the distance the drill will travel in the reply;
 //! - the move is **pending** until registration sees the gate track that id; then the
-//!   relation advances at the feed, only while the gate tracks it (a hold pauses it, so the
-//!   target never runs ahead of a held robot), from the relation of the moment to the step's
-//!   along a straight line (drill tip) and the shortest arc;
+//!   relation advances at the feed from the relation of the moment to the step's along a
+//!   straight line (drill tip) and the shortest arc, by no more time than the gate's own
+//!   commands show it moving the drill under the move ([`PlanMove::on_command`]: tracking,
+//!   motion allowed, not approaching, in an unbroken run). Registration's view of the gate
+//!   lags it (a hold is heard a sample or more later, and a burst of late samples is
+//!   computed before the gate's hold on them is heard): paced by its own clock alone, the
+//!   move went on while the drill stood, and the gate's limiter then closed that gap faster
+//!   than the feed. Paced by the gate's consent, a hold of any length and cause stops the
+//!   relation where the drill was held, give or take the sample or two registration hears
+//!   late;
 //! - the jaw is tracked meanwhile: every target is the jaw's pose of its sample times the
 //!   relation of the moment, so only the along-plan offset is fed slowly;
 //! - while pending or under way the targets carry [`dynreg_messages::TargetFlags::PLANNED_MOVE`]
@@ -24,6 +31,7 @@
 #![allow(non_snake_case)]
 
 use dynreg_kinematics::{Pose, pose};
+use dynreg_messages::{Command, GateState, Reasons};
 
 /// The feed of moves along the plan (`[plan] feed_mm_s`, `feed_deg_s`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +74,12 @@ pub struct PlanMove {
     duration_ns: u64,
     elapsed_ns: u64,
     last_t_ns: Option<u64>,
+    /// The time the gate's commands show it moving the drill under this move: the move
+    /// never runs ahead of it.
+    consented_ns: u64,
+    /// The sample stamp of the gate's previous command, while its run of moving commands
+    /// under this move is unbroken.
+    last_moving_t_ns: Option<u64>,
     /// The drill tip's distance to travel relative to the jaw, mm.
     pub distance_mm: f64,
     /// The rotation to turn, degrees.
@@ -90,6 +104,8 @@ impl PlanMove {
             duration_ns: (duration_s * 1e9).ceil() as u64,
             elapsed_ns: 0,
             last_t_ns: None,
+            consented_ns: 0,
+            last_moving_t_ns: None,
             distance_mm,
             angle_deg: angle.to_degrees(),
         }
@@ -134,12 +150,44 @@ impl PlanMove {
         self.to
     }
 
+    /// Notes one of the gate's commands, in the order they came. A command that moves the
+    /// drill under this move (tracking, motion allowed, not approaching) right after another
+    /// such one consents to the time between their samples (at most [`MAX_ADVANCE_NS`]);
+    /// anything else (a hold, another registration, an approach that retakes the drill's
+    /// place on the jaw after a hold) breaks the run: the time it spans is never consented.
+    pub fn on_command(&mut self, command: &Command) {
+        let moving = command.registration_id == self.id
+            && command.state == GateState::Tracking.code()
+            && command.motion_allowed != 0
+            && !Reasons(command.reasons).contains(Reasons::APPROACHING);
+        let t = command.header.timeline.t_sample_ns;
+        if !moving {
+            self.last_moving_t_ns = None;
+            return;
+        }
+        if let Some(last) = self.last_moving_t_ns {
+            // A repeat of the same sample (a synthetic command) consents to nothing; a
+            // stamp going back (a new session) starts the count again.
+            let dt = t.saturating_sub(last).min(MAX_ADVANCE_NS);
+            self.consented_ns = self.consented_ns.saturating_add(dt);
+        }
+        self.last_moving_t_ns = Some(t);
+    }
+
     /// Advances to the sample read at `t_sample_ns`; `running` when the gate tracks this
-    /// move's registration (otherwise the move waits where it is).
+    /// move's registration (otherwise the move waits where it is). It advances by the time
+    /// between the samples, never beyond the time the gate consented to
+    /// ([`PlanMove::on_command`]), so the relation changes no faster than the feed between
+    /// samples and never runs ahead of the drill.
     pub fn advance(&mut self, t_sample_ns: u64, running: bool) {
         if running && let Some(last) = self.last_t_ns {
             let dt = t_sample_ns.saturating_sub(last).min(MAX_ADVANCE_NS);
-            self.elapsed_ns = self.elapsed_ns.saturating_add(dt).min(self.duration_ns);
+            // `elapsed ≤ consented` held before, and consent only grows: never backwards.
+            self.elapsed_ns = self
+                .elapsed_ns
+                .saturating_add(dt)
+                .min(self.duration_ns)
+                .min(self.consented_ns);
         }
         // Stamps go back only across a session change: start the count again from there.
         self.last_t_ns = Some(t_sample_ns);
@@ -178,6 +226,26 @@ mod tests {
         from_translation_xyz_fixed_deg([0.0, 0.0, 210.0], [0.0, 0.0, 0.0])
     }
 
+    /// The gate's command for the sample read at `t`: `state` under `id`, moving the drill
+    /// when tracking.
+    fn command(state: GateState, id: u64, t: u64) -> Command {
+        let mut c = Command {
+            state: state.code(),
+            registration_id: id,
+            motion_allowed: u32::from(state == GateState::Tracking),
+            ..Command::default()
+        };
+        c.header.timeline.t_sample_ns = t;
+        c
+    }
+
+    /// One sample at `t` of a gate that tracks the move: its command for the previous
+    /// sample heard, then the advance.
+    fn tracked(m: &mut PlanMove, t: u64) {
+        m.on_command(&command(GateState::Tracking, m.id, t - 2 * MS));
+        m.advance(t, true);
+    }
+
     #[test]
     fn a_move_waits_until_running_then_feeds_at_the_feed() {
         let feed = Feed::default();
@@ -194,7 +262,7 @@ mod tests {
         let mut t = 198 * MS;
         for _ in 0..1000 {
             t += 2 * MS;
-            m.advance(t, true);
+            tracked(&mut m, t);
             let r = m.relation();
             let d = pose::translation_distance_mm(&prev, &r);
             assert!(d <= feed.mm_s * 0.002 + 1e-9, "{d} mm in 2 ms");
@@ -203,8 +271,10 @@ mod tests {
             assert!(pose::translation_distance_mm(&fa, &fb) <= feed.mm_s * 0.002 + 1e-9);
             prev = r;
         }
+        // 1000 samples; the gate's first command starts its run and consents to nothing:
+        // 999 × 2 ms at 1 mm/s.
         assert!(
-            (m.remaining_mm() - 38.0).abs() < 1e-6,
+            (m.remaining_mm() - (40.0 - 1.998)).abs() < 1e-6,
             "{}",
             m.remaining_mm()
         );
@@ -214,6 +284,8 @@ mod tests {
     #[test]
     fn a_gap_is_not_made_up_and_a_pause_holds_the_relation() {
         let mut m = PlanMove::new(step(0.0), step(-10.0), 3, 7, Feed::default(), &tool());
+        m.on_command(&command(GateState::Tracking, 7, 0));
+        m.on_command(&command(GateState::Tracking, 7, 1_000 * MS));
         m.advance(0, true);
         m.advance(1_000 * MS, true);
         assert!((m.remaining_mm() - (10.0 - 0.02)).abs() < 1e-9);
@@ -224,6 +296,80 @@ mod tests {
         // Stamps going back (a new session) advance nothing.
         m.advance(5 * MS, true);
         assert_eq!(m.relation(), r);
+    }
+
+    #[test]
+    fn without_the_gates_consent_the_move_does_not_advance() {
+        let mut m = PlanMove::new(step(0.0), step(-10.0), 3, 7, Feed::default(), &tool());
+        // Registration believes the gate tracks, but no command shows the drill moving:
+        // holds, another registration, an approach, a command without motion.
+        let mut approaching = command(GateState::Tracking, 7, 0);
+        approaching.reasons = Reasons::APPROACHING.bits();
+        let mut still = command(GateState::Tracking, 7, 0);
+        still.motion_allowed = 0;
+        for k in 0..100u64 {
+            let t = k * 2 * MS;
+            let mut c = match k % 4 {
+                0 => command(GateState::Holding, 7, t),
+                1 => command(GateState::Tracking, 8, t),
+                2 => approaching,
+                _ => still,
+            };
+            c.header.timeline.t_sample_ns = t;
+            m.on_command(&c);
+            m.advance(t, true);
+        }
+        assert_eq!(m.fraction(), 0.0);
+    }
+
+    /// The defect of issue 18: the gate holds (a late burst of samples, stale input) while
+    /// registration still believes it tracks; the drill stands, so the move must too, and
+    /// go on from there at the feed once the gate moves the drill again.
+    #[test]
+    fn a_hold_registration_has_not_heard_of_stops_the_move_where_the_drill_stood() {
+        let feed = Feed {
+            mm_s: 4.0,
+            deg_s: 1.0,
+        };
+        let mut m = PlanMove::new(step(30.0), step(0.0), 2, 7, feed, &tool());
+        let mut t = 0;
+        m.advance(t, true);
+        // 100 ms tracked.
+        for _ in 0..50 {
+            t += 2 * MS;
+            tracked(&mut m, t);
+        }
+        let before = m.relation();
+        let moved_mm = pose::translation_distance_mm(&step(30.0), &before);
+        assert!((moved_mm - 4.0 * 0.098).abs() < 1e-9, "{moved_mm}");
+        // 60 ms of samples registration computes while the gate holds each of them (its
+        // view still says tracking: `running`).
+        for _ in 0..30 {
+            m.on_command(&command(GateState::Holding, 7, t));
+            t += 2 * MS;
+            m.advance(t, true);
+        }
+        let held = m.relation();
+        // At most one sample's feed: never the time the drill stood.
+        let ahead = pose::translation_distance_mm(&before, &held);
+        assert!(
+            ahead <= 4.0 * 0.002 + 1e-9,
+            "{ahead} mm while the drill stood"
+        );
+        // The gate tracks again: the first command of the new run consents to nothing,
+        // then each to its 2 ms; the relation moves at most the feed per sample.
+        let mut prev = held;
+        for _ in 0..50 {
+            t += 2 * MS;
+            tracked(&mut m, t);
+            let r = m.relation();
+            let d = pose::translation_distance_mm(&prev, &r);
+            assert!(d <= 4.0 * 0.002 + 1e-9, "{d} mm in 2 ms");
+            prev = r;
+        }
+        // Over the whole stretch: only the tracked time, never the 60 ms held.
+        let total = pose::translation_distance_mm(&step(30.0), &m.relation());
+        assert!((total - 4.0 * (0.098 + 0.098)).abs() < 1e-9, "{total}");
     }
 
     #[test]

@@ -643,6 +643,10 @@ impl RegistrationStage {
     /// Notes the gate's newest command, received at `now_ns` (monotonic).
     pub fn on_command(&mut self, command: &Command, now_ns: u64) {
         self.gate.on_command(command, now_ns);
+        // A move along the plan goes no further than the gate has moved the drill.
+        if let Some(m) = &mut self.plan_move {
+            m.on_command(command);
+        }
     }
 
     /// The gate's state at `now_ns`, as far as registration knows it.

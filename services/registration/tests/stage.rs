@@ -120,6 +120,16 @@ fn gate_command(state: GateState, registration_id: u64) -> Command {
     }
 }
 
+/// A gate command that moves the drill under `registration_id` for the sample read at `t`.
+fn moving(registration_id: u64, t: u64) -> Command {
+    let mut c = Command {
+        motion_allowed: 1,
+        ..gate_command(GateState::Tracking, registration_id)
+    };
+    c.header.timeline.t_sample_ns = t;
+    c
+}
+
 /// A gate command held by the operator under `registration_id`.
 fn operator_held(registration_id: u64) -> Command {
     Command {
@@ -352,7 +362,7 @@ fn plan_steps_are_moves_armed_by_id_and_fed_while_the_gate_tracks_them() {
     let mut moved = 0.0;
     let mut samples = 0;
     loop {
-        stage.on_command(&gate_command(GateState::Tracking, m.id), t);
+        stage.on_command(&moving(m.id, t), t);
         let target = next(&mut stage, &mut t, &mut seq);
         let r = relation(&target);
         let step_mm = pose::translation_distance_mm(&prev, &r);
