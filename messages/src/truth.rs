@@ -105,6 +105,9 @@ impl CompensationFlags {
     /// The measured target jumped by more than the gate's step: the prediction offset was
     /// kept unchanged for this sample, so the gate sees exactly the measured jump.
     pub const JUMP: CompensationFlags = CompensationFlags(0x20);
+    /// The prediction was published faded (scaled toward none): over the last window it did
+    /// not beat not predicting by enough (docs/tracking.md, the back-off).
+    pub const FADED: CompensationFlags = CompensationFlags(0x40);
 
     /// Every named bit with its name.
     pub const NAMED: &'static [(CompensationFlags, &'static str)] = &[
@@ -114,6 +117,7 @@ impl CompensationFlags {
         (CompensationFlags::DISTANCE_CLAMPED, "distance-clamped"),
         (CompensationFlags::RESET, "reset"),
         (CompensationFlags::JUMP, "jump"),
+        (CompensationFlags::FADED, "faded"),
     ];
 
     /// No bit set.

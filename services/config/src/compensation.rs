@@ -60,6 +60,16 @@ pub struct CompensationConfig {
     /// After a start the prediction grows from 0 to the full horizon over this many samples,
     /// while the velocity settles (1..=10000).
     pub settle_samples: u32,
+    /// Back off by itself where the prediction cannot help: each prediction is judged once
+    /// its horizon has passed against the jaw then measured, beside not predicting at all,
+    /// and the offset fades toward none while it does not clearly beat that (flag `faded`).
+    /// False: the prediction is always published whole.
+    pub back_off: bool,
+    /// The window the back-off judges over (exponential), ms (50..=60000).
+    pub back_off_window_ms: f64,
+    /// The fastest the back-off fades the prediction from whole to none (or back), ms
+    /// (1..=60000).
+    pub back_off_fade_ms: f64,
 }
 
 impl Default for CompensationConfig {
@@ -79,6 +89,9 @@ impl Default for CompensationConfig {
             reset_innovation_mm: 1.5,
             reset_innovation_deg: 1.5,
             settle_samples: 50,
+            back_off: true,
+            back_off_window_ms: 1000.0,
+            back_off_fade_ms: 250.0,
         }
     }
 }
@@ -127,5 +140,12 @@ impl RegistrationConfig {
             100.0,
         );
         check.int_range(&k("settle_samples"), i64::from(c.settle_samples), 1, 10_000);
+        check.range(
+            &k("back_off_window_ms"),
+            c.back_off_window_ms,
+            50.0,
+            60_000.0,
+        );
+        check.range(&k("back_off_fade_ms"), c.back_off_fade_ms, 1.0, 60_000.0);
     }
 }

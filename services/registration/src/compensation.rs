@@ -2,7 +2,8 @@
 //! registered target and the [`LoopDelay`] measured from the feedback, writing the
 //! predicted flange target into `Target.T_D0_D6` beside the measured one
 //! (`T_D0_D6_measured`), with what was done (`compensation`, `horizon_us`).
-//! `T_D0_implant` stays the measured jaw: the gate's jaw-motion rules read it.
+//! `T_D0_implant` stays the measured jaw: the gate's jaw-motion rules read it. The published
+//! target goes to the [`LoopDelay`] too: the gate's limiter lag is measured against it.
 
 #![allow(non_snake_case)]
 
@@ -79,6 +80,9 @@ impl Compensation {
         target.T_D0_D6 = pose::to_rows(&out.flange);
         target.compensation = out.flags.bits();
         target.horizon_us = u32::try_from(out.horizon_ns / 1000).unwrap_or(u32::MAX);
+        // The gate's commands for this sample are measured against what it was sent.
+        self.delay
+            .on_target(target.header.timeline.t_sample_ns, &target.T_D0_D6);
         out.reset
     }
 }

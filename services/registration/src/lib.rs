@@ -13,13 +13,15 @@
 //! - [`plan_update`]: a new plan placement from 3D Slicer (dynreg-igtl), refused while tracking;
 //! - [`proposal`]: plans from the network are proposals an operator accepts (`dynreg plan`);
 //! - [`predict`], [`loop_delay`], [`compensation`]: the jaw filtered and predicted ahead by
-//!   the loop's measured delay, bounded (docs/tracking.md).
+//!   the loop's measured delay, bounded (docs/tracking.md); [`fade`]: the prediction backs
+//!   off by itself where it does not beat not predicting.
 #![deny(missing_docs)]
 
 pub mod calibration;
 pub mod calibration_pose;
 pub mod capture;
 pub mod compensation;
+pub mod fade;
 pub mod gate_watch;
 pub mod loop_delay;
 pub mod plan_move;

@@ -28,6 +28,11 @@
 //!   target then steps exactly as the measured one did, so the gate's step rule sees the
 //!   jump as it is. The gate's jaw-motion rules read `T_D0_implant`, which stays measured.
 //!
+//! **Back-off** (flag `faded`, [`crate::fade`]): each prediction is judged once its horizon
+//! has passed, against the measurement then, beside not predicting at all; while it does not
+//! clearly beat that over the last window (a tremor above the filter's bandwidth), the
+//! prediction's offset is published scaled toward none. The bounds above apply after it.
+//!
 //! **Resets** (flag `reset`): a new session, a gap longer than `reset_gap_ms`, a stamp of 0,
 //! from the future or going backwards, a NaN, a degraded sample, a measured jump, or an
 //! innovation beyond `reset_innovation_*` start the filter again at the measurement. Within
@@ -39,6 +44,8 @@
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
 use dynreg_messages::CompensationFlags;
+
+use crate::fade::Fade;
 use nalgebra::{Matrix2, Translation3, UnitQuaternion, Vector3};
 
 /// A stamp more than this ahead of the predictor's clock is from the future.
@@ -79,6 +86,12 @@ pub struct PredictParams {
     pub jump_rad: f64,
     /// Samples over which the horizon grows after a start.
     pub settle_samples: u32,
+    /// Back off where the prediction does not beat none ([`crate::fade`]).
+    pub back_off: bool,
+    /// The window the back-off judges over, ns.
+    pub back_off_window_ns: u64,
+    /// The fastest the back-off fades from whole to none, ns.
+    pub back_off_fade_ns: u64,
 }
 
 impl PredictParams {
@@ -104,6 +117,9 @@ impl PredictParams {
             jump_mm: gate.max_step_mm,
             jump_rad: gate.max_step_deg.to_radians(),
             settle_samples: c.settle_samples.max(1),
+            back_off: c.back_off,
+            back_off_window_ns: ms(c.back_off_window_ms),
+            back_off_fade_ns: ms(c.back_off_fade_ms),
         }
     }
 }
@@ -194,8 +210,11 @@ pub struct Prediction {
     pub flange: Pose,
     /// What was done.
     pub flags: CompensationFlags,
-    /// The horizon applied, ns.
+    /// The horizon applied, ns: as far ahead as the published offset reaches (the back-off's
+    /// gain times the horizon predicted for).
     pub horizon_ns: u64,
+    /// The back-off's gain the prediction was published with (1: whole, 0: none).
+    pub gain: f64,
     /// Why the filter started again at this sample, if it did.
     pub reset: Option<ResetCause>,
 }
@@ -274,6 +293,8 @@ pub struct Predictor {
     carry_r: Vector3<f64>,
     /// A bad sample came since the last good one: the next good one starts the filter.
     pending: Option<ResetCause>,
+    /// The back-off: the prediction's record against none, and its gain.
+    fade: Fade,
 }
 
 fn finite(p: &Pose) -> bool {
@@ -284,6 +305,11 @@ fn finite(p: &Pose) -> bool {
 impl Predictor {
     /// A predictor with `params`, waiting for its first sample.
     pub fn new(params: PredictParams) -> Predictor {
+        let fade = Fade::new(
+            params.back_off,
+            params.back_off_window_ns,
+            params.back_off_fade_ns,
+        );
         Predictor {
             p: params,
             filter: None,
@@ -291,12 +317,18 @@ impl Predictor {
             carry_t: Vector3::zeros(),
             carry_r: Vector3::zeros(),
             pending: None,
+            fade,
         }
     }
 
     /// The parameters.
     pub fn params(&self) -> &PredictParams {
         &self.p
+    }
+
+    /// The back-off's gain now (1: the prediction is published whole).
+    pub fn gain(&self) -> f64 {
+        self.fade.gain()
     }
 
     /// Forgets everything (a new registration, compensation switched off meanwhile).
@@ -313,10 +345,12 @@ impl Predictor {
     fn pass(&mut self, input: &PredictInput, cause: ResetCause) -> Prediction {
         self.filter = None;
         self.pending.get_or_insert(cause);
+        self.fade.restart();
         Prediction {
             flange: input.flange,
             flags: CompensationFlags(CompensationFlags::ON.0 | CompensationFlags::RESET.0),
             horizon_ns: 0,
+            gain: self.fade.gain(),
             reset: Some(cause),
         }
     }
@@ -343,6 +377,7 @@ impl Predictor {
             self.carry_r = Vector3::zeros();
             self.filter = None;
             self.pending = Some(ResetCause::NewSession);
+            self.fade.reset();
         }
         let mut cause = self.pending.take();
         let mut jump = false;
@@ -414,6 +449,7 @@ impl Predictor {
         }
         if cause.is_some() {
             flags.insert(CompensationFlags::RESET);
+            self.fade.restart();
         }
         if jump {
             // Exactly the measured step, so the gate's step rule sees the jump as it is.
@@ -434,6 +470,9 @@ impl Predictor {
         }
         let ramp = (f64::from(f.samples) / f64::from(self.p.settle_samples)).min(1.0);
         let h = horizon_ns as f64 * 1e-9 * ramp;
+        let measured = input.flange.translation.vector;
+        // The back-off judges the predictions whose horizon has passed, then gives the gain.
+        let gain = self.fade.observe(input.t_sample_ns, measured);
         let implant_pred = Pose::from_parts(
             Translation3::from(f.pos.x + f.pos.v * h),
             f.r_ref * UnitQuaternion::from_scaled_axis(f.rot.x + f.rot.v * h),
@@ -441,13 +480,20 @@ impl Predictor {
         // The sample's own relation carries the predicted jaw to the flange.
         let relation = input.implant.inverse() * input.flange;
         let flange_pred = implant_pred * relation;
-        let offset_t =
-            flange_pred.translation.vector - input.flange.translation.vector + self.carry_t;
-        let offset_r = input.flange.rotation.inverse()
-            * flange_pred.rotation
-            * UnitQuaternion::from_scaled_axis(self.carry_r);
-        flags.insert(CompensationFlags::PREDICTED);
+        let predicted_t = flange_pred.translation.vector - measured;
+        let predicted_r = (input.flange.rotation.inverse() * flange_pred.rotation).scaled_axis();
         let applied = (h * 1e9).round() as u64;
+        // Judged later on the prediction before the fade, so the fade never judges itself.
+        self.fade
+            .remember(input.t_sample_ns, measured, predicted_t, applied);
+        if gain < 1.0 {
+            flags.insert(CompensationFlags::FADED);
+        }
+        let offset_t = predicted_t * gain + self.carry_t;
+        let offset_r = UnitQuaternion::from_scaled_axis(predicted_r * gain)
+            * UnitQuaternion::from_scaled_axis(self.carry_r);
+        // `predicted` is set by `publish` when the target differs from its measurement.
+        let applied = (h * gain * 1e9).round() as u64;
         self.publish(input, offset_t, offset_r, flags, applied, cause)
     }
 
@@ -502,6 +548,7 @@ impl Predictor {
             flange,
             flags,
             horizon_ns,
+            gain: self.fade.gain(),
             reset,
         }
     }
@@ -529,6 +576,9 @@ mod tests {
             jump_mm: 1.0,
             jump_rad: 1f64.to_radians(),
             settle_samples: 50,
+            back_off: true,
+            back_off_window_ns: 1000 * MS,
+            back_off_fade_ns: 250 * MS,
         }
     }
 
@@ -826,6 +876,107 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Runs `seconds` of the jaw at `truth(t_s)` (mm) with the quantisation-like noise, every
+    /// 2 ms with the mock clock, predicted `horizon` ahead; from `judge_from_s` on, the rms of
+    /// the published and of the measured flange target against where the true jaw's target
+    /// is a horizon later (where the arm, that far behind, should be); and every prediction.
+    fn against_the_truth(
+        params: PredictParams,
+        seconds: f64,
+        judge_from_s: f64,
+        horizon: u64,
+        truth: impl Fn(f64) -> Vector3<f64>,
+    ) -> (f64, f64, Vec<Prediction>) {
+        let mut pr = Predictor::new(params);
+        let (mut sq_pub, mut sq_meas, mut n) = (0.0, 0.0, 0.0);
+        let mut out = Vec::new();
+        let samples = (seconds / 0.002) as u64;
+        for i in 0..samples {
+            let t = 1_000 * MS + i * 2 * MS;
+            let ts = i as f64 * 0.002;
+            let inp = input(t, jaw(truth(ts) + noise(i, 0.3), 0.0), horizon);
+            let o = pr.step(&inp, t + 50_000);
+            if ts >= judge_from_s {
+                let later = jaw(truth(ts + horizon as f64 * 1e-9), 0.0) * relation();
+                sq_pub += translation_distance_mm(&o.flange, &later).powi(2);
+                sq_meas += translation_distance_mm(&inp.flange, &later).powi(2);
+                n += 1.0;
+            }
+            out.push(o);
+        }
+        ((sq_pub / n).sqrt(), (sq_meas / n).sqrt(), out)
+    }
+
+    /// The tremor profile's shape: 0.2 mm at 9.5-10.5 Hz on each axis, above the filter's
+    /// bandwidth.
+    fn tremor(t: f64) -> Vector3<f64> {
+        let w = std::f64::consts::TAU;
+        Vector3::new(
+            0.2 * (w * 9.5 * t + 0.3).sin(),
+            0.2 * (w * 10.5 * t + 1.9).sin(),
+            0.1 * (w * 10.0 * t + 4.0).sin(),
+        )
+    }
+
+    /// A tremor above the bandwidth: the whole prediction is worse than none (so the back-off
+    /// has something to do); with the back-off it fades to none, flagged, within a second,
+    /// and the published target is then no worse than the measured one.
+    #[test]
+    fn a_tremor_fades_the_prediction_to_none() {
+        let whole = PredictParams {
+            back_off: false,
+            ..params()
+        };
+        let (rms_whole, rms_meas, _) = against_the_truth(whole, 4.0, 1.0, 12 * MS, tremor);
+        assert!(
+            rms_whole > rms_meas * 1.05,
+            "whole {rms_whole:.3} vs measured {rms_meas:.3} mm: the case is not made"
+        );
+        let (rms_pub, rms_meas, out) = against_the_truth(params(), 4.0, 1.5, 12 * MS, tremor);
+        assert!(
+            rms_pub <= rms_meas * 1.01,
+            "faded {rms_pub:.4} vs measured {rms_meas:.4} mm"
+        );
+        let faded_at = out
+            .iter()
+            .position(|o| o.gain == 0.0)
+            .expect("the prediction never faded to none");
+        assert!(faded_at < 750, "faded only at sample {faded_at}");
+        for o in &out[faded_at..] {
+            assert_eq!(o.gain, 0.0);
+            assert!(o.flags.contains(CompensationFlags::FADED));
+            assert!(o.flags.contains(CompensationFlags::ON));
+            assert_eq!(o.horizon_ns, 0, "nothing predicted ahead");
+        }
+        // The gain moved smoothly: never more than 2 ms per 250 ms of it a sample.
+        for w in out.windows(2) {
+            assert!((w[1].gain - w[0].gain).abs() <= 0.008 + 1e-12);
+        }
+    }
+
+    /// A slow sinusoid (the sinusoid profile's 10 mm at 0.25 Hz): the prediction beats none
+    /// throughout, stays whole and halves the error against the truth.
+    #[test]
+    fn a_slow_sinusoid_keeps_the_prediction_whole() {
+        let w = std::f64::consts::TAU;
+        let motion = |t: f64| {
+            Vector3::new(
+                0.0,
+                10.0 * (w * 0.25 * t).sin(),
+                4.0 * (w * 0.4 * t + 1.57).sin(),
+            )
+        };
+        let (rms_pub, rms_meas, out) = against_the_truth(params(), 8.0, 1.0, 12 * MS, motion);
+        for o in &out[100..] {
+            assert_eq!(o.gain, 1.0);
+            assert!(!o.flags.contains(CompensationFlags::FADED));
+        }
+        assert!(
+            rms_pub < rms_meas / 2.0,
+            "predicted {rms_pub:.3} vs measured {rms_meas:.3} mm"
+        );
     }
 
     #[test]

@@ -177,7 +177,7 @@ fn describe(type_name: &str, path: &str) -> Option<String> {
         ),
         ("dynreg.Target", "compensation") => {
             "CompensationFlags bits: 1 on, 2 predicted, 4 horizon-clamped, 8 distance-clamped, \
-             16 reset, 32 jump (docs/tracking.md)."
+             16 reset, 32 jump, 64 faded (docs/tracking.md)."
                 .into()
         }
         ("dynreg.Target", "horizon_us") => {
