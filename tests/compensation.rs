@@ -126,3 +126,61 @@ fn predicted_targets_stay_bounded_and_a_jerk_still_holds_the_gate() {
         "the jaw moved only {moved:.3} mm before the hold"
     );
 }
+
+/// The tremor profile (0.2 mm at about 10 Hz, above the filter's bandwidth): the whole
+/// prediction would make the drill tip worse (docs/tracking.md), so the compensation backs
+/// off by itself. Judged on the samples' own stamps, not the host's timing: two seconds of
+/// samples after the registration, the targets are flagged `faded` and published as measured.
+#[test]
+fn a_tremor_fades_the_prediction_by_itself() {
+    let mut set = Set::new("comp-tremor", with_compensation);
+    set.start_closed_loop(&["--source", "sim", "--profile", "tremor"]);
+    set.register();
+    set.arm();
+    // 5 s of commands after arming.
+    set.wait_for_samples(ProcessKind::Output, 2500, Duration::from_secs(60));
+    set.stop_all();
+
+    let rec = Recording::read(&set.path("recording.mcap")).expect("recording");
+    let registered: Vec<_> = rec
+        .targets
+        .iter()
+        .map(|s| &s.payload)
+        .filter(|t| TargetFlags(t.flags).contains(TargetFlags::REGISTERED))
+        .collect();
+    let first = registered.first().expect("no registered target");
+    let from = first.header.timeline.t_sample_ns + 2_000_000_000;
+    let late: Vec<_> = registered
+        .iter()
+        .filter(|t| {
+            t.header.timeline.t_sample_ns >= from && t.header.session == first.header.session
+        })
+        .collect();
+    assert!(late.len() > 1000, "only {} targets after 2 s", late.len());
+    let faded = late
+        .iter()
+        .filter(|t| CompensationFlags(t.compensation).contains(CompensationFlags::FADED))
+        .count();
+    let as_measured = late
+        .iter()
+        .filter(|t| {
+            let p = pose::from_rows(&t.T_D0_D6).expect("a pose");
+            let m = pose::from_rows(&t.T_D0_D6_measured).expect("a pose");
+            translation_distance_mm(&p, &m) < 1e-3
+        })
+        .count();
+    println!(
+        "{} targets after 2 s: {faded} faded, {as_measured} published as measured",
+        late.len()
+    );
+    assert!(
+        faded * 100 >= late.len() * 95,
+        "{faded} of {} targets faded",
+        late.len()
+    );
+    assert!(
+        as_measured * 100 >= late.len() * 90,
+        "{as_measured} of {} targets published as measured",
+        late.len()
+    );
+}

@@ -390,6 +390,27 @@ mod tests {
         assert_eq!(d.gate_ns(), 0);
     }
 
+    /// Feedback that lies about the pose sent (far behind, ahead, NaN, moving with the targets
+    /// but 29 ms behind them) never makes the gate's part larger than its bound.
+    #[test]
+    fn a_lying_feedback_never_stretches_the_gate_lag_past_its_bound() {
+        for lie in 0..4u8 {
+            let mut d = LoopDelay::new(9 * MS, true);
+            let speed = 15.0;
+            run_loop(&mut d, 1500, speed, |t, target| match lie {
+                0 => target - 100.0,
+                1 => target + 5.0 * ((t / MS) % 7) as f64,
+                2 => f64::NAN,
+                _ => target - speed * 0.029,
+            });
+            assert!(
+                d.gate_ns() as f64 <= MAX_GATE_LAG_NS,
+                "lie {lie}: gate {} ns",
+                d.gate_ns()
+            );
+        }
+    }
+
     #[test]
     fn a_still_robot_or_synthetic_feedback_teaches_nothing() {
         let mut d = LoopDelay::new(9 * MS, true);

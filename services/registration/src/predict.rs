@@ -473,6 +473,12 @@ impl Predictor {
         let measured = input.flange.translation.vector;
         // The back-off judges the predictions whose horizon has passed, then gives the gain.
         let gain = self.fade.observe(input.t_sample_ns, measured);
+        // Only ever a share of the prediction, whatever the judge computed.
+        let gain = if gain.is_finite() {
+            gain.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let implant_pred = Pose::from_parts(
             Translation3::from(f.pos.x + f.pos.v * h),
             f.r_ref * UnitQuaternion::from_scaled_axis(f.rot.x + f.rot.v * h),
