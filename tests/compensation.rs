@@ -99,6 +99,21 @@ fn predicted_targets_stay_bounded_and_a_jerk_still_holds_the_gate() {
         worst.0,
         worst.1.to_degrees()
     );
+    // The horizon the whole predictions reached (pipeline, gate limiter and robot), for the
+    // record.
+    let mut whole: Vec<u32> = predicted
+        .iter()
+        .filter(|t| !CompensationFlags(t.compensation).contains(CompensationFlags::FADED))
+        .map(|t| t.horizon_us)
+        .collect();
+    whole.sort_unstable();
+    if let Some(median) = whole.get(whole.len() / 2) {
+        println!(
+            "horizon of {} whole predictions: median {median} µs, last {} µs",
+            whole.len(),
+            predicted.last().map_or(0, |t| t.horizon_us)
+        );
+    }
     // The jerk (160 mm/s, predicted 9 ms ahead) would lead by more than the bound.
     assert!(clamped > 0, "the jerk never reached the bound");
 

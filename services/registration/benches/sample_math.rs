@@ -97,6 +97,10 @@ fn sample_math<M: Measurement + 'static>(c: &mut Criterion<M>, clock: &str) {
         jump_mm: 1.0,
         jump_rad: 1f64.to_radians(),
         settle_samples: 50,
+        // The back-off judges and fades in every step: its cost is in the figure.
+        back_off: true,
+        back_off_window_ns: 1_000_000_000,
+        back_off_fade_ns: 250_000_000,
     };
     let mut predictor = Predictor::new(params);
     let implants: Vec<_> = jaw

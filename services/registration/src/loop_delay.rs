@@ -181,7 +181,10 @@ impl LoopDelay {
             return;
         };
         let speed2 = v.norm_squared();
-        if !(speed2 >= MIN_SPEED_MM_S * MIN_SPEED_MM_S) || !sent.iter().all(|x| x.is_finite()) {
+        if speed2.is_nan()
+            || speed2 < MIN_SPEED_MM_S * MIN_SPEED_MM_S
+            || !sent.iter().all(|x| x.is_finite())
+        {
             return;
         }
         // Trailing means following: the poses sent move as the targets do. A hold (the
@@ -189,7 +192,8 @@ impl LoopDelay {
         let Some((_, v_sent)) = carried_at(&self.sent, t_sent_ns) else {
             return;
         };
-        if !((v_sent - v).norm_squared() <= SAME_VELOCITY * SAME_VELOCITY * speed2) {
+        let apart = (v_sent - v).norm_squared();
+        if apart.is_nan() || apart > SAME_VELOCITY * SAME_VELOCITY * speed2 {
             return;
         }
         let lead = (target - sent).dot(&v);
