@@ -24,6 +24,12 @@ pub use function::FunctionId;
 pub use hresult::Hresult;
 pub use variant::{EncodeError, Variant, VariantError};
 
+/// dynreg's convention over Controller_Connect's free-form name: when the configuration calls
+/// the controller simulated, the output connects as `dynreg:<instance>` and dynreg-sim-rc8
+/// refuses a set that is not its own (E_ACCESSDENIED), so a set whose simulated controller
+/// could not listen never drives another set's arm. Real controllers ignore the name.
+pub const DYNREG_SET_NAME_PREFIX: &str = "dynreg:";
+
 /// The fuzzing entry point: decodes `data` as a packet and, when that succeeds, checks that
 /// the frame re-encodes and decodes to the same bytes. Never panics on any input; returns
 /// whether `data` was a valid packet. The cargo-fuzz target and a proptest both call it.

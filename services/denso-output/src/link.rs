@@ -300,10 +300,13 @@ pub(crate) fn resolve(address: &str) -> Result<SocketAddr, LinkError> {
         .ok_or_else(|| err("resolves to no address".into()))
 }
 
-/// Builds the configured link. `home` is the robot's start pose (the null link reports it
-/// until the first command).
-pub fn from_config(cfg: &OutputConfig, home: ActualPose) -> Box<dyn RobotLink> {
-    let bcap = BcapSettings::from_config(cfg);
+/// Builds the configured link for the set `instance`. `home` is the robot's start pose (the
+/// null link reports it until the first command).
+pub fn from_config(cfg: &OutputConfig, instance: &str, home: ActualPose) -> Box<dyn RobotLink> {
+    let mut bcap = BcapSettings::from_config(cfg);
+    if cfg.simulated_controller() {
+        bcap.controller_name = format!("{}{instance}", dynreg_bcap::DYNREG_SET_NAME_PREFIX);
+    }
     match cfg.mode.0 {
         OutputMode::Null => Box::new(NullLink::new(home)),
         OutputMode::Variable => Box::new(VariableLink::new(VariableSettings {
@@ -333,6 +336,7 @@ impl BcapSettings {
             },
             timeout: Duration::from_millis(u64::from(cfg.timeout_ms)),
             udp_tries: cfg.udp_tries,
+            controller_name: String::new(),
             provider: cfg.provider.clone(),
             machine: cfg.machine.clone(),
             connect_option: cfg.connect_option.clone(),

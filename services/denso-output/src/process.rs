@@ -68,7 +68,7 @@ pub fn run(start: Start, overrides: &Overrides) -> Result<ExitReason, Failure> {
         q_rad: Some(home_q),
         t_ns: now_ns(),
     };
-    let mut link = link::from_config(&output_config, home);
+    let mut link = link::from_config(&output_config, start.instance()?.as_str(), home);
     let settings = OutputSettings::from_config(&config, &output_config)
         .map_err(|e| Failure::new(ExitReason::Config, format!("robot kinematics: {e}")))?;
     let mut stage = OutputStage::new(settings);

@@ -86,6 +86,9 @@ pub(crate) struct Controller {
     /// How joints and P values are reported and read (DENSO's as dynreg reads it, or a
     /// deliberately different one for the commissioning tests).
     pub(crate) convention: ControllerConvention,
+    /// The set it serves: Controller_Connect claiming another (`dynreg:<instance>`) is
+    /// refused.
+    pub(crate) instance: Option<String>,
     pub(crate) state: Mutex<State>,
     /// Every accepted motion target, when asked for (`--motion-log`).
     pub(crate) motion_log: Option<MotionLog>,
@@ -116,6 +119,7 @@ impl Controller {
             program_variable,
             epoch,
             convention,
+            instance: None,
             state: Mutex::new(State {
                 arm,
                 p_vars: BTreeMap::new(),
@@ -241,6 +245,14 @@ impl Controller {
                     .any(|p| p.eq_ignore_ascii_case(arg_str(args, 1).unwrap_or("")))
                 {
                     return Err(Hresult::E_INVALIDARG);
+                }
+                // dynreg's output names its set when it expects a simulated controller; one
+                // started for a set (`--instance`) serves no other set's.
+                let claimed = arg_str(args, 0)?.strip_prefix(dynreg_bcap::DYNREG_SET_NAME_PREFIX);
+                if let (Some(own), Some(claimed)) = (self.instance.as_deref(), claimed)
+                    && own != claimed
+                {
+                    return Err(Hresult::E_ACCESSDENIED);
                 }
                 self.new_handle(s, Obj::Controller)
             }

@@ -108,6 +108,10 @@ pub struct SimConfig {
     pub convention: ControllerConvention,
     /// Where to log every served b-CAP call (see [`call_log`]), if anywhere.
     pub call_log: Option<PathBuf>,
+    /// The instance of the set it serves (`--instance`): a client claiming another set's
+    /// instance in Controller_Connect (`dynreg:<instance>`) is refused, so a set whose own
+    /// simulated controller could not listen never drives another set's arm.
+    pub instance: Option<String>,
 }
 
 /// How the simulated controller reports and reads joints and P values. The default is
@@ -175,6 +179,7 @@ impl SimConfig {
             motion_log: None,
             convention: ControllerConvention::default(),
             call_log: None,
+            instance: None,
         }
     }
 }
@@ -310,7 +315,7 @@ impl SimController {
             }
             None => None,
         };
-        let inner = Controller::new(
+        let mut inner = Controller::new(
             ik,
             arm,
             config.robot_name,
@@ -319,6 +324,7 @@ impl SimController {
             (motion_log, call_log),
             config.convention,
         );
+        inner.instance = config.instance;
         Ok(SimController {
             inner: Arc::new(inner),
         })

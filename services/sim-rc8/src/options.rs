@@ -110,6 +110,7 @@ impl Options {
         sim.motion_log = self.motion_log.clone();
         sim.call_log = self.call_log.clone();
         sim.convention.flip_joint = self.flip_joint;
+        sim.instance = self.instance.clone();
         if let Some(angles) = self.p_angles {
             sim.convention.p_angles = angles;
         }

@@ -704,3 +704,27 @@ fn the_motion_log_lists_every_accepted_target_and_no_refused_one() {
     let err = dynreg_sim_rc8::motion_log::read(&log).unwrap_err();
     assert!(err.to_string().contains(":3:"), "{err}");
 }
+
+/// A simulated controller serving set `a` takes DENSO's own clients (no name) and set `a`'s
+/// output (`dynreg:a`), and refuses set `b`'s: two sets on one host never share an arm, even
+/// when one's controller could not listen and its output found the other's port.
+#[test]
+fn a_controller_refuses_another_sets_output() {
+    let mut config = SimConfig::from_cell(&cell());
+    config.instance = Some("a".into());
+    let sim = SimController::new(config).unwrap();
+    let srv = sim.serve_tcp(local()).unwrap();
+    let mut c = client(&srv, Transport::Tcp);
+    c.service_start("").unwrap();
+    for name in ["", "dynreg:a"] {
+        c.controller_connect(name, "CaoProv.DENSO.VRC", "localhost", "")
+            .unwrap_or_else(|e| panic!("{name:?} refused: {e}"));
+    }
+    let err = c
+        .controller_connect("dynreg:b", "CaoProv.DENSO.VRC", "localhost", "")
+        .unwrap_err();
+    assert!(
+        matches!(err, BcapError::Controller { hresult, .. } if hresult == Hresult::E_ACCESSDENIED),
+        "{err:?}"
+    );
+}

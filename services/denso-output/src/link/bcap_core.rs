@@ -21,6 +21,9 @@ pub struct BcapSettings {
     pub timeout: Duration,
     /// UDP tries per call (1..=7).
     pub udp_tries: u8,
+    /// Controller_Connect name: `dynreg:<instance>` for a simulated controller (which refuses
+    /// another set's), empty for a real one.
+    pub controller_name: String,
     /// Controller_Connect provider.
     pub provider: String,
     /// Controller_Connect machine.
@@ -61,7 +64,12 @@ impl BcapSettings {
         let mut c = Client::connect(addr, opts).map_err(step("connect"))?;
         c.service_start("").map_err(step("Service_Start"))?;
         let hc = c
-            .controller_connect("", &self.provider, &self.machine, &self.connect_option)
+            .controller_connect(
+                &self.controller_name,
+                &self.provider,
+                &self.machine,
+                &self.connect_option,
+            )
             .map_err(step("Controller_Connect"))?;
         Ok((c, hc))
     }
