@@ -308,6 +308,8 @@ wire_enum! {
         /// `dynreg-sim-rc8`: the simulated controller (no heartbeat: its liveness is its
         /// process).
         SimRc8 = 10 => "sim-rc8",
+        /// `dynreg-operator`: the operator's page in a browser.
+        Operator = 11 => "operator",
     }
 }
 

@@ -9,7 +9,7 @@ impl ProcessKind {
     /// controller before the output that connects to it, then downstream first so that every
     /// stage's consumer is listening before its first sample, the acquisition last of the
     /// pipeline; then the viewers.
-    pub const START_ORDER: [ProcessKind; 8] = [
+    pub const START_ORDER: [ProcessKind; 9] = [
         ProcessKind::Recorder,
         ProcessKind::SimRc8,
         ProcessKind::Output,
@@ -18,6 +18,7 @@ impl ProcessKind {
         ProcessKind::Acquisition,
         ProcessKind::Igtl,
         ProcessKind::Foxglove,
+        ProcessKind::Operator,
     ];
 
     /// The stop order, the start order reversed: upstream first, so the gate sees its input
@@ -38,6 +39,7 @@ impl ProcessKind {
             ProcessKind::Acquisition => "dynreg-acquisition",
             ProcessKind::Igtl => "dynreg-igtl",
             ProcessKind::Foxglove => "dynreg-foxglove",
+            ProcessKind::Operator => "dynreg-operator",
         }
     }
 
@@ -58,7 +60,8 @@ impl ProcessKind {
             ProcessKind::Recorder
             | ProcessKind::SimRc8
             | ProcessKind::Igtl
-            | ProcessKind::Foxglove => None,
+            | ProcessKind::Foxglove
+            | ProcessKind::Operator => None,
         }
     }
 
@@ -84,7 +87,7 @@ mod tests {
             assert_eq!(kind.binary(), format!("dynreg-{}", kind.name()), "{kind}");
         }
         let stops: Vec<_> = ProcessKind::stop_order().collect();
-        assert_eq!(stops.first(), Some(&ProcessKind::Foxglove));
+        assert_eq!(stops.first(), Some(&ProcessKind::Operator));
         assert_eq!(stops.last(), Some(&ProcessKind::Recorder));
     }
 }

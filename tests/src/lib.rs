@@ -232,7 +232,7 @@ impl Set {
                 }
                 ProcessKind::Safety | ProcessKind::Registration => self.start_kind(kind, &[]),
                 ProcessKind::Acquisition => self.start_kind(kind, acquisition),
-                ProcessKind::Igtl | ProcessKind::Foxglove => {}
+                ProcessKind::Igtl | ProcessKind::Foxglove | ProcessKind::Operator => {}
             }
         }
         recording

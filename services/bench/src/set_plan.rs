@@ -74,7 +74,10 @@ impl SetPlan {
         let mut measured = Vec::new();
         for v in stop {
             let k = kind(v)?;
-            if !matches!(k, ProcessKind::Igtl | ProcessKind::Foxglove) {
+            if !matches!(
+                k,
+                ProcessKind::Igtl | ProcessKind::Foxglove | ProcessKind::Operator
+            ) {
                 measured.push(k);
             }
         }

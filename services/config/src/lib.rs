@@ -24,6 +24,7 @@ pub mod digitizer;
 pub mod foxglove;
 pub mod gate;
 pub mod igtl;
+pub mod operator;
 pub mod output;
 pub mod plan;
 pub mod realtime;
@@ -104,6 +105,8 @@ struct RawCellConfig {
     #[serde(default)]
     foxglove: foxglove::FoxgloveConfig,
     #[serde(default)]
+    operator: operator::OperatorConfig,
+    #[serde(default)]
     registration: compensation::RegistrationConfig,
 }
 
@@ -142,6 +145,8 @@ pub struct CellConfig {
     pub igtl: igtl::IgtlConfig,
     /// The Foxglove live view (off when absent).
     pub foxglove: foxglove::FoxgloveConfig,
+    /// The operator's page (on, loopback, when absent).
+    pub operator: operator::OperatorConfig,
     /// Registration's latency compensation (off when absent).
     pub registration: compensation::RegistrationConfig,
     file: PathBuf,
@@ -194,6 +199,7 @@ impl CellConfig {
             nominal_cell,
             igtl: raw.igtl,
             foxglove: raw.foxglove,
+            operator: raw.operator,
             registration: raw.registration,
             file: file.to_owned(),
             robot_chain,
@@ -328,6 +334,7 @@ impl RawCellConfig {
         );
         self.igtl.validate(check);
         self.foxglove.validate(check);
+        self.operator.validate(check);
         self.registration
             .validate(self.gate.max_step_mm, self.gate.max_step_deg, check);
     }

@@ -55,6 +55,8 @@ pub struct PlanOptions {
     pub igtl: bool,
     /// Run the Foxglove live view (`[foxglove] enabled`).
     pub foxglove: bool,
+    /// Run the operator's page (`[operator] enabled`).
+    pub operator: bool,
 }
 
 impl PlanOptions {
@@ -77,6 +79,7 @@ impl PlanOptions {
             output: None,
             igtl: cell.igtl.enabled,
             foxglove: cell.foxglove.enabled,
+            operator: cell.operator.enabled,
         }
     }
 }
@@ -190,6 +193,11 @@ impl Plan {
                         continue;
                     }
                 }
+                ProcessKind::Operator => {
+                    if !options.operator {
+                        continue;
+                    }
+                }
                 ProcessKind::Registration => {
                     args.extend([
                         "--store".to_owned(),
@@ -248,6 +256,7 @@ mod tests {
             output: None,
             igtl: true,
             foxglove: true,
+            operator: true,
         }
     }
 
@@ -364,6 +373,13 @@ mod tests {
         let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_foxglove);
         assert!(plan.get(ProcessKind::Foxglove).is_none());
         assert!(plan.get(ProcessKind::Igtl).is_some());
+        let no_operator = PlanOptions {
+            operator: false,
+            ..options()
+        };
+        let plan = Plan::new(&output(OutputMode::Null, "127.0.0.1:5007"), &no_operator);
+        assert!(plan.get(ProcessKind::Operator).is_none());
+        assert!(plan.get(ProcessKind::Foxglove).is_some());
     }
 
     #[test]
@@ -372,6 +388,7 @@ mod tests {
         assert_eq!(
             stop,
             [
+                "operator",
                 "foxglove",
                 "igtl",
                 "acquisition",
