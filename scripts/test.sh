@@ -22,6 +22,15 @@ cd "$(dirname "$0")/.."
 # message of a run against its channel's schema and Foxglove's).
 [ -d target/pydeps/jsonschema-4.26.0.dist-info ] ||
   python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps jsonschema==4.26.0
+# Debian's chromium and its driver, and selenium 4.40.0 to drive them, for tests/operator.rs
+# (the operator page in a real headless browser; tests/python/operator_page.py). CI runs this
+# as root on a fresh machine.
+if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver
+fi
+[ -d target/pydeps/selenium-4.40.0.dist-info ] ||
+  python3 -m pip install --quiet --disable-pip-version-check --target target/pydeps selenium==4.40.0
 cargo build --workspace --bins
 cargo test --workspace --exclude dynreg-system-tests "$@"
 # Every [[test]] of tests/Cargo.toml, so a new system test is never left out.

@@ -9,14 +9,18 @@
 //! - e2e lag: `Timeline::end_to_end_ns` of each feedback (encoder read to command on the
 //!   wire, `t_out_sent_ns − t_sample_ns`), synthetic ones (a hold repeated by the gate's
 //!   timer) left out, as `dynreg lag` counts it, ms;
-//! - jaw speed: the implant site's speed (`Target::T_D0_implant`'s translation) over at
-//!   least [`JAW_SPEED_SPAN_NS`] of sample time, mm/s.
+//! - jaw speed: the implant site's speed (`Target::T_D0_implant`), measured by the gate's
+//!   own jaw monitor (`dynreg_safety::gate::jaw`: the least-squares slope over `[gate]
+//!   speed_window_ms`) with the gate's limits, so the page shows the speed the gate judges
+//!   (`motion_speed_mm_s` holds), mm/s.
 //!
 //! Each series keeps the largest value of every 20 ms ([`crate::series`]).
 
 #![allow(non_snake_case)]
 
+use dynreg_kinematics::pose::from_rows;
 use dynreg_messages::{Feedback, HeaderFlags, PoseRows, Target, TargetFlags};
+use dynreg_safety::gate::jaw::{JawLimits, JawMonitor};
 
 use crate::series::Series;
 
@@ -26,10 +30,6 @@ const TARGETS: usize = 64;
 /// The longest gap between two targets (or from the newest to a feedback) the tracking
 /// error bridges: 50 ms.
 pub const TARGET_GAP_NS: u64 = 50_000_000;
-
-/// The sample time the jaw speed is measured over: 20 ms (ten samples at 500 Hz), so one
-/// encoder count's step does not read as a speed.
-pub const JAW_SPEED_SPAN_NS: u64 = 20_000_000;
 
 fn translation(p: &PoseRows) -> [f64; 3] {
     [p[3], p[7], p[11]]
@@ -57,19 +57,15 @@ pub struct Plots {
     /// Where the next target goes in `targets`; `n` of them are valid.
     next: usize,
     n: usize,
-    /// The jaw position the speed is measured from: (t_sample_ns, translation).
-    jaw_from: Option<(u64, [f64; 3])>,
-}
-
-impl Default for Plots {
-    fn default() -> Self {
-        Self::new()
-    }
+    /// The gate's jaw monitor, its limits and the session it measures.
+    jaw: JawMonitor,
+    jaw_limits: JawLimits,
+    jaw_session: u64,
 }
 
 impl Plots {
-    /// Empty plots, every buffer allocated once.
-    pub fn new() -> Self {
+    /// Empty plots, every buffer allocated once; the jaw measured with the gate's `limits`.
+    pub fn new(jaw_limits: JawLimits) -> Self {
         Self {
             tracking_error_mm: Series::new(),
             e2e_lag_ms: Series::new(),
@@ -77,7 +73,9 @@ impl Plots {
             targets: [(0, [0.0; 3]); TARGETS],
             next: 0,
             n: 0,
-            jaw_from: None,
+            jaw: JawMonitor::new(),
+            jaw_limits,
+            jaw_session: 0,
         }
     }
 
@@ -87,19 +85,14 @@ impl Plots {
         if at == 0 {
             return;
         }
-        let jaw = translation(&t.T_D0_implant);
-        if finite(jaw) {
-            match self.jaw_from {
-                Some((from, p)) if at > from => {
-                    if at - from >= JAW_SPEED_SPAN_NS {
-                        let dt_s = (at - from) as f64 / 1e9;
-                        self.jaw_speed_mm_s.push(at, distance(jaw, p) / dt_s);
-                        self.jaw_from = Some((at, jaw));
-                    }
-                }
-                // The first sample, a repeat, or an older stamp (a new session): start here.
-                Some((from, _)) if at == from => {}
-                _ => self.jaw_from = Some((at, jaw)),
+        if t.header.session != self.jaw_session {
+            self.jaw.reset(); // as the gate does for a new session
+            self.jaw_session = t.header.session;
+        }
+        if let Ok(implant) = from_rows(&t.T_D0_implant) {
+            let r = self.jaw.push(at, &implant, false, &self.jaw_limits);
+            if r.known {
+                self.jaw_speed_mm_s.push(at, r.speed_mm_s);
             }
         }
         let flange = translation(&t.T_D0_D6_measured);
@@ -176,6 +169,10 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    fn plots() -> Plots {
+        Plots::new(JawLimits::from_config(&dynreg_config::gate::GateConfig::default()))
+    }
+
     fn pose(x: f64) -> PoseRows {
         let mut p = POSE_IDENTITY;
         p[3] = x;
@@ -192,8 +189,8 @@ mod tests {
     }
 
     #[test]
-    fn jaw_speed_is_measured_over_20_ms_of_sample_time() {
-        let mut p = Plots::new();
+    fn jaw_speed_is_the_gates_measure_over_its_window() {
+        let mut p = plots();
         // 10 mm/s: 0.02 mm per 2 ms sample.
         for i in 0..100u64 {
             p.target(&target(1000 * MS + i * 2 * MS, i as f64 * 0.02, 0.0));
@@ -204,7 +201,7 @@ mod tests {
 
     #[test]
     fn tracking_error_is_against_the_target_at_the_feedbacks_time() {
-        let mut p = Plots::new();
+        let mut p = plots();
         p.target(&target(1000 * MS, 0.0, 10.0));
         p.target(&target(1002 * MS, 0.0, 12.0));
         let mut f = Feedback::default();
@@ -231,7 +228,7 @@ mod tests {
 
     #[test]
     fn an_unregistered_target_gives_no_tracking_error() {
-        let mut p = Plots::new();
+        let mut p = plots();
         let mut t = target(1000 * MS, 0.0, 10.0);
         t.flags = 0;
         p.target(&t);
@@ -244,7 +241,7 @@ mod tests {
 
     #[test]
     fn e2e_lag_is_sample_to_wire_and_skips_synthetic_feedback() {
-        let mut p = Plots::new();
+        let mut p = plots();
         let mut f = Feedback::default();
         f.header.timeline.t_sample_ns = 1000 * MS;
         f.header.timeline.t_out_sent_ns = 1003 * MS;

@@ -16,6 +16,7 @@ use dynreg_runtime::ports::{Svc, ipc_config};
 use dynreg_runtime::process::{Process, Start};
 use dynreg_runtime::wake::{Flow, timer_loop};
 use dynreg_runtime::{ExitReason, Failure, PortsError};
+use dynreg_safety::gate::jaw::JawLimits;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
@@ -110,7 +111,7 @@ pub fn run(start: Start, listen: &Listen) -> Result<ExitReason, Failure> {
     tracing::info!(%url, "serving the operator page");
 
     let mut heard = Heard::new();
-    let mut plots = Plots::new();
+    let mut plots = Plots::new(JawLimits::from_config(&cell.gate));
     let mut nodes = Vec::with_capacity(16);
     let (mut next_publish, mut next_nodes) = (0u64, 0u64);
     let mut last_input_ns = 0u64;

@@ -4,8 +4,10 @@
 //!
 //! Every accepted connection has a send timeout ([`SEND_TIMEOUT`], set on the listening
 //! socket, which Linux hands on to each accepted one): a client that never reads its
-//! response frees the worker thread that writes to it after that long, and the other
-//! workers ([`WORKERS`]) serve the other clients meanwhile.
+//! responses frees the worker thread that writes to it after that long, and its
+//! connection is then marked stalled ([`Stalled`]): the requests it has queued (a client
+//! may send many without reading one answer) are dropped unanswered, without a write that
+//! could wait again. The other workers ([`WORKERS`]) serve the other clients meanwhile.
 
 use std::io::Read;
 use std::net::{SocketAddr, TcpListener};
@@ -31,7 +33,38 @@ const JS: &str = include_str!("page/operator.js");
 pub const WORKERS: usize = 4;
 
 /// How long a response may wait for a client to read it.
-pub const SEND_TIMEOUT: Duration = Duration::from_secs(2);
+pub const SEND_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// Connections (peer address and port) whose client stopped reading, most recent last.
+#[derive(Debug, Default)]
+pub struct Stalled {
+    peers: Mutex<Vec<SocketAddr>>,
+}
+
+/// Stalled connections remembered (a port is reused only long after).
+const STALLED_KEPT: usize = 64;
+
+impl Stalled {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<SocketAddr>> {
+        self.peers.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Marks `peer`'s connection stalled.
+    pub fn mark(&self, peer: SocketAddr) {
+        let mut peers = self.lock();
+        if !peers.contains(&peer) {
+            if peers.len() == STALLED_KEPT {
+                peers.remove(0);
+            }
+            peers.push(peer);
+        }
+    }
+
+    /// True when `peer`'s connection stalled before.
+    pub fn contains(&self, peer: SocketAddr) -> bool {
+        self.lock().contains(&peer)
+    }
+}
 
 /// The largest request body read (the buttons send `{}`).
 const MAX_BODY: u64 = 1024;
@@ -136,21 +169,25 @@ impl PageServer {
             Arc::new(Server::from_listener(listener, None).map_err(|e| serve_err(e.to_string()))?);
         let stop = Arc::new(AtomicBool::new(false));
         let guard = Guard::new(addr);
+        let stalled = Arc::new(Stalled::default());
         let mut workers = Vec::with_capacity(WORKERS);
         for i in 0..WORKERS {
-            let (server, stop, published, buttons, guard) = (
+            let (server, stop, published, buttons, guard, stalled) = (
                 Arc::clone(&server),
                 Arc::clone(&stop),
                 Arc::clone(&published),
                 buttons.clone(),
                 guard.clone(),
+                Arc::clone(&stalled),
             );
             let handle = std::thread::Builder::new()
                 .name(format!("operator-http-{i}"))
                 .spawn(move || {
                     while !stop.load(Ordering::Relaxed) {
                         match server.recv_timeout(Duration::from_millis(200)) {
-                            Ok(Some(rq)) => answer(rq, &guard, &published, &buttons),
+                            Ok(Some(rq)) => {
+                                answer(rq, &guard, &published, &buttons, &stalled)
+                            }
                             Ok(None) => {}
                             Err(e) => {
                                 tracing::error!("the page's server stopped accepting: {e}");
@@ -210,7 +247,19 @@ fn json_response(status: u16, body: String) -> Response<std::io::Cursor<Vec<u8>>
     )
 }
 
-fn answer(mut rq: tiny_http::Request, guard: &Guard, published: &Published, buttons: &Buttons) {
+fn answer(
+    mut rq: tiny_http::Request,
+    guard: &Guard,
+    published: &Published,
+    buttons: &Buttons,
+    stalled: &Stalled,
+) {
+    let peer = rq.remote_addr().copied();
+    if peer.is_some_and(|p| stalled.contains(p)) {
+        // Taking the writer answers nothing (dropping the request would write a 500).
+        drop(rq.into_writer());
+        return;
+    }
     let find = |name: &'static str| {
         rq.headers()
             .iter()
@@ -233,7 +282,6 @@ fn answer(mut rq: tiny_http::Request, guard: &Guard, published: &Published, butt
         content_type: content_type.as_deref(),
         action_header: action.as_deref(),
     });
-    let peer = rq.remote_addr().copied();
     let response = match judged {
         Err(refusal) => {
             if refusal.status() == 403 {
@@ -267,7 +315,16 @@ fn answer(mut rq: tiny_http::Request, guard: &Guard, published: &Published, butt
         }
     };
     if let Err(e) = rq.respond(response) {
-        tracing::debug!(?peer, "a response was not delivered: {e}");
+        if matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ) && let Some(p) = peer
+        {
+            tracing::warn!(peer = %p, "a client stopped reading: its connection is dropped");
+            stalled.mark(p);
+        } else {
+            tracing::debug!(?peer, "a response was not delivered: {e}");
+        }
     }
 }
 

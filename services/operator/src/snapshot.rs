@@ -317,6 +317,12 @@ mod tests {
 
     const S: u64 = 1_000_000_000;
 
+    fn plots() -> Plots {
+        Plots::new(dynreg_safety::gate::jaw::JawLimits::from_config(
+            &dynreg_config::gate::GateConfig::default(),
+        ))
+    }
+
     fn beat(kind: ProcessKind, t_ns: u64) -> StageStatus {
         StageStatus {
             stage: kind.code(),
@@ -349,7 +355,7 @@ mod tests {
         let mut reg = beat(ProcessKind::Registration, 10 * S);
         reg.registration_id = 0xabd;
         heard.heartbeat(&reg);
-        let s = heard.snapshot("x", &[], &Plots::new(), 10 * S + 50_000_000);
+        let s = heard.snapshot("x", &[], &plots(), 10 * S + 50_000_000);
         assert_eq!(s.gate.state, "holding");
         assert_eq!(s.gate.reasons.len(), 1);
         assert_eq!(s.gate.reasons[0].name, "operator-hold");
@@ -365,9 +371,9 @@ mod tests {
         gate.state = GateState::Disarmed.code();
         gate.registration_id = 0xabc;
         heard.heartbeat(&gate);
-        let s = heard.snapshot("x", &[], &Plots::new(), 10 * S);
+        let s = heard.snapshot("x", &[], &plots(), 10 * S);
         assert_eq!((s.gate.state.as_str(), s.gate_armed_with), ("disarmed", None));
-        let s = heard.snapshot("x", &[], &Plots::new(), 12 * S);
+        let s = heard.snapshot("x", &[], &plots(), 12 * S);
         assert_eq!(s.gate.state, "unknown", "2 s without a heartbeat");
     }
 
@@ -378,7 +384,7 @@ mod tests {
         // An older heartbeat of the same process does not replace a newer one.
         heard.heartbeat(&beat(ProcessKind::Registration, 9 * S));
         heard.nodes(&[node(ProcessKind::Registration), node(ProcessKind::Recorder)]);
-        let s = heard.snapshot("x", &[], &Plots::new(), 10 * S + 30_000_000);
+        let s = heard.snapshot("x", &[], &plots(), 10 * S + 30_000_000);
         let names: Vec<&str> = s.stages.iter().map(|v| v.stage.as_str()).collect();
         let expected: Vec<&str> = ProcessKind::ALL
             .iter()

@@ -67,7 +67,7 @@
 mod decide;
 mod feedback;
 mod input;
-mod jaw;
+pub mod jaw;
 mod limiter;
 mod live;
 mod output;

@@ -1,5 +1,6 @@
 //! Jaw motion: speed of `T_D0_implant` over a short window, displacement from a reference
 //! pose, the debounced "moving" verdict and how long the jaw has been still / followable.
+//! Public so that a display of the jaw's speed (dynreg-operator) measures it as the gate does.
 
 use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::{rotation_distance_rad, translation_distance_mm};
@@ -10,20 +11,44 @@ const RING: usize = 128;
 
 /// Thresholds in internal units (mm, rad, s, ns).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct JawLimits {
+pub struct JawLimits {
+    /// The speed window (`speed_window_ms`), ns.
     pub window_ns: u64,
+    /// The speed that is motion, mm/s.
     pub motion_speed_mm_s: f64,
+    /// The angular speed that is motion, rad/s.
     pub motion_speed_rad_s: f64,
+    /// The displacement that is motion (stop-and-replan), mm.
     pub displacement_mm: f64,
+    /// The rotation that is motion (stop-and-replan), rad.
     pub displacement_rad: f64,
+    /// Below this speed the jaw is still, mm/s.
     pub still_speed_mm_s: f64,
+    /// Below this angular speed the jaw is still, rad/s.
     pub still_speed_rad_s: f64,
+    /// Samples over a threshold in a row before a motion verdict.
     pub debounce: u32,
+}
+
+impl JawLimits {
+    /// The limits `[gate]` configures.
+    pub fn from_config(c: &dynreg_config::gate::GateConfig) -> JawLimits {
+        JawLimits {
+            window_ns: (c.speed_window_ms * 1e6).round() as u64,
+            motion_speed_mm_s: c.motion_speed_mm_s,
+            motion_speed_rad_s: c.motion_speed_deg_s.to_radians(),
+            displacement_mm: c.motion_displacement_mm,
+            displacement_rad: c.motion_displacement_deg.to_radians(),
+            still_speed_mm_s: c.still_speed_mm_s,
+            still_speed_rad_s: c.still_speed_deg_s.to_radians(),
+            debounce: c.motion_debounce_samples,
+        }
+    }
 }
 
 /// What one sample says about the jaw.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct JawReading {
+pub struct JawReading {
     /// A speed could be measured (two samples within the window).
     pub known: bool,
     /// Translational speed, mm/s.
@@ -44,7 +69,7 @@ pub(crate) struct JawReading {
 
 /// The jaw-motion detector of one session.
 #[derive(Debug, Clone)]
-pub(crate) struct JawMonitor {
+pub struct JawMonitor {
     t_ns: [u64; RING],
     pose: [Pose; RING],
     /// The jaw's rotation integrated sample by sample as a rotation vector (rad): its slope
@@ -60,7 +85,14 @@ pub(crate) struct JawMonitor {
     last: JawReading,
 }
 
+impl Default for JawMonitor {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl JawMonitor {
+    /// A monitor that has seen nothing.
     pub fn new() -> JawMonitor {
         JawMonitor {
             t_ns: [0; RING],

@@ -43,16 +43,7 @@ impl Params {
             max_joint_step_rad: c.max_joint_step_deg.to_radians(),
             sample_period_ns: u64::from(c.sample_period_us.max(1)) * 1000,
             max_abs_position_mm: c.max_abs_position_mm,
-            jaw: JawLimits {
-                window_ns: ms_to_ns(c.speed_window_ms),
-                motion_speed_mm_s: c.motion_speed_mm_s,
-                motion_speed_rad_s: c.motion_speed_deg_s.to_radians(),
-                displacement_mm: c.motion_displacement_mm,
-                displacement_rad: c.motion_displacement_deg.to_radians(),
-                still_speed_mm_s: c.still_speed_mm_s,
-                still_speed_rad_s: c.still_speed_deg_s.to_radians(),
-                debounce: c.motion_debounce_samples,
-            },
+            jaw: JawLimits::from_config(c),
             still_time_ns: ms_to_ns(c.still_time_ms),
             lin: AxisLimits {
                 max_step: c.max_step_mm,
