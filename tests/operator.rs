@@ -32,7 +32,10 @@ struct Browser {
 impl Browser {
     fn open(url: &str, profile: &std::path::Path) -> Browser {
         for exe in ["/usr/bin/chromium", "/usr/bin/chromedriver"] {
-            assert!(std::path::Path::new(exe).exists(), "{exe} is missing: {HOW}");
+            assert!(
+                std::path::Path::new(exe).exists(),
+                "{exe} is missing: {HOW}"
+            );
         }
         let mut child = python()
             .arg(repo().join("tests/python/operator_page.py"))
@@ -54,7 +57,10 @@ impl Browser {
     fn ask(&mut self, command: &str) -> Value {
         writeln!(self.stdin, "{command}").expect("the browser driver's stdin");
         let mut line = String::new();
-        let n = self.stdout.read_line(&mut line).expect("the browser driver");
+        let n = self
+            .stdout
+            .read_line(&mut line)
+            .expect("the browser driver");
         assert!(
             n > 0,
             "the browser driver ended on {command:?} (its error is above; {HOW})"
@@ -105,8 +111,14 @@ fn status_facts(s: &Value) -> Facts {
     let first = state.split_whitespace().next().unwrap_or("unknown");
     (
         first.to_owned(),
-        s["registration_to_arm"].as_str().unwrap_or("none").to_owned(),
-        s["gate_armed_with"].as_str().unwrap_or("nothing").to_owned(),
+        s["registration_to_arm"]
+            .as_str()
+            .unwrap_or("none")
+            .to_owned(),
+        s["gate_armed_with"]
+            .as_str()
+            .unwrap_or("nothing")
+            .to_owned(),
         stages
             .iter()
             .map(|v| {
@@ -184,7 +196,10 @@ fn http(addr: &str, method: &str, path: &str, headers: &[&str], body: &str) -> (
         .nth(1)
         .and_then(|c| c.parse().ok())
         .unwrap_or_else(|| panic!("no status line: {text:?}"));
-    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b).to_owned();
+    let body = text
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_owned();
     (code, body)
 }
 
@@ -241,8 +256,12 @@ fn the_operator_page_shows_the_set_and_holds_and_disarms_it_from_a_browser() {
     }
 
     // Another page's POST (a form: no header, a simple content type; or a fetch from
-    // another origin) is refused and changes nothing; there is no arm.
-    let holds = gate_is(&set, GateState::Tracking).holds;
+    // another origin) is refused and sends nothing: the audit trail's first record from
+    // here on is the browser's HOLD below. There is no arm.
+    let ports = Ports::new(set.instance(), "operatortestaudit").unwrap();
+    let requests = ports
+        .polled_subscriber::<RequestRecord>(Topic::Requests, 64)
+        .unwrap();
     let form = ["Content-Type: application/x-www-form-urlencoded"];
     assert_eq!(http(&addr, "POST", "/api/hold", &form, "a=1").0, 403);
     assert_eq!(http(&addr, "POST", "/api/disarm", &form, "a=1").0, 403);
@@ -257,8 +276,15 @@ fn the_operator_page_shows_the_set_and_holds_and_disarms_it_from_a_browser() {
     assert_eq!(http(&addr, "POST", "/api/reset", &guarded, "{}").0, 404);
     assert_eq!(http(&addr, "GET", "/api/hold", &[], "").0, 405);
     let after = set.wait_for_heartbeat(ProcessKind::Safety, Duration::from_secs(5), |_| true);
-    assert_eq!(after.state, GateState::Tracking.code(), "a refused POST held the gate");
-    assert_eq!(after.holds, holds, "a refused POST held the gate");
+    assert_ne!(
+        after.state,
+        GateState::Disarmed.code(),
+        "a refused POST disarmed"
+    );
+    assert!(
+        !Reasons(after.reasons).contains(Reasons::OPERATOR_HOLD),
+        "a refused POST held the gate"
+    );
 
     // A client that sends requests and never reads the answers.
     let mut hog = TcpStream::connect(&addr).unwrap();
@@ -287,10 +313,6 @@ fn the_operator_page_shows_the_set_and_holds_and_disarms_it_from_a_browser() {
     drop(hog);
 
     // HOLD in the browser: the gate holds, the audit trail names the browser.
-    let ports = Ports::new(set.instance(), "operatortestaudit").unwrap();
-    let requests = ports
-        .polled_subscriber::<RequestRecord>(Topic::Requests, 64)
-        .unwrap();
     let reply = browser.ask("press hold");
     assert_eq!(reply["accepted"], true, "{reply}");
     let held = gate_is(&set, GateState::Holding);
@@ -310,23 +332,29 @@ fn the_operator_page_shows_the_set_and_holds_and_disarms_it_from_a_browser() {
     println!("after HOLD status: {:?}", status_facts(&st));
     let operator_pid = set.pid("operator").unwrap();
     let deadline = Instant::now() + Duration::from_secs(5);
+    let mut records = Vec::new();
     let record = loop {
-        let mut found = None;
-        requests
-            .drain(|r| {
-                if r.request.op == ControlOp::Hold.code() {
-                    found = Some(*r);
-                }
-            })
-            .unwrap();
-        if let Some(r) = found {
-            break r;
+        requests.drain(|r| records.push(*r)).unwrap();
+        if let Some(r) = records
+            .iter()
+            .find(|r| r.request.op == ControlOp::Hold.code())
+        {
+            break *r;
         }
         assert!(Instant::now() < deadline, "no hold in the audit trail");
         std::thread::sleep(Duration::from_millis(20));
     };
+    assert_eq!(
+        records.first().map(|r| r.request.op),
+        Some(ControlOp::Hold.code()),
+        "a refused POST reached the gate: {records:?}"
+    );
     assert_eq!(record.request.pid, operator_pid, "{record:?}");
-    let peer = record.request.peer.socket_addr().expect("the browser's address");
+    let peer = record
+        .request
+        .peer
+        .socket_addr()
+        .expect("the browser's address");
     assert!(peer.ip().is_loopback(), "{peer}");
     println!("audit: hold from pid {} for {peer}", record.request.pid);
 

@@ -102,7 +102,10 @@ mod tests {
     #[test]
     fn bad_values_name_their_key() {
         let e = parse("bind = \"localhost:8480\"").unwrap_err();
-        assert!(e.contains("operator.bind") && e.contains("IP address"), "{e}");
+        assert!(
+            e.contains("operator.bind") && e.contains("IP address"),
+            "{e}"
+        );
         assert!(parse("bind = \"127.0.0.1\"").unwrap_err().contains("port"));
         assert!(parse("port = 3").unwrap_err().contains("unknown field"));
     }

@@ -8,9 +8,9 @@
 //! browser's address and port as its `peer`, recorded with it.
 
 use std::net::SocketAddr;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender, TrySendError};
-use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -133,11 +133,14 @@ fn serve(instance: &Instance, queue: &Receiver<Job>, stop: &AtomicBool) {
                     peer: job.peer.map(Peer::of).unwrap_or_default(),
                     ..ControlRequest::from_this_process(job.op, now_ns())
                 };
-                c.request(request, REQUEST_TIMEOUT).map_err(|e| e.to_string())
+                c.request(request, REQUEST_TIMEOUT)
+                    .map_err(|e| e.to_string())
             }
         };
         match &result {
-            Ok(r) => tracing::info!(op = %job.op, peer = ?job.peer, accepted = r.accepted, message = %r.message, "operator page request"),
+            Ok(r) => {
+                tracing::info!(op = %job.op, peer = ?job.peer, accepted = r.accepted, message = %r.message, "operator page request")
+            }
             Err(e) => {
                 tracing::warn!(op = %job.op, peer = ?job.peer, "operator page request failed: {e}");
                 client = None;

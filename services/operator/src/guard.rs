@@ -205,7 +205,10 @@ mod tests {
         assert_eq!(g.judge(&get("/")), Ok(Route::Page));
         assert_eq!(g.judge(&get("/api/state?t=1")), Ok(Route::State));
         assert_eq!(g.judge(&get("/operator.js")), Ok(Route::Js));
-        assert_eq!(g.judge(&post("/api/hold")), Ok(Route::Action(ControlOp::Hold)));
+        assert_eq!(
+            g.judge(&post("/api/hold")),
+            Ok(Route::Action(ControlOp::Hold))
+        );
         assert_eq!(
             g.judge(&post("/api/disarm")),
             Ok(Route::Action(ControlOp::Disarm))
@@ -215,7 +218,14 @@ mod tests {
     #[test]
     fn nothing_that_starts_motion_is_there() {
         let g = guard();
-        for path in ["/api/arm", "/api/reset", "/api/register", "/api/step", "/api/plan-accept", "/api/mode"] {
+        for path in [
+            "/api/arm",
+            "/api/reset",
+            "/api/register",
+            "/api/step",
+            "/api/plan-accept",
+            "/api/mode",
+        ] {
             assert_eq!(g.judge(&post(path)), Err(Refusal::NotFound), "{path}");
         }
         assert_eq!(
@@ -282,15 +292,45 @@ mod tests {
     #[test]
     fn a_foreign_host_is_refused_even_for_the_page() {
         let g = guard();
-        for host in [None, Some("evil.example:8480"), Some("127.0.0.1:8481"), Some("127.0.0.2:8480")] {
+        for host in [
+            None,
+            Some("evil.example:8480"),
+            Some("127.0.0.1:8481"),
+            Some("127.0.0.2:8480"),
+        ] {
             let r = Request { host, ..get("/") };
             assert_eq!(g.judge(&r), Err(Refusal::ForeignHost), "{host:?}");
         }
-        assert!(g.judge(&Request { host: Some("[::1]:8480"), ..get("/") }).is_ok());
-        assert!(g.judge(&Request { host: Some("LOCALHOST"), ..get("/") }).is_ok());
+        assert!(
+            g.judge(&Request {
+                host: Some("[::1]:8480"),
+                ..get("/")
+            })
+            .is_ok()
+        );
+        assert!(
+            g.judge(&Request {
+                host: Some("LOCALHOST"),
+                ..get("/")
+            })
+            .is_ok()
+        );
         let v6 = Guard::new("[::1]:8480".parse().unwrap());
-        assert!(v6.judge(&Request { host: Some("[::1]:8480"), ..get("/") }).is_ok());
+        assert!(
+            v6.judge(&Request {
+                host: Some("[::1]:8480"),
+                ..get("/")
+            })
+            .is_ok()
+        );
         let remote = Guard::new("192.0.2.7:8480".parse().unwrap());
-        assert!(remote.judge(&Request { host: Some("192.0.2.7:8480"), ..get("/") }).is_ok());
+        assert!(
+            remote
+                .judge(&Request {
+                    host: Some("192.0.2.7:8480"),
+                    ..get("/")
+                })
+                .is_ok()
+        );
     }
 }

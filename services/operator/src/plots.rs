@@ -170,7 +170,9 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn plots() -> Plots {
-        Plots::new(JawLimits::from_config(&dynreg_config::gate::GateConfig::default()))
+        Plots::new(JawLimits::from_config(
+            &dynreg_config::gate::GateConfig::default(),
+        ))
     }
 
     fn pose(x: f64) -> PoseRows {
@@ -204,10 +206,12 @@ mod tests {
         let mut p = plots();
         p.target(&target(1000 * MS, 0.0, 10.0));
         p.target(&target(1002 * MS, 0.0, 12.0));
-        let mut f = Feedback::default();
-        f.pose_valid = 1;
-        f.T_D0_D6_actual = pose(10.0);
-        f.t_feedback_ns = 1001 * MS; // the target there: 11.0
+        let mut f = Feedback {
+            pose_valid: 1,
+            T_D0_D6_actual: pose(10.0),
+            t_feedback_ns: 1001 * MS, // the target there: 11.0
+            ..Feedback::default()
+        };
         p.feedback(&f);
         assert!((p.tracking_error_mm.last().unwrap() - 1.0).abs() < 1e-9);
         // After the newest target, within 50 ms: the newest.
@@ -232,9 +236,11 @@ mod tests {
         let mut t = target(1000 * MS, 0.0, 10.0);
         t.flags = 0;
         p.target(&t);
-        let mut f = Feedback::default();
-        f.pose_valid = 1;
-        f.t_feedback_ns = 1000 * MS;
+        let f = Feedback {
+            pose_valid: 1,
+            t_feedback_ns: 1000 * MS,
+            ..Feedback::default()
+        };
         p.feedback(&f);
         assert!(p.tracking_error_mm.last().is_none());
     }

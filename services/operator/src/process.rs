@@ -115,34 +115,38 @@ pub fn run(start: Start, listen: &Listen) -> Result<ExitReason, Failure> {
     let mut nodes = Vec::with_capacity(16);
     let (mut next_publish, mut next_nodes) = (0u64, 0u64);
     let mut last_input_ns = 0u64;
-    let result = timer_loop(DRAIN_PERIOD, &shutdown, |wake| -> Result<Flow, PortsError> {
-        let now = wake.now_ns;
-        let mut n = status.drain(|s| heard.heartbeat(s))?;
-        n += target.drain(|t| plots.target(t))?;
-        n += feedback.drain(|f| plots.feedback(f))?;
-        if n > 0 {
-            last_input_ns = now;
-            heartbeat.count_messages(n as u64);
-        }
-        if now >= next_nodes {
-            list_nodes(&instance, &mut nodes);
-            heard.nodes(&nodes);
-            next_nodes = now + NODES_PERIOD_NS;
-        }
-        if now >= next_publish {
-            let snapshot = heard.snapshot(instance.as_str(), &calibration, &plots, now);
-            match serde_json::to_string(&snapshot) {
-                Ok(json) => published.set(json),
-                Err(e) => tracing::error!("cannot encode the page's state: {e}"),
+    let result = timer_loop(
+        DRAIN_PERIOD,
+        &shutdown,
+        |wake| -> Result<Flow, PortsError> {
+            let now = wake.now_ns;
+            let mut n = status.drain(|s| heard.heartbeat(s))?;
+            n += target.drain(|t| plots.target(t))?;
+            n += feedback.drain(|f| plots.feedback(f))?;
+            if n > 0 {
+                last_input_ns = now;
+                heartbeat.count_messages(n as u64);
             }
-            next_publish = now + PUBLISH_PERIOD_NS;
-        }
-        heartbeat.set_input_age(last_input_ns, now);
-        // The page's address in the heartbeat: `dynreg status` shows where it is.
-        heartbeat.set_health(Health::Ok, &url);
-        heartbeat.maybe_send(now)?;
-        Ok(Flow::Continue)
-    });
+            if now >= next_nodes {
+                list_nodes(&instance, &mut nodes);
+                heard.nodes(&nodes);
+                next_nodes = now + NODES_PERIOD_NS;
+            }
+            if now >= next_publish {
+                let snapshot = heard.snapshot(instance.as_str(), &calibration, &plots, now);
+                match serde_json::to_string(&snapshot) {
+                    Ok(json) => published.set(json),
+                    Err(e) => tracing::error!("cannot encode the page's state: {e}"),
+                }
+                next_publish = now + PUBLISH_PERIOD_NS;
+            }
+            heartbeat.set_input_age(last_input_ns, now);
+            // The page's address in the heartbeat: `dynreg status` shows where it is.
+            heartbeat.set_health(Health::Ok, &url);
+            heartbeat.maybe_send(now)?;
+            Ok(Flow::Continue)
+        },
+    );
     server.stop();
     control.stop();
     result.map_err(|e| Failure::new(ExitReason::Internal, e))?;

@@ -161,10 +161,13 @@ impl PageServer {
         published: Arc<Published>,
         buttons: Buttons,
     ) -> Result<Self, ServeError> {
-        let listener = TcpListener::bind(bind).map_err(|source| ServeError::Bind { bind, source })?;
+        let listener =
+            TcpListener::bind(bind).map_err(|source| ServeError::Bind { bind, source })?;
         let serve_err = |detail: String| ServeError::Serve { bind, detail };
         set_send_timeout(&listener, SEND_TIMEOUT).map_err(|e| serve_err(e.to_string()))?;
-        let addr = listener.local_addr().map_err(|e| serve_err(e.to_string()))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| serve_err(e.to_string()))?;
         let server =
             Arc::new(Server::from_listener(listener, None).map_err(|e| serve_err(e.to_string()))?);
         let stop = Arc::new(AtomicBool::new(false));
@@ -185,9 +188,7 @@ impl PageServer {
                 .spawn(move || {
                     while !stop.load(Ordering::Relaxed) {
                         match server.recv_timeout(Duration::from_millis(200)) {
-                            Ok(Some(rq)) => {
-                                answer(rq, &guard, &published, &buttons, &stalled)
-                            }
+                            Ok(Some(rq)) => answer(rq, &guard, &published, &buttons, &stalled),
                             Ok(None) => {}
                             Err(e) => {
                                 tracing::error!("the page's server stopped accepting: {e}");
@@ -296,15 +297,11 @@ fn answer(
             }
             r
         }
-        Ok(Route::Page) => common_headers(
-            Response::from_string(PAGE),
-            "text/html; charset=utf-8",
-        ),
+        Ok(Route::Page) => common_headers(Response::from_string(PAGE), "text/html; charset=utf-8"),
         Ok(Route::Css) => common_headers(Response::from_string(CSS), "text/css; charset=utf-8"),
-        Ok(Route::Js) => common_headers(
-            Response::from_string(JS),
-            "text/javascript; charset=utf-8",
-        ),
+        Ok(Route::Js) => {
+            common_headers(Response::from_string(JS), "text/javascript; charset=utf-8")
+        }
         Ok(Route::State) => json_response(200, published.get().as_str().to_owned()),
         Ok(Route::Action(op)) => {
             // The body says nothing the path does not; read (a little of) it all the same,

@@ -372,7 +372,10 @@ mod tests {
         gate.registration_id = 0xabc;
         heard.heartbeat(&gate);
         let s = heard.snapshot("x", &[], &plots(), 10 * S);
-        assert_eq!((s.gate.state.as_str(), s.gate_armed_with), ("disarmed", None));
+        assert_eq!(
+            (s.gate.state.as_str(), s.gate_armed_with),
+            ("disarmed", None)
+        );
         let s = heard.snapshot("x", &[], &plots(), 12 * S);
         assert_eq!(s.gate.state, "unknown", "2 s without a heartbeat");
     }

@@ -27,13 +27,25 @@ pub fn reason_words(bit: Reasons) -> Option<&'static str> {
         Reasons::APPROACHING => "approaching the released target through a bounded approach",
         Reasons::NEW_SESSION => "the acquisition session changed",
         Reasons::OUTSIDE_WORKSPACE => "the target is outside the configured workspace box",
-        Reasons::OUTPUT_LOST => "no fresh feedback from the output: nobody confirms what reaches the robot",
-        Reasons::OUTPUT_REFUSED => "the output refused a command: re-approaching from its reference pose",
-        Reasons::DEGRADED_SAMPLE => "the sample is not a fresh good reading (stale, resynced or out of range)",
-        Reasons::CONTROLLER_ERROR => "the controller reported an error: latched until an operator resets",
-        Reasons::NOT_LIVE_SOURCE => "the sample comes from a synthetic source while the output drives a real controller",
+        Reasons::OUTPUT_LOST => {
+            "no fresh feedback from the output: nobody confirms what reaches the robot"
+        }
+        Reasons::OUTPUT_REFUSED => {
+            "the output refused a command: re-approaching from its reference pose"
+        }
+        Reasons::DEGRADED_SAMPLE => {
+            "the sample is not a fresh good reading (stale, resynced or out of range)"
+        }
+        Reasons::CONTROLLER_ERROR => {
+            "the controller reported an error: latched until an operator resets"
+        }
+        Reasons::NOT_LIVE_SOURCE => {
+            "the sample comes from a synthetic source while the output drives a real controller"
+        }
         Reasons::PLANNED_MOVE => "a move along the treatment plan is under way",
-        Reasons::PLAN_JUMP => "the plan relation jumped faster than the plan feed: hold until armed again",
+        Reasons::PLAN_JUMP => {
+            "the plan relation jumped faster than the plan feed: hold until armed again"
+        }
         _ => return None,
     };
     Some(words)

@@ -419,7 +419,8 @@ mod tests {
                 "registration",
                 "acquisition",
                 "igtl",
-                "foxglove"
+                "foxglove",
+                "operator"
             ]
         );
     }
@@ -435,6 +436,7 @@ mod tests {
         let from_cell = PlanOptions::new(&cell, o.config, o.instance, o.run_dir);
         assert_eq!(from_cell.igtl, cell.igtl.enabled);
         assert_eq!(from_cell.foxglove, cell.foxglove.enabled);
+        assert_eq!(from_cell.operator, cell.operator.enabled);
         assert_eq!(from_cell.sim_rc8, SimRc8Choice::Auto);
         assert!(from_cell.output.is_none() && from_cell.record.is_none() && !from_cell.no_record);
     }

@@ -78,7 +78,7 @@ function plot(canvas, points, unit, color) {
   const ctx = canvas.getContext("2d");
   ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
   ctx.clearRect(0, 0, w, h);
-  const left = 52, right = 10, top = 8, bottom = 20;
+  const left = 66, right = 10, top = 8, bottom = 20;
   let max = 0;
   for (const [, v] of points) if (v > max) max = v;
   max = max > 0 ? max * 1.1 : 1;
