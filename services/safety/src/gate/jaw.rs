@@ -8,6 +8,68 @@ use nalgebra::Vector3;
 /// Samples kept for the speed window (100 ms at 1 kHz; the config caps the window at 100 ms).
 const RING: usize = 128;
 
+/// The window's sums are recomputed from the samples (and re-anchored at its oldest) after
+/// this many samples: adding and removing one sample at a time costs O(1) per sample, and
+/// the rounding that accumulates meanwhile never outgrows a few ulps of the window's values.
+const REANCHOR_EVERY: u32 = 64;
+
+/// The least-squares sums over the speed window, relative to an anchor sample so that they
+/// stay small: time in s, translation in mm, integrated rotation in rad.
+#[derive(Debug, Clone, Copy)]
+struct WindowSums {
+    t0_ns: u64,
+    p0: Vector3<f64>,
+    w0: Vector3<f64>,
+    st: f64,
+    stt: f64,
+    sx: Vector3<f64>,
+    stx: Vector3<f64>,
+    sw: Vector3<f64>,
+    stw: Vector3<f64>,
+}
+
+impl WindowSums {
+    fn anchored(t0_ns: u64, p0: Vector3<f64>, w0: Vector3<f64>) -> WindowSums {
+        WindowSums {
+            t0_ns,
+            p0,
+            w0,
+            st: 0.0,
+            stt: 0.0,
+            sx: Vector3::zeros(),
+            stx: Vector3::zeros(),
+            sw: Vector3::zeros(),
+            stw: Vector3::zeros(),
+        }
+    }
+
+    /// Adds (`sign` 1) or removes (`sign` -1) one sample.
+    fn add(&mut self, t_ns: u64, p: &Vector3<f64>, w: &Vector3<f64>, sign: f64) {
+        // Signed: a sample older than the anchor (never expected) still counts correctly.
+        let t = (t_ns as i128 - self.t0_ns as i128) as f64 * 1e-9;
+        let x = p - self.p0;
+        let w = w - self.w0;
+        self.st += sign * t;
+        self.stt += sign * t * t;
+        self.sx += x * sign;
+        self.stx += x * (sign * t);
+        self.sw += w * sign;
+        self.stw += w * (sign * t);
+    }
+
+    /// The least-squares translational (mm/s) and rotational (rad/s) speed of `n` samples.
+    fn speed(&self, n: usize) -> (f64, f64) {
+        let nf = n as f64;
+        let var = self.stt - self.st * self.st / nf;
+        if var <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let vx = (self.stx - self.sx * (self.st / nf)) / var;
+        let vw = (self.stw - self.sw * (self.st / nf)) / var;
+        (vx.norm(), vw.norm())
+    }
+}
+
 /// Thresholds in internal units (mm, rad, s, ns).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct JawLimits {
@@ -53,6 +115,12 @@ pub(crate) struct JawMonitor {
     turned: [Vector3<f64>; RING],
     head: usize,
     len: usize,
+    /// The speed window: its oldest sample's ring index and its sample count (the newest
+    /// included), with the sums of its least-squares fit kept sample by sample.
+    window_start: usize,
+    window_len: usize,
+    sums: WindowSums,
+    since_reanchor: u32,
     reference: Option<Pose>,
     over_count: u32,
     still_since: Option<u64>,
@@ -68,6 +136,10 @@ impl JawMonitor {
             turned: [Vector3::zeros(); RING],
             head: 0,
             len: 0,
+            window_start: 0,
+            window_len: 0,
+            sums: WindowSums::anchored(0, Vector3::zeros(), Vector3::zeros()),
+            since_reanchor: 0,
             reference: None,
             over_count: 0,
             still_since: None,
@@ -80,6 +152,9 @@ impl JawMonitor {
     pub fn reset(&mut self) {
         self.len = 0;
         self.head = 0;
+        self.window_start = 0;
+        self.window_len = 0;
+        self.since_reanchor = 0;
         self.reference = None;
         self.over_count = 0;
         self.still_since = None;
@@ -121,27 +196,44 @@ impl JawMonitor {
             // Time did not advance (duplicate stamp): nothing new to measure.
             return self.last;
         }
-        self.turned[self.head] = match self.latest() {
+        let turned = match self.latest() {
             Some(prev) => {
                 let prev_turned = self.turned[(self.head + RING - 1) % RING];
                 prev_turned + (prev.rotation.inverse() * implant.rotation).scaled_axis()
             }
             None => Vector3::zeros(),
         };
+        // The slot about to be overwritten leaves the window first (a full ring).
+        if self.window_len == RING {
+            self.drop_oldest();
+        }
+        self.turned[self.head] = turned;
         self.t_ns[self.head] = t_ns;
         self.pose[self.head] = *implant;
+        let newest = self.head;
         self.head = (self.head + 1) % RING;
         self.len = (self.len + 1).min(RING);
+        if self.window_len == 0 {
+            self.window_start = newest;
+        }
+        self.window_len += 1;
+        self.sums.add(
+            t_ns,
+            &implant.translation.vector,
+            &self.turned[newest],
+            1.0,
+        );
+        // The window: every sample within `window_ns` of this one.
+        while self.window_len > 1 && t_ns - self.t_ns[self.window_start] > l.window_ns {
+            self.drop_oldest();
+        }
+        self.since_reanchor += 1;
+        if self.window_len == 1 || self.since_reanchor >= REANCHOR_EVERY {
+            self.reanchor();
+        }
 
         // The oldest sample still inside the window (other than this one).
-        let mut oldest = None;
-        for k in 1..self.len {
-            let i = (self.head + RING - 1 - k) % RING;
-            if t_ns - self.t_ns[i] > l.window_ns {
-                break;
-            }
-            oldest = Some(i);
-        }
+        let oldest = (self.window_len > 1).then_some(self.window_start);
         let mut r = JawReading::default();
         // A speed over less than half the window is mostly encoder quantisation: measure only
         // once the span is long enough. The speed is the least-squares slope over every
@@ -149,8 +241,8 @@ impl JawMonitor {
         // at the window's edge (0.4 mm at the jaw on the MicroScribe's elbow) would otherwise
         // read as motion.
         let oldest = oldest.filter(|&i| t_ns - self.t_ns[i] >= l.window_ns / 2);
-        if let Some(i0) = oldest {
-            let (speed_mm_s, speed_rad_s) = self.regression_speed(i0);
+        if oldest.is_some() {
+            let (speed_mm_s, speed_rad_s) = self.sums.speed(self.window_len);
             r.known = true;
             r.speed_mm_s = speed_mm_s;
             r.speed_rad_s = speed_rad_s;
@@ -191,39 +283,38 @@ impl JawMonitor {
 }
 
 impl JawMonitor {
-    /// Least-squares translational (mm/s) and rotational (rad/s) speed over the samples from
-    /// ring index `i0` to the newest. Rotation is the integrated rotation vector (`turned`).
-    fn regression_speed(&self, i0: usize) -> (f64, f64) {
-        let newest = (self.head + RING - 1) % RING;
-        let n = (newest + RING - i0) % RING + 1;
-        let t0 = self.t_ns[i0];
-        let p0 = self.pose[i0].translation.vector;
-        let w0 = self.turned[i0];
-        let (mut st, mut stt) = (0.0, 0.0);
-        let mut sx = Vector3::zeros();
-        let mut stx = Vector3::zeros();
-        let mut sw = Vector3::zeros();
-        let mut stw = Vector3::zeros();
-        for k in 0..n {
+    /// Removes the window's oldest sample from the window and its sums.
+    fn drop_oldest(&mut self) {
+        let i = self.window_start;
+        self.sums.add(
+            self.t_ns[i],
+            &self.pose[i].translation.vector,
+            &self.turned[i],
+            -1.0,
+        );
+        self.window_start = (i + 1) % RING;
+        self.window_len -= 1;
+    }
+
+    /// Recomputes the window's sums from its samples, anchored at its oldest.
+    fn reanchor(&mut self) {
+        let i0 = self.window_start;
+        let mut sums = WindowSums::anchored(
+            self.t_ns[i0],
+            self.pose[i0].translation.vector,
+            self.turned[i0],
+        );
+        for k in 0..self.window_len {
             let i = (i0 + k) % RING;
-            let t = (self.t_ns[i] - t0) as f64 * 1e-9;
-            let x = self.pose[i].translation.vector - p0;
-            let w = self.turned[i] - w0;
-            st += t;
-            stt += t * t;
-            sx += x;
-            stx += x * t;
-            sw += w;
-            stw += w * t;
+            sums.add(
+                self.t_ns[i],
+                &self.pose[i].translation.vector,
+                &self.turned[i],
+                1.0,
+            );
         }
-        let nf = n as f64;
-        let var = stt - st * st / nf;
-        if var <= 0.0 {
-            return (0.0, 0.0);
-        }
-        let vx = (stx - sx * (st / nf)) / var;
-        let vw = (stw - sw * (st / nf)) / var;
-        (vx.norm(), vw.norm())
+        self.sums = sums;
+        self.since_reanchor = 0;
     }
 }
 
@@ -331,6 +422,50 @@ mod tests {
             "{spike:?} {back:?}"
         );
         assert!(!spike.moving && !back.moving);
+    }
+
+    /// The speed as the window's least-squares fit computed afresh from its samples.
+    fn direct_speed(j: &JawMonitor) -> (f64, f64) {
+        let mut sums = WindowSums::anchored(0, Vector3::zeros(), Vector3::zeros());
+        let i0 = j.window_start;
+        sums.t0_ns = j.t_ns[i0];
+        sums.p0 = j.pose[i0].translation.vector;
+        sums.w0 = j.turned[i0];
+        for k in 0..j.window_len {
+            let i = (i0 + k) % RING;
+            sums.add(j.t_ns[i], &j.pose[i].translation.vector, &j.turned[i], 1.0);
+        }
+        sums.speed(j.window_len)
+    }
+
+    #[test]
+    fn the_kept_sums_give_the_fit_of_the_samples_in_the_window() {
+        // 0.25 ms samples (a full ring is shorter than the window), 2 ms, and gaps longer
+        // than the window, while the jaw turns and moves by a wobbling speed.
+        for (period_ns, gaps) in [(250_000u64, false), (2_000_000, false), (2_000_000, true)] {
+            let mut j = JawMonitor::new();
+            let mut t = 1_000_000_000_000u64;
+            let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, -1.0, 0.4));
+            let mut checked = 0;
+            for k in 0..3000u64 {
+                t += if gaps && k % 97 == 0 { 30_000_000 } else { period_ns };
+                let s = k as f64 * 1e-3;
+                let x = [40.0 * s.sin(), 10.0 * (3.0 * s).cos(), 0.01 * (k % 7) as f64];
+                let q = nalgebra::UnitQuaternion::from_axis_angle(&axis, 0.5 * (2.0 * s).sin());
+                let pose = Pose::from_parts(nalgebra::Translation3::new(x[0], x[1], x[2]), q);
+                let r = j.push(t, &pose, false, &L);
+                // The window never holds a sample older than the window or than the ring.
+                assert!(j.window_len <= RING && j.window_len <= j.len);
+                assert!(t - j.t_ns[j.window_start] <= L.window_ns);
+                if r.known {
+                    let (mm, rad) = direct_speed(&j);
+                    assert!((r.speed_mm_s - mm).abs() <= 1e-9 * (1.0 + mm), "{k}");
+                    assert!((r.speed_rad_s - rad).abs() <= 1e-9 * (1.0 + rad), "{k}");
+                    checked += 1;
+                }
+            }
+            assert!(checked > 1000, "{checked}");
+        }
     }
 
     #[test]
