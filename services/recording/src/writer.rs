@@ -74,6 +74,9 @@ pub const PROFILE: &str = "";
 /// Channel metadata key naming the topic suffix (`joints`, ...), independent of the instance.
 pub const CHANNEL_TOPIC_KEY: &str = "dynreg.topic";
 
+/// The zstd level of the chunks (see [`McapWriter::create`]).
+pub const ZSTD_LEVEL: u32 = 1;
+
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum RecordCompression {
@@ -256,6 +259,10 @@ impl McapWriter {
             .profile(PROFILE)
             .library(format!("dynreg-recorder {}", env!("CARGO_PKG_VERSION")))
             .compression(compression)
+            // zstd's fastest level: the recorder's largest cost at its default level (3)
+            // was the compression itself; level 1 keeps most of the ratio at about half the
+            // CPU (docs/recording.md, "Cost").
+            .compression_level(ZSTD_LEVEL)
             .chunk_size(Some(options.chunk_max_bytes))
             // Buffer each chunk and write it whole: never a half-written chunk header on disk
             // that a reader of a killed recording would have to guess about.
