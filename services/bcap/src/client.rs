@@ -107,6 +107,18 @@ pub struct Client {
     /// Why the TCP stream became unusable, if it did.
     broken: Option<String>,
     timing: CallTiming,
+    /// The socket's read timeout as last set: a call sets it again only when the time
+    /// left to its deadline, rounded down to the millisecond, differs ([`read_timeout`]).
+    read_timeout: Option<Duration>,
+}
+
+/// The read timeout for `left` to the deadline: rounded down to the millisecond (at least
+/// `left` itself below one), so consecutive calls with the same per-try timeout find it set
+/// already and save one `setsockopt` per call. Never later than the deadline: a read that
+/// returns up to a millisecond early finds time left and waits again for the rest.
+fn read_timeout(left: Duration) -> Duration {
+    let ms = Duration::from_millis(left.as_millis() as u64);
+    if ms.is_zero() { left } else { ms }
 }
 
 /// The serial after `s`: 1..=65535, wrapping to 1 (0 is never used).
@@ -152,6 +164,7 @@ impl Client {
             dgram: vec![0u8; 65536],
             broken: None,
             timing: CallTiming::default(),
+            read_timeout: None,
         })
     }
 
@@ -268,9 +281,13 @@ impl Client {
             let Conn::Tcp(stream) = &mut self.conn else {
                 return Err(transport_mismatch());
             };
-            if let Err(source) = stream.set_read_timeout(Some(deadline - now)) {
-                self.broken = Some(source.to_string());
-                return Err(BcapError::Io { function, source });
+            let wait = read_timeout(deadline - now);
+            if self.read_timeout != Some(wait) {
+                if let Err(source) = stream.set_read_timeout(Some(wait)) {
+                    self.broken = Some(source.to_string());
+                    return Err(BcapError::Io { function, source });
+                }
+                self.read_timeout = Some(wait);
             }
             match stream.read(&mut chunk) {
                 Ok(0) => {
@@ -322,8 +339,12 @@ impl Client {
                 if now >= deadline {
                     break; // next try
                 }
-                if let Err(source) = sock.set_read_timeout(Some(deadline - now)) {
-                    return Err(BcapError::Io { function, source });
+                let wait = read_timeout(deadline - now);
+                if self.read_timeout != Some(wait) {
+                    if let Err(source) = sock.set_read_timeout(Some(wait)) {
+                        return Err(BcapError::Io { function, source });
+                    }
+                    self.read_timeout = Some(wait);
                 }
                 let n = match sock.recv(&mut self.dgram) {
                     Ok(n) => n,
@@ -597,5 +618,28 @@ fn transport_mismatch() -> BcapError {
     BcapError::Broken {
         function: FunctionId(0),
         reason: "internal: transport mismatch".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::read_timeout;
+    use std::time::Duration;
+
+    #[test]
+    fn the_read_timeout_is_never_past_the_deadline_and_repeats_within_a_millisecond() {
+        let ms = Duration::from_millis;
+        // The same per-try timeout, read a few microseconds apart: one value, set once.
+        let a = read_timeout(ms(500) - Duration::from_micros(3));
+        let b = read_timeout(ms(500) - Duration::from_micros(40));
+        assert_eq!((a, b), (ms(499), ms(499)));
+        // Below a millisecond: the time left itself (never zero, never rounded up).
+        let left = Duration::from_micros(730);
+        assert_eq!(read_timeout(left), left);
+        for us in [1u64, 999, 1000, 1001, 8000, 16_500, 500_000] {
+            let left = Duration::from_micros(us);
+            let t = read_timeout(left);
+            assert!(t <= left && !t.is_zero() && left - t < ms(1), "{us}");
+        }
     }
 }
