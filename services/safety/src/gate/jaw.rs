@@ -217,12 +217,8 @@ impl JawMonitor {
             self.window_start = newest;
         }
         self.window_len += 1;
-        self.sums.add(
-            t_ns,
-            &implant.translation.vector,
-            &self.turned[newest],
-            1.0,
-        );
+        self.sums
+            .add(t_ns, &implant.translation.vector, &self.turned[newest], 1.0);
         // The window: every sample within `window_ns` of this one.
         while self.window_len > 1 && t_ns - self.t_ns[self.window_start] > l.window_ns {
             self.drop_oldest();
@@ -448,9 +444,17 @@ mod tests {
             let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, -1.0, 0.4));
             let mut checked = 0;
             for k in 0..3000u64 {
-                t += if gaps && k % 97 == 0 { 30_000_000 } else { period_ns };
+                t += if gaps && k % 97 == 0 {
+                    30_000_000
+                } else {
+                    period_ns
+                };
                 let s = k as f64 * 1e-3;
-                let x = [40.0 * s.sin(), 10.0 * (3.0 * s).cos(), 0.01 * (k % 7) as f64];
+                let x = [
+                    40.0 * s.sin(),
+                    10.0 * (3.0 * s).cos(),
+                    0.01 * (k % 7) as f64,
+                ];
                 let q = nalgebra::UnitQuaternion::from_axis_angle(&axis, 0.5 * (2.0 * s).sin());
                 let pose = Pose::from_parts(nalgebra::Translation3::new(x[0], x[1], x[2]), q);
                 let r = j.push(t, &pose, false, &L);
