@@ -1,8 +1,7 @@
 //! `on_joints`, `on_feedback` and `on_command` allocate nothing once registered: a counting
 //! global allocator watches a tracking stream (the jaw moving, compensation on as shipped).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell as StdCell;
+use dynreg_testkit::alloc::{Counting, allocations};
 use std::path::Path;
 
 use dynreg_config::CellConfig;
@@ -16,31 +15,6 @@ use dynreg_registration::capture::CaptureLimits;
 use dynreg_registration::registration::Cell;
 use dynreg_registration::reply::Reply;
 use dynreg_registration::stage::RegistrationStage;
-
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (the test harness's own threads allocate too).
-    static ALLOCATIONS: StdCell<usize> = const { StdCell::new(0) };
-}
-
-/// Read through `black_box`: the optimiser may move a plain read across allocator calls.
-#[inline(never)]
-fn allocations() -> usize {
-    std::hint::black_box(ALLOCATIONS.with(StdCell::get))
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;

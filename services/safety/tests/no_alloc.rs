@@ -4,37 +4,10 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use dynreg_testkit::alloc::{Counting, allocations};
 
 use common::*;
 use dynreg_messages::GateState;
-
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (the test harness's own threads allocate too).
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-/// Read through `black_box`: the optimiser may assume allocator calls touch no other
-/// memory and move a plain read across them.
-#[inline(never)]
-fn allocations() -> usize {
-    std::hint::black_box(ALLOCATIONS.with(Cell::get))
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
