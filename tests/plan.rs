@@ -338,12 +338,22 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
         target_fastest > FEED_MM_S * 0.5,
         "it moved: {target_fastest:.2} mm/s"
     );
-    // It got there: the last command's relation is the entry's.
+    // It got there: registration's last relation is the entry's, and the last command is
+    // at it within the gate's own tracking error as this run measured it before the move
+    // (tracking alone, `jitter`: the limiter trails a moving jaw by a varying amount, with
+    // no plan move at all).
     let config = dynreg_config::CellConfig::load(&set.config).unwrap();
     let entry = config.plan.step("entry").unwrap().T_implant_tool() * config.T_D6_tool().inverse();
+    let fed = tpath.last().unwrap().1;
+    let fed_off = pose::translation_distance_mm(&fed, &entry);
+    assert!(fed_off < 0.05, "registration fed {fed_off:.3} mm from the entry");
     let last = path.last().unwrap().commanded;
     let off = pose::translation_distance_mm(&last, &entry);
-    assert!(off < 0.2, "{off:.3} mm from the entry");
+    assert!(
+        off < 0.2 + jitter,
+        "the last command is {off:.3} mm from the entry (the gate's tracking error alone: \
+         {jitter:.3} mm)"
+    );
     // And the first commands were where the drill was (no jump at arming).
     let first = path[0].commanded;
     let start_off = pose::translation_distance_mm(&first, &path[10.min(path.len() - 1)].commanded);
