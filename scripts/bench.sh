@@ -67,8 +67,10 @@ fi
 mkdir -p "$out/bin"
 [ -x "$bin_dir/dynreg" ] || { echo "bench.sh: $bin_dir/dynreg not found (build it first)" >&2; exit 1; }
 # The set's binaries, as the measured binaries' own process plan names them (binaries from
-# before the OpenIGTLink server plan none).
-for b in $(plan_binaries "$bin_dir/dynreg" --config "$config" --output null); do
+# before the OpenIGTLink server plan none): the null sink's for the latency rounds, and
+# variable mode's (the simulated controller too) for the tracking round.
+for b in $( (plan_binaries "$bin_dir/dynreg" --config "$config" --output null
+             plan_binaries "$bin_dir/dynreg" --config "$config" --output variable) | sort -u); do
   [ -x "$bin_dir/$b" ] || { echo "bench.sh: $bin_dir/$b not found (build it first)" >&2; exit 1; }
   cp "$bin_dir/$b" "$out/bin/"
 done
