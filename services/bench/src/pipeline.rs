@@ -158,7 +158,10 @@ impl PipelineSet {
     /// null sink "sends" every command); returns its id.
     pub fn register_and_arm(&self) -> Result<String, BenchError> {
         let mut last = String::new();
-        for _ in 0..50 {
+        // The capture needs a still jaw: a sinusoid is still only near its turning points,
+        // so ask often (as scripts/lib.sh does), for long enough on a busy host.
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        while std::time::Instant::now() < deadline {
             let out = procs::output(self.dynreg().arg("register"))?;
             let text = String::from_utf8_lossy(&out.stdout);
             let id = text.lines().find_map(|l| {
@@ -178,7 +181,7 @@ impl PipelineSet {
                     procs::last_line(&out.stderr)
                 );
             }
-            std::thread::sleep(Duration::from_millis(200));
+            std::thread::sleep(Duration::from_millis(20));
         }
         Err(BenchError::Step(format!(
             "could not register and arm the set in {}: {last}",
