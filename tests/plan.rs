@@ -346,7 +346,10 @@ fn a_plan_step_is_refused_while_tracking_and_fed_at_the_feed_once_armed() {
     let entry = config.plan.step("entry").unwrap().T_implant_tool() * config.T_D6_tool().inverse();
     let fed = tpath.last().unwrap().1;
     let fed_off = pose::translation_distance_mm(&fed, &entry);
-    assert!(fed_off < 0.05, "registration fed {fed_off:.3} mm from the entry");
+    assert!(
+        fed_off < 0.05,
+        "registration fed {fed_off:.3} mm from the entry"
+    );
     let last = path.last().unwrap().commanded;
     let off = pose::translation_distance_mm(&last, &entry);
     assert!(
