@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use dynreg_messages::{Feedback, HeaderFlags, JointSample};
-use dynreg_recording::read::{ReadError, Recording};
+use dynreg_messages::{Command, Feedback, HeaderFlags, JointSample, Reasons};
+use dynreg_recording::read::{ReadError, Recording, Stamped};
 use dynreg_recording::segments::recording_files;
 
 use crate::trace::{Arrived, Sent, Trace};
@@ -19,6 +19,27 @@ pub struct RecordedRun {
     /// its first joint sample (`None`: it logged none). A restarted recorder's first sample
     /// is the first of the next segment.
     pub segment_first_joint_log_ns: Vec<Option<u64>>,
+    /// When the gate published each command that held for stale input (`stale-input` among
+    /// its reasons, its own timer's repeats included), sorted: the target "no stale-input
+    /// hold" is about these.
+    pub stale_hold_ns: Vec<u64>,
+}
+
+impl RecordedRun {
+    /// How many commands held for stale input were published within `w`.
+    pub fn stale_holds_in(&self, w: crate::trace::Window) -> u64 {
+        self.stale_hold_ns
+            .iter()
+            .filter(|t| w.contains(**t))
+            .count() as u64
+    }
+}
+
+/// When the gate published `c`, if it holds for stale input.
+pub fn stale_hold_of(c: &Stamped<Command>) -> Option<u64> {
+    Reasons(c.payload.reasons)
+        .contains(Reasons::STALE_INPUT)
+        .then_some(c.publish_time_ns)
 }
 
 /// The sent side of one joint sample.
@@ -68,7 +89,10 @@ pub fn read_run(run_dir: &Path) -> Result<RecordedRun, ReadError> {
         run.trace
             .arrived
             .extend(r.feedback.iter().filter_map(|f| arrived_of(&f.payload)));
+        run.stale_hold_ns
+            .extend(r.commands.iter().filter_map(stale_hold_of));
     }
+    run.stale_hold_ns.sort_unstable();
     Ok(run)
 }
 
@@ -102,6 +126,32 @@ mod tests {
         assert_eq!(held.t_end_ns, 1500);
         let sup = arrived_of(&feedback(HeaderFlags::SUPERSEDED, 1000, 1500, 0)).unwrap();
         assert!(!sup.sent_on && sup.superseded);
+    }
+
+    #[test]
+    fn a_command_holding_for_stale_input_is_counted_in_its_window() {
+        let stamped = |reasons: Reasons, t: u64| Stamped {
+            log_time_ns: t + 5,
+            publish_time_ns: t,
+            payload: Command {
+                reasons: reasons.bits(),
+                ..Command::default()
+            },
+        };
+        assert_eq!(
+            stale_hold_of(&stamped(Reasons::STALE_INPUT, 100)),
+            Some(100)
+        );
+        assert_eq!(stale_hold_of(&stamped(Reasons::ACCEL_LIMIT, 100)), None);
+        let run = RecordedRun {
+            stale_hold_ns: vec![100, 200, 300],
+            ..RecordedRun::default()
+        };
+        let w = crate::trace::Window {
+            start_ns: 150,
+            end_ns: 300,
+        };
+        assert_eq!(run.stale_holds_in(w), 1);
     }
 
     #[test]

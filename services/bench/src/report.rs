@@ -50,6 +50,8 @@ pub struct Round {
     pub held: u64,
     /// End-to-end lags above the period (a deadline missed).
     pub over_period: u64,
+    /// The gate's commands that held for stale input (the pipeline only).
+    pub stale_holds: u64,
 }
 
 /// The tracking round: the pipeline in variable mode against dynreg-sim-rc8 under the same
@@ -74,6 +76,8 @@ pub struct TrackingRound {
     /// Reached the output, a newer command sent in their place (the controller's call before
     /// was still out): not a hold.
     pub superseded: u64,
+    /// The gate's commands that held for stale input.
+    pub stale_holds: u64,
     /// The tracked point against the truth (`None`: no truth recorded).
     pub truth: Option<TruthError>,
 }
@@ -297,7 +301,7 @@ impl Report {
                 .map_or((None, None), |s| (Some(s.p50), Some(s.p99)));
             let _ = writeln!(
                 out,
-                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}, {} above the period{}",
+                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}, {} above the period{}{}",
                 r.index,
                 r.side.name(),
                 opt(p50, 1),
@@ -308,6 +312,11 @@ impl Report {
                 r.over_period,
                 if r.held > 0 {
                     format!(", {} held by the gate", r.held)
+                } else {
+                    String::new()
+                },
+                if r.stale_holds > 0 {
+                    format!(", {} commands held for stale input", r.stale_holds)
                 } else {
                     String::new()
                 }
@@ -393,8 +402,8 @@ fn tracking_section(out: &mut String, t: &TrackingRound) {
     latency_row(out, "e2e µs", t.e2e_us.as_ref());
     let _ = writeln!(
         out,
-        "  {} above the period, lost {} of {}, held by the gate {}, superseded {}",
-        t.over_period, t.lost, t.expected, t.held, t.superseded
+        "  {} above the period, lost {} of {}, held by the gate {}, superseded {}, {} commands held for stale input",
+        t.over_period, t.lost, t.expected, t.held, t.superseded, t.stale_holds
     );
     match &t.truth {
         Some(e) => {
@@ -446,6 +455,7 @@ mod tests {
                 lost: 3,
                 held: 0,
                 over_period: 2,
+                stale_holds: 7,
             }],
             baseline_e2e_us: Some(b),
             pipeline_e2e_us: Some(p),
@@ -483,6 +493,7 @@ mod tests {
                 lost: 0,
                 held: 4,
                 superseded: 12,
+                stale_holds: 3,
                 truth: Some(TruthError {
                     rms_mm: 0.038,
                     max_mm: 0.131,
@@ -503,8 +514,13 @@ mod tests {
             line("ratio").split_whitespace().skip(1).collect::<Vec<_>>(),
             ["2.00"; 5]
         );
-        assert!(line("   2 pipeline").contains("lost 3, stamped 5000/5000, 2 above the period"));
-        assert!(text.contains("held by the gate 4, superseded 12"), "{text}");
+        assert!(line("   2 pipeline").contains(
+            "lost 3, stamped 5000/5000, 2 above the period, 7 commands held for stale input"
+        ));
+        assert!(
+            text.contains("held by the gate 4, superseded 12, 3 commands held for stale input"),
+            "{text}"
+        );
         assert!(line("  drill tip").contains("rms 0.038 mm, max 0.131 mm over 1250 points"));
         assert!(line("pair 1").contains("2.00"));
         assert!(text.contains("safety 2.5"));

@@ -141,6 +141,8 @@ struct RoundData {
     result: WindowResult,
     window: Window,
     cpu: Vec<(String, u64)>,
+    /// The gate's commands held for stale input in the window (0 for the UDP chain).
+    stale_holds: u64,
 }
 
 /// The runner.
@@ -222,6 +224,7 @@ impl Runner {
             result: run.trace.window(window),
             window,
             cpu,
+            stale_holds: run.stale_holds_in(window),
         })
     }
 
@@ -272,6 +275,7 @@ impl Runner {
             lost: r.lost,
             held: r.held,
             superseded: r.superseded,
+            stale_holds: run.stale_holds_in(window),
             truth: crate::tracking::truth_error(&dir, window)?,
         })
     }
@@ -297,6 +301,7 @@ impl Runner {
             result: trace.window(window),
             window,
             cpu,
+            stale_holds: 0,
         })
     }
 
@@ -542,6 +547,7 @@ impl Runner {
                         .result
                         .latencies
                         .count_above_ns(u64::from(LATENCY_PERIOD_US) * 1000),
+                    stale_holds: r.stale_holds,
                 });
             }
             if let [Some(b), Some(p)] = pair {
