@@ -660,6 +660,21 @@ impl StageStatus {
                 / (self.t_ns - earlier.t_ns) as f64
         })
     }
+
+    /// How it is scheduled, as `dynreg status` and the operator page show it: `fifo 30`,
+    /// `normal`, `refused`, or `?` for a code this build does not know.
+    pub fn scheduling_text(&self) -> String {
+        match Scheduling::from_code(self.scheduling) {
+            Some(Scheduling::Fifo) => format!("fifo {}", self.rt_priority),
+            Some(s) => s.name().into(),
+            None => "?".into(),
+        }
+    }
+
+    /// The age of its newest input when it sent this heartbeat, ms (`None`: no input yet).
+    pub fn input_age_ms(&self) -> Option<f64> {
+        (self.input_age_ns != u64::MAX).then(|| self.input_age_ns as f64 / 1e6)
+    }
 }
 
 impl Default for StageStatus {
@@ -774,6 +789,23 @@ const _: () = {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_heartbeat_says_its_scheduling_and_input_age_as_people_read_them() {
+        let mut b = StageStatus {
+            scheduling: Scheduling::Fifo.code(),
+            rt_priority: 30,
+            ..StageStatus::default()
+        };
+        assert_eq!(b.scheduling_text(), "fifo 30");
+        b.scheduling = Scheduling::Refused.code();
+        assert_eq!(b.scheduling_text(), "refused");
+        b.scheduling = 99;
+        assert_eq!(b.scheduling_text(), "?");
+        assert_eq!(b.input_age_ms(), None);
+        b.input_age_ns = 2_500_000;
+        assert_eq!(b.input_age_ms(), Some(2.5));
+    }
 
     #[test]
     fn a_request_from_this_process_carries_its_pid_and_uid() {

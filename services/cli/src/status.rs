@@ -19,7 +19,7 @@ use anyhow::bail;
 use dynreg_messages::service::{ControlService, Instance, Topic};
 use dynreg_messages::{
     Command, Feedback, GateMode, GateState, Health, OutputMode, OutputStatus, ProcessKind, Reasons,
-    SampleQuality, Scheduling, Source, StageStatus, Target,
+    SampleQuality, Source, StageStatus, Target,
 };
 use dynreg_runtime::ports::Svc;
 use dynreg_runtime::ports::{ipc_config, node_name};
@@ -426,12 +426,8 @@ fn stage_view(
         health: Health::from_code(b.health).map_or("?", |h| h.name()).into(),
         rate_hz: b.rate_hz,
         cpu_pct: b.cpu_share_pct(oldest),
-        scheduling: match Scheduling::from_code(b.scheduling) {
-            Some(Scheduling::Fifo) => format!("fifo {}", b.rt_priority),
-            Some(s) => s.name().into(),
-            None => "?".into(),
-        },
-        input_age_ms: (b.input_age_ns != u64::MAX).then(|| b.input_age_ns as f64 / 1e6),
+        scheduling: b.scheduling_text(),
+        input_age_ms: b.input_age_ms(),
         heartbeat_age_ms: Some(now.saturating_sub(b.t_ns) as f64 / 1e6),
         samples: b.samples,
         errors: b.errors,

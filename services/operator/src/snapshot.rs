@@ -10,7 +10,7 @@
 use dynreg_config::calibration::Applied;
 use dynreg_messages::{
     GateMode, GateState, Health, OutputMode, OutputStatus, ProcessKind, Reasons, SampleQuality,
-    Scheduling, Source, StageStatus,
+    Source, StageStatus,
 };
 use serde::Serialize;
 
@@ -296,12 +296,8 @@ impl Heard {
             alive,
             health: Health::from_code(b.health).map_or("?", |h| h.name()).into(),
             rate_hz: b.rate_hz,
-            scheduling: match Scheduling::from_code(b.scheduling) {
-                Some(Scheduling::Fifo) => format!("fifo {}", b.rt_priority),
-                Some(s) => s.name().into(),
-                None => "?".into(),
-            },
-            input_age_ms: (b.input_age_ns != u64::MAX).then(|| b.input_age_ns as f64 / 1e6),
+            scheduling: b.scheduling_text(),
+            input_age_ms: b.input_age_ms(),
             heartbeat_age_ms: Some(now_ns.saturating_sub(b.t_ns) as f64 / 1e6),
             samples: b.samples,
             errors: b.errors,
