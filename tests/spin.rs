@@ -14,10 +14,9 @@
 
 use std::fs;
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use dynreg_analysis::witness::{Witness, WitnessOptions};
 use dynreg_config::CellConfig;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, GateState, ProcessKind, Reasons, Scheduling};
@@ -57,69 +56,6 @@ fn bin_dir_with_spinner(dir: &Path) {
         };
         if !link.exists() {
             std::os::unix::fs::symlink(target, link).unwrap();
-        }
-    }
-}
-
-/// A normal-priority thread pinned to `cpu`, waking every millisecond: the longest time it
-/// did not run, per wake-up `(woke_ns, gap_ns)`.
-struct PinnedWitness {
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<Vec<(u64, u64)>>>,
-}
-
-impl PinnedWitness {
-    fn start(cpu: usize) -> Self {
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
-        let thread = std::thread::spawn(move || {
-            // SAFETY: cpu_set_t is plain data written by CPU_ZERO/CPU_SET only within it.
-            let rc = unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                libc::CPU_ZERO(&mut set);
-                libc::CPU_SET(cpu, &mut set);
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-            };
-            assert_eq!(rc, 0, "pinning the witness to CPU {cpu}");
-            let mut woke = Vec::with_capacity(16 * 1024);
-            let mut last = now_ns();
-            while !flag.load(Ordering::Relaxed) {
-                std::thread::sleep(Duration::from_millis(1));
-                let now = now_ns();
-                woke.push((now, now - last));
-                last = now;
-            }
-            woke
-        });
-        Self {
-            stop,
-            thread: Some(thread),
-        }
-    }
-
-    /// Stops it: the wake-ups within `[from_ns, to_ns]` and the longest gap ending in it.
-    fn finish(mut self, from_ns: u64, to_ns: u64) -> (usize, u64) {
-        self.stop.store(true, Ordering::Relaxed);
-        let woke = self.thread.take().unwrap().join().unwrap();
-        let within: Vec<_> = woke
-            .iter()
-            .filter(|(t, _)| *t >= from_ns && *t <= to_ns)
-            .collect();
-        let gap = woke
-            .iter()
-            .filter(|(t, gap)| *t >= from_ns && t - gap <= to_ns)
-            .map(|(_, gap)| *gap)
-            .max()
-            .unwrap_or(0);
-        (within.len(), gap)
-    }
-}
-
-impl Drop for PinnedWitness {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
         }
     }
 }
@@ -218,7 +154,10 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
     // The fault: the acquisition spins at its priority on the last CPU.
     let cpu = std::thread::available_parallelism().map_or(0, |n| n.get() - 1);
     let witness = HostWitness::start();
-    let pinned = PinnedWitness::start(cpu);
+    let pinned = Witness::start(WitnessOptions {
+        cpu: Some(cpu),
+        ..WitnessOptions::NORMAL
+    });
     let spun_pid = first.pid;
     let spin_ns = now_ns();
     fs::write(set.dir.path().join("spin-now"), b"").unwrap();
@@ -229,7 +168,11 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
     );
     let restarted_ns = now_ns();
     let late = witness.max_late_ns_within(spin_ns, restarted_ns);
-    let (pinned_wakes, pinned_gap) = pinned.finish(spin_ns, restarted_ns);
+    let pinned = pinned.stop();
+    assert_eq!(pinned.cpu, Some(cpu), "pinning the witness to CPU {cpu}");
+    let pinned_wakes = pinned.stalls(spin_ns, restarted_ns).wakeups;
+    // The longest it did not run: the millisecond it slept and how late it woke.
+    let pinned_gap = pinned.max_late_ns_within(spin_ns, restarted_ns) + 1_000_000;
     // The gate's last word on the old acquisition's samples, and a little after.
     let settle = Instant::now() + Duration::from_millis(300);
     while Instant::now() < settle {

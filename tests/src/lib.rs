@@ -645,64 +645,23 @@ impl Drop for CpuLoad {
 }
 
 /// A witness of the host's punctuality: a thread of the test process that sleeps to 1 ms
-/// absolute deadlines and records how late it woke. A timing bound on a stage is about
-/// dynreg only when the host ran things on time; the witness says when it did not, from
-/// the same monotonic clock the recordings use.
-pub struct HostWitness {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<Vec<(u64, u64)>>>,
-}
+/// absolute deadlines and records how late it woke (`dynreg_analysis::witness`). A timing
+/// bound on a stage is about dynreg only when the host ran things on time; the witness says
+/// when it did not, from the same monotonic clock the recordings use.
+pub struct HostWitness(dynreg_analysis::witness::Witness);
 
 impl HostWitness {
     /// Starts the witness.
     pub fn start() -> HostWitness {
-        use std::sync::atomic::Ordering;
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let flag = stop.clone();
-        let thread = std::thread::spawn(move || {
-            use dynreg_runtime::clock::{now_ns, sleep_until_ns};
-            let mut woke = Vec::with_capacity(64 * 1024);
-            let mut deadline = now_ns() + 1_000_000;
-            while !flag.load(Ordering::Relaxed) {
-                sleep_until_ns(deadline);
-                let now = now_ns();
-                woke.push((deadline, now - deadline.min(now)));
-                deadline += 1_000_000;
-                if deadline < now {
-                    deadline = now + 1_000_000;
-                }
-            }
-            woke
-        });
-        HostWitness {
-            stop,
-            thread: Some(thread),
-        }
+        HostWitness(dynreg_analysis::witness::Witness::start(
+            dynreg_analysis::witness::WitnessOptions::NORMAL,
+        ))
     }
 
     /// Stops the witness and returns the largest lateness (ns) of a wake-up it was due to
     /// make within `[from_ns, to_ns]`, or of the sleep that spanned into it.
-    pub fn max_late_ns_within(mut self, from_ns: u64, to_ns: u64) -> u64 {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        let woke = self
-            .thread
-            .take()
-            .map(|t| t.join().expect("witness thread"))
-            .unwrap_or_default();
-        woke.iter()
-            .filter(|(deadline, late)| *deadline + *late >= from_ns && *deadline <= to_ns)
-            .map(|(_, late)| *late)
-            .max()
-            .unwrap_or(0)
-    }
-}
-
-impl Drop for HostWitness {
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+    pub fn max_late_ns_within(self, from_ns: u64, to_ns: u64) -> u64 {
+        self.0.stop().max_late_ns_within(from_ns, to_ns)
     }
 }
 

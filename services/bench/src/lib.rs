@@ -18,6 +18,7 @@
 pub mod baseline;
 pub mod error;
 pub mod events;
+pub mod host;
 pub mod pipeline;
 pub mod plot;
 pub mod procs;

@@ -4,6 +4,7 @@ use std::fmt::Write;
 
 use serde::Serialize;
 
+use crate::host::HostAttribution;
 use crate::stats::{COLUMNS, Ratios, Summary};
 use crate::strace::PerSample;
 use crate::tracking::TruthError;
@@ -52,6 +53,8 @@ pub struct Round {
     pub over_period: u64,
     /// The gate's commands that held for stale input (the pipeline only).
     pub stale_holds: u64,
+    /// The misses set against the host's own stalls (`None`: not witnessed).
+    pub host: Option<HostAttribution>,
 }
 
 /// The tracking round: the pipeline in variable mode against dynreg-sim-rc8 under the same
@@ -80,6 +83,8 @@ pub struct TrackingRound {
     pub stale_holds: u64,
     /// The tracked point against the truth (`None`: no truth recorded).
     pub truth: Option<TruthError>,
+    /// The misses set against the host's own stalls (`None`: not witnessed).
+    pub host: Option<HostAttribution>,
 }
 
 /// A process's CPU over the measured windows.
@@ -301,7 +306,7 @@ impl Report {
                 .map_or((None, None), |s| (Some(s.p50), Some(s.p99)));
             let _ = writeln!(
                 out,
-                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}, {} above the period{}{}",
+                "  {:>2} {:<8} {:>7} / {:>7}  lost {}, stamped {}/{}, {} above the period{}{}{}",
                 r.index,
                 r.side.name(),
                 opt(p50, 1),
@@ -319,7 +324,10 @@ impl Report {
                     format!(", {} commands held for stale input", r.stale_holds)
                 } else {
                     String::new()
-                }
+                },
+                r.host
+                    .as_ref()
+                    .map_or(String::new(), |h| h.to_text(r.over_period, r.stale_holds))
             );
         }
         let _ = writeln!(
@@ -402,8 +410,16 @@ fn tracking_section(out: &mut String, t: &TrackingRound) {
     latency_row(out, "e2e µs", t.e2e_us.as_ref());
     let _ = writeln!(
         out,
-        "  {} above the period, lost {} of {}, held by the gate {}, superseded {}, {} commands held for stale input",
-        t.over_period, t.lost, t.expected, t.held, t.superseded, t.stale_holds
+        "  {} above the period, lost {} of {}, held by the gate {}, superseded {}, {} commands held for stale input{}",
+        t.over_period,
+        t.lost,
+        t.expected,
+        t.held,
+        t.superseded,
+        t.stale_holds,
+        t.host
+            .as_ref()
+            .map_or(String::new(), |h| h.to_text(t.over_period, t.stale_holds))
     );
     match &t.truth {
         Some(e) => {
@@ -456,6 +472,7 @@ mod tests {
                 held: 0,
                 over_period: 2,
                 stale_holds: 7,
+                host: None,
             }],
             baseline_e2e_us: Some(b),
             pipeline_e2e_us: Some(p),
@@ -499,6 +516,7 @@ mod tests {
                     max_mm: 0.131,
                     points: 1250,
                 }),
+                host: None,
             }),
         };
         let text = report.to_text();

@@ -10,12 +10,14 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use dynreg_analysis::witness::{Witness, WitnessOptions, WitnessRecord};
 use dynreg_messages::ProcessKind;
 use dynreg_runtime::clock::now_ns;
 
 use crate::baseline::{self, UdpChain};
 use crate::error::{BenchError, io};
 use crate::events::restart_backoffs_ms;
+use crate::host::{HostAttribution, WITNESS_PRIORITY, attribute};
 use crate::pipeline::{Output, PipelineOptions, PipelineSet};
 use crate::procstat::{self, CpuTicks};
 use crate::recorded;
@@ -74,6 +76,16 @@ fn say(line: &str) {
 
 fn sleep_s(s: f64) {
     std::thread::sleep(Duration::from_secs_f64(s.max(0.0)));
+}
+
+/// A witness of the host for a window of about `seconds` (docs/realtime.md: whose miss).
+fn witness(seconds: f64) -> Witness {
+    Witness::start(WitnessOptions {
+        period_ns: 1_000_000,
+        fifo_priority: Some(WITNESS_PRIORITY),
+        cpu: None,
+        expected_ns: ((seconds + 5.0) * 1e9) as u64,
+    })
 }
 
 /// Named processes' CPU ticks over a window of `seconds` from now.
@@ -143,6 +155,8 @@ struct RoundData {
     cpu: Vec<(String, u64)>,
     /// The gate's commands held for stale input in the window (0 for the UDP chain).
     stale_holds: u64,
+    /// Its misses set against the host's stalls.
+    host: HostAttribution,
 }
 
 /// The runner.
@@ -151,6 +165,9 @@ pub struct Runner {
     pipeline: PipelineOptions,
     rounds_dir: PathBuf,
     tag: u32,
+    /// How long the gate's input is missing before it holds for stale input: its
+    /// `hold_after_ms` and its 1 ms wake-up tick.
+    hold_span_ns: u64,
 }
 
 impl Runner {
@@ -163,6 +180,9 @@ impl Runner {
             .bin_dir
             .canonicalize()
             .map_err(io(&options.bin_dir))?;
+        let cell = dynreg_config::CellConfig::load(&config)
+            .map_err(|e| BenchError::Step(e.to_string()))?;
+        let hold_span_ns = ((cell.gate.hold_after_ms + 1.0) * 1e6) as u64;
         let plan = SetPlan::read(&bin_dir, &config, Output::Null.name())?;
         let tracking_plan = if options.tracking_seconds > 0.0 {
             Some(SetPlan::read(&bin_dir, &config, Output::Variable.name())?)
@@ -190,6 +210,7 @@ impl Runner {
             options,
             rounds_dir,
             tag: 0,
+            hold_span_ns,
         })
     }
 
@@ -217,7 +238,9 @@ impl Runner {
         let set = PipelineSet::start(&self.pipeline, &dir, &instance, period_us)?;
         set.register_and_arm()?;
         sleep_s(self.options.warmup_seconds);
+        let host = witness(seconds);
         let (window, cpu) = cpu_window(&Self::pipeline_pids(&set), seconds);
+        let host = host.stop();
         set.stop()?;
         let run = recorded::read_run(&dir)?;
         Ok(RoundData {
@@ -225,6 +248,7 @@ impl Runner {
             window,
             cpu,
             stale_holds: run.stale_holds_in(window),
+            host: self.attribute(&host, window, &run, period_us),
         })
     }
 
@@ -255,15 +279,18 @@ impl Runner {
         )?;
         set.register_and_arm()?;
         sleep_s(self.options.warmup_seconds);
+        let host = witness(seconds);
         let start_ns = now_ns();
         sleep_s(seconds);
         let window = Window {
             start_ns,
             end_ns: now_ns(),
         };
+        let host = host.stop();
         set.stop()?;
         let run = recorded::read_run(&dir)?;
         let r = run.trace.window(window);
+        let host = self.attribute(&host, window, &run, LATENCY_PERIOD_US);
         Ok(TrackingRound {
             profile,
             seconds: window.len_ns() as f64 / 1e9,
@@ -277,6 +304,7 @@ impl Runner {
             superseded: r.superseded,
             stale_holds: run.stale_holds_in(window),
             truth: crate::tracking::truth_error(&dir, window)?,
+            host: Some(host),
         })
     }
 
@@ -295,14 +323,30 @@ impl Runner {
             .into_iter()
             .map(|(n, p)| (n.to_owned(), p))
             .collect();
+        let host = witness(seconds);
         let (window, cpu) = cpu_window(&pids, seconds);
+        let host = host.stop();
         let trace = chain.finish(Duration::from_secs(20))?;
+        let late = trace.late_spans(window, u64::from(period_us) * 1000);
         Ok(RoundData {
             result: trace.window(window),
             window,
             cpu,
             stale_holds: 0,
+            host: attribute(&host, window, &late, &[], self.hold_span_ns),
         })
+    }
+
+    /// A pipeline round's misses against the witness.
+    fn attribute(
+        &self,
+        host: &WitnessRecord,
+        window: Window,
+        run: &recorded::RecordedRun,
+        period_us: u32,
+    ) -> HostAttribution {
+        let late = run.trace.late_spans(window, u64::from(period_us) * 1000);
+        attribute(host, window, &late, &run.stale_hold_ns, self.hold_span_ns)
     }
 
     fn round(&mut self, side: Side, period_us: u32, seconds: f64) -> Result<RoundData, BenchError> {
@@ -548,6 +592,7 @@ impl Runner {
                         .latencies
                         .count_above_ns(u64::from(LATENCY_PERIOD_US) * 1000),
                     stale_holds: r.stale_holds,
+                    host: Some(r.host),
                 });
             }
             if let [Some(b), Some(p)] = pair {

@@ -123,6 +123,18 @@ impl Trace {
         r
     }
 
+    /// `(t_sample, t_end)` of the samples stamped in `w` whose first arrival came more than
+    /// `limit_ns` after their stamp: the deadlines missed, to set against the host's stalls.
+    pub fn late_spans(&self, w: Window, limit_ns: u64) -> Vec<(u64, u64)> {
+        let mut seen: HashSet<Key> = HashSet::new();
+        self.arrived
+            .iter()
+            .filter(|a| w.contains(a.t_sample_ns) && seen.insert(a.key))
+            .filter(|a| a.t_end_ns.saturating_sub(a.t_sample_ns) > limit_ns)
+            .map(|a| (a.t_sample_ns, a.t_end_ns))
+            .collect()
+    }
+
     /// How many samples the sink had within `w` (by its own stamp): what a stage handled in a
     /// traced window.
     pub fn arrived_in(&self, w: Window) -> u64 {
@@ -221,6 +233,20 @@ mod tests {
             end_ns: 1000,
         });
         assert_eq!((r.expected, r.delivered, r.lost), (1, 1, 0));
+    }
+
+    #[test]
+    fn late_spans_are_the_first_arrivals_above_the_limit() {
+        let all = Window {
+            start_ns: 0,
+            end_ns: u64::MAX,
+        };
+        // Lags s*10 µs: 8, 9, 10 are above 75 µs (4 was lost); the late duplicate of 2
+        // (999 µs) is not its first arrival.
+        let spans = trace().late_spans(all, 75_000);
+        let seqs: Vec<u64> = spans.iter().map(|(t, _)| (t - 1000) / 2_000_000).collect();
+        assert_eq!(seqs, [8, 9, 10]);
+        assert_eq!(spans[0].1 - spans[0].0, 80_000);
     }
 
     #[test]
