@@ -165,20 +165,26 @@ stall() {
     victims+=("$(cat "$pids/acquisition.pid")")
   fi
   state=-; held=-
-  kill -STOP "${victims[@]}"
-  local t_stop t_end
-  t_stop=$(date +%s%N); t_end=$(( t_stop + ms * 1000000 ))
+  # The stop and its end are timed by a real-time shell: this script and its status polls
+  # run normally scheduled, and on a loaded host they could stretch the stall past the
+  # watchdog's and the gate's bounds (a 600 ms stall once lasted over a second that way).
+  local stamps="$out/.stall-$$-$RANDOM" timer t_stop t_cont
+  local rt=(chrt -f 60)
+  "${rt[@]}" true 2>/dev/null || rt=()
+  "${rt[@]}" sh -c 'date +%s%N > "$0.stop"; s=$1; shift; kill -STOP "$@"; sleep "$s"; kill -CONT "$@"; date +%s%N > "$0.cont"' \
+    "$stamps" "$(awk -v n="$ms" 'BEGIN { printf "%.3f", n / 1000 }')" "${victims[@]}" &
+  timer=$!
   # During the stall (the gate runs unless the whole set is stopped): its heartbeats, ~10 Hz.
-  while [ "$(date +%s%N)" -lt $(( t_end - 150000000 )) ]; do
+  while kill -0 "$timer" 2>/dev/null; do
     [ "$who" = set ] && break
     state=$(gate_state)
     [ "$state" = tracking ] || [ "$state" = - ] || { held=$state; break; }
     sleep 0.02
   done
-  now_ns=$(date +%s%N)
-  [ "$now_ns" -ge "$t_end" ] || sleep "$(awk -v n=$(( t_end - now_ns )) 'BEGIN { printf "%.3f", n / 1e9 }')"
-  kill -CONT "${victims[@]}"
-  t_cont=$(date +%s%N)
+  wait "$timer" || true
+  t_stop=$(cat "$stamps.stop" 2>/dev/null || echo 0)
+  t_cont=$(cat "$stamps.cont" 2>/dev/null || date +%s%N)
+  rm -f "$stamps.stop" "$stamps.cont"
   # After it: the hold, if not seen yet (a heartbeat sent before the stall may still say
   # tracking), then tracking again.
   while [ "$held" = - ] && [ $(( $(date +%s%N) - t_cont )) -lt 2000000000 ]; do
@@ -192,7 +198,7 @@ stall() {
     sleep 0.02
   done
   t_back=$(date +%s%N)
-  local what="stall ($who stopped $ms ms at t+$(( $(date +%s) - t0 ))s)"
+  local what="stall ($who stopped $ms ms, measured $(( (t_cont - t_stop) / 1000000 )) ms, at t+$(( t_stop / 1000000000 - t0 ))s)"
   if [ "$held" = - ]; then
     echo "soak: $what: no heartbeat showed a hold; the gate is $state" | tee -a "$out/stalls.txt"
   elif [ "$state" = tracking ]; then

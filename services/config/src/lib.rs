@@ -171,6 +171,8 @@ impl CellConfig {
         // The gate judges per-sample rules (the encoder-jump allowance) at the acquisition's
         // period, whatever the period is.
         raw.gate.sample_period_us = raw.acquisition.period_us;
+        // Defaults that follow another key (docs/config.md).
+        raw.supervisor.resolve(raw.gate.fault_after_ms);
         let mut check = Check::new(file);
         raw.validate(&mut check);
         check.finish()?;
@@ -309,7 +311,7 @@ impl RawCellConfig {
         self.gate.validate(check);
         self.output.validate(check);
         self.recorder.validate(check);
-        self.supervisor.validate(check);
+        self.supervisor.validate(self.gate.fault_after_ms, check);
         self.wake
             .resolve(self.acquisition.period_us)
             .validate(self.acquisition.period_us, check);

@@ -4,16 +4,38 @@
 
 use serde::Deserialize;
 
+use dynreg_messages::qos::HEARTBEAT_PERIOD_NS;
+
 use crate::Check;
+
+/// The heartbeat period, ms.
+const HEARTBEAT_PERIOD_MS: u32 = (HEARTBEAT_PERIOD_NS / 1_000_000) as u32;
+
+/// The default hang timeout for a gate that faults after `fault_after_ms` without input:
+/// the longer of 1 s and `fault_after_ms` plus two heartbeat periods. A stage stopped for
+/// less than `fault_after_ms` (a host stall the gate rides out with a hold) has then not
+/// missed its heartbeats long enough to look hung: killing it would start a new acquisition
+/// session, which disarms the gate, and an operator would have to re-arm after a stall the
+/// set should have ridden out by itself.
+pub fn default_heartbeat_timeout_ms(fault_after_ms: f64) -> u32 {
+    let floor = fault_after_ms.max(0.0).ceil().min(f64::from(u32::MAX / 2)) as u32;
+    (floor + 2 * HEARTBEAT_PERIOD_MS).max(1000)
+}
 
 /// The `[supervisor]` section.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisorConfig {
     /// A running stage whose heartbeat (every 100 ms) has not been heard for this long is
-    /// hung: killed and restarted like a crashed one, ms, 500..=60000. Above a 300 ms stop
-    /// and the ~200 ms host stalls of a shared VM, with the heartbeat period on top.
+    /// hung: killed and restarted like a crashed one, ms, 500..=60000. Left out, it follows
+    /// `gate.fault_after_ms` ([`default_heartbeat_timeout_ms`]: 1200 ms for the shipped 1 s);
+    /// written, it must exceed `gate.fault_after_ms` by a heartbeat period. Resolved by
+    /// [`SupervisorConfig::resolve`]; as written in `written_heartbeat_timeout_ms`.
+    #[serde(skip)]
     pub heartbeat_timeout_ms: u32,
+    /// `heartbeat_timeout_ms` as written (`None`: left out).
+    #[serde(rename = "heartbeat_timeout_ms")]
+    pub written_heartbeat_timeout_ms: Option<u32>,
     /// A started stage must send its first heartbeat within this, ms, 1000..=120000 (it
     /// loads its configuration and opens shared memory first).
     pub start_timeout_ms: u32,
@@ -33,6 +55,7 @@ impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
             heartbeat_timeout_ms: 1000,
+            written_heartbeat_timeout_ms: None,
             start_timeout_ms: 10_000,
             backoff_min_ms: 200,
             backoff_max_ms: 5000,
@@ -43,7 +66,15 @@ impl Default for SupervisorConfig {
 }
 
 impl SupervisorConfig {
-    pub(crate) fn validate(&self, check: &mut Check) {
+    /// Resolves the hang timeout against the gate's `fault_after_ms`: as written, or the
+    /// default that follows it.
+    pub(crate) fn resolve(&mut self, fault_after_ms: f64) {
+        self.heartbeat_timeout_ms = self
+            .written_heartbeat_timeout_ms
+            .unwrap_or_else(|| default_heartbeat_timeout_ms(fault_after_ms));
+    }
+
+    pub(crate) fn validate(&self, fault_after_ms: f64, check: &mut Check) {
         let ms = |v: u32| i64::from(v);
         check.int_range(
             "supervisor.heartbeat_timeout_ms",
@@ -51,6 +82,21 @@ impl SupervisorConfig {
             500,
             60_000,
         );
+        if self.written_heartbeat_timeout_ms.is_some() {
+            check.require(
+                "supervisor.heartbeat_timeout_ms",
+                f64::from(self.heartbeat_timeout_ms)
+                    > fault_after_ms + f64::from(HEARTBEAT_PERIOD_MS),
+                format!(
+                    "expected above gate.fault_after_ms ({fault_after_ms} ms) plus the \
+                     {HEARTBEAT_PERIOD_MS} ms heartbeat period, found {} ms: a stage stopped \
+                     for less than fault_after_ms (a host stall the gate rides out with a \
+                     hold) would be killed as hung, and its restart disarms the gate \
+                     (leave the key out: it follows fault_after_ms)",
+                    self.heartbeat_timeout_ms
+                ),
+            );
+        }
         check.int_range(
             "supervisor.start_timeout_ms",
             ms(self.start_timeout_ms),
@@ -90,12 +136,17 @@ mod tests {
 
     use super::*;
 
-    fn parse(text: &str) -> Result<SupervisorConfig, String> {
-        let c: SupervisorConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+    fn parse_with(text: &str, fault_after_ms: f64) -> Result<SupervisorConfig, String> {
+        let mut c: SupervisorConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        c.resolve(fault_after_ms);
         let mut check = Check::new(Path::new("test.toml"));
-        c.validate(&mut check);
+        c.validate(fault_after_ms, &mut check);
         check.finish().map_err(|e| e.to_string())?;
         Ok(c)
+    }
+
+    fn parse(text: &str) -> Result<SupervisorConfig, String> {
+        parse_with(text, 100.0)
     }
 
     #[test]
@@ -103,6 +154,26 @@ mod tests {
         let c = parse("").unwrap();
         assert_eq!(c, SupervisorConfig::default());
         assert_eq!(c.heartbeat_timeout_ms, 1000);
+    }
+
+    #[test]
+    fn the_hang_timeout_follows_the_gates_fault_bound() {
+        // The shipped gate faults after 1 s without input: a stage stopped for 0.99 s must not
+        // look hung (its last heartbeat may be 100 ms older than the stop).
+        assert_eq!(parse_with("", 1000.0).unwrap().heartbeat_timeout_ms, 1200);
+        assert_eq!(parse_with("", 2500.0).unwrap().heartbeat_timeout_ms, 2700);
+        assert_eq!(parse_with("", 100.0).unwrap().heartbeat_timeout_ms, 1000);
+        // Written, it stays, and must leave the gate's bound room.
+        let c = parse_with("heartbeat_timeout_ms = 1500", 1000.0).unwrap();
+        assert_eq!(c.heartbeat_timeout_ms, 1500);
+        let e = parse_with("heartbeat_timeout_ms = 1000", 1000.0).unwrap_err();
+        assert!(
+            e.contains("supervisor.heartbeat_timeout_ms")
+                && e.contains("gate.fault_after_ms (1000 ms)")
+                && e.contains("found 1000 ms"),
+            "{e}"
+        );
+        assert!(parse_with("heartbeat_timeout_ms = 1101", 1000.0).is_ok());
     }
 
     #[test]
