@@ -8,11 +8,14 @@
 
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
+use crate::arg::{Arg, WireValue};
 use crate::error::{BcapError, Transport};
-use crate::frame::{self, Frame, UDP_MAX_PACKET, encode_packet, packet_length};
+use crate::frame::{self, FrameView, UDP_MAX_PACKET, encode_packet_into, packet_length};
 use crate::variant::Variant;
+use crate::view::VariantView;
 use crate::{FunctionId, Hresult};
 
 /// A CAO object handle (controller, robot, variable).
@@ -100,8 +103,12 @@ pub struct Client {
     opts: ClientOptions,
     /// The serial sent last (0 before the first call).
     serial: u16,
-    /// TCP bytes received but not yet consumed (a reply may arrive in pieces).
+    /// The request being sent, encoded in place: its capacity is kept between calls.
+    tx: Vec<u8>,
+    /// TCP bytes received (a reply may arrive in pieces); the first `rx_used` are packets
+    /// already read, dropped at the next call (the last reply is read from here).
     rx: Vec<u8>,
+    rx_used: usize,
     /// UDP receive buffer.
     dgram: Vec<u8>,
     /// Why the TCP stream became unusable, if it did.
@@ -160,7 +167,9 @@ impl Client {
             peer: addr,
             opts,
             serial: 0,
-            rx: Vec::new(),
+            tx: Vec::with_capacity(frame::UDP_MAX_PACKET + 1),
+            rx: Vec::with_capacity(4096),
+            rx_used: 0,
             dgram: vec![0u8; 65536],
             broken: None,
             timing: CallTiming::default(),
@@ -209,6 +218,28 @@ impl Client {
         function: FunctionId,
         args: &[Variant],
     ) -> Result<Option<Variant>, BcapError> {
+        let reply = self.exchange(function, args)?;
+        Ok(finish(function, reply)?.map(|v| v.to_variant()))
+    }
+
+    /// [`Client::call`] with borrowed arguments, returning the reply's value borrowed from
+    /// the client's receive buffer: once the buffers have grown to the traffic, a call
+    /// allocates nothing (the request is encoded into a buffer the client keeps).
+    pub fn call_view(
+        &mut self,
+        function: FunctionId,
+        args: &[Arg<'_>],
+    ) -> Result<Option<VariantView<'_>>, BcapError> {
+        let reply = self.exchange(function, args)?;
+        finish(function, reply)
+    }
+
+    /// Sends the request and returns the accepted reply, checked.
+    fn exchange<A: WireValue>(
+        &mut self,
+        function: FunctionId,
+        args: &[A],
+    ) -> Result<FrameView<'_>, BcapError> {
         if let Some(reason) = &self.broken {
             return Err(BcapError::Broken {
                 function,
@@ -216,24 +247,39 @@ impl Client {
             });
         }
         self.timing = CallTiming::default();
-        let reply = match self.conn {
-            Conn::Tcp(_) => self.call_tcp(function, args),
-            Conn::Udp(_) => self.call_udp(function, args),
-        }?;
-        finish(function, reply)
+        let packet = match self.conn {
+            Conn::Tcp(_) => {
+                let at = self.call_tcp(function, args)?;
+                &self.rx[at]
+            }
+            Conn::Udp(_) => {
+                let at = self.call_udp(function, args)?;
+                &self.dgram[at]
+            }
+        };
+        // Checked once already when it was accepted; decoding the same bytes again succeeds.
+        FrameView::decode(packet).map_err(|source| BcapError::BadReply { function, source })
     }
 
-    fn call_tcp(&mut self, function: FunctionId, args: &[Variant]) -> Result<Frame, BcapError> {
+    /// One TCP call: where the accepted reply lies in `rx`.
+    fn call_tcp<A: WireValue>(
+        &mut self,
+        function: FunctionId,
+        args: &[A],
+    ) -> Result<Range<usize>, BcapError> {
         let serial = next_serial(self.serial);
         self.serial = serial;
-        let packet = encode_packet(serial, 0, function.0, args)
+        // The previous reply has been read: drop it (a move within the buffer).
+        self.rx.drain(..self.rx_used);
+        self.rx_used = 0;
+        encode_packet_into(&mut self.tx, serial, 0, function.0, args)
             .map_err(|source| BcapError::Encode { function, source })?;
         let Conn::Tcp(stream) = &mut self.conn else {
             return Err(transport_mismatch());
         };
         self.timing.t_sent_ns = (self.opts.clock)();
         self.timing.tries = 1;
-        if let Err(source) = stream.write_all(&packet) {
+        if let Err(source) = stream.write_all(&self.tx) {
             self.broken = Some(source.to_string());
             return Err(BcapError::Io { function, source });
         }
@@ -243,33 +289,38 @@ impl Client {
         loop {
             // Consume every complete packet already buffered.
             loop {
-                let len = match packet_length(&self.rx, self.opts.max_packet) {
-                    Ok(Some(len)) if self.rx.len() >= len => len,
+                let start = self.rx_used;
+                let pending = &self.rx[start..];
+                let len = match packet_length(pending, self.opts.max_packet) {
+                    Ok(Some(len)) if pending.len() >= len => len,
                     Ok(_) => break,
                     Err(source) => {
                         self.broken = Some(source.to_string());
                         return Err(BcapError::BadReply { function, source });
                     }
                 };
-                let decoded = Frame::decode(&self.rx[..len]);
-                self.rx.drain(..len);
-                let frame = match decoded {
+                let decoded = FrameView::decode(&pending[..len]).map(|f| (f.serial, f.hresult()));
+                self.rx_used += len;
+                let (got, hresult) = match decoded {
                     Ok(f) => f,
                     Err(source) => {
                         self.broken = Some(source.to_string());
                         return Err(BcapError::BadReply { function, source });
                     }
                 };
-                if frame.serial != serial {
+                if got != serial {
                     continue; // a late reply to an earlier, timed-out call
                 }
-                if frame.hresult() == Hresult::S_EXECUTING {
+                if hresult == Hresult::S_EXECUTING {
                     deadline = Instant::now() + timeout;
                     continue;
                 }
                 self.timing.t_reply_ns = (self.opts.clock)();
-                return Ok(frame);
+                return Ok(start..start + len);
             }
+            // Every whole packet is read: drop them before reading more.
+            self.rx.drain(..self.rx_used);
+            self.rx_used = 0;
             let now = Instant::now();
             if now >= deadline {
                 return Err(BcapError::Timeout {
@@ -305,7 +356,12 @@ impl Client {
         }
     }
 
-    fn call_udp(&mut self, function: FunctionId, args: &[Variant]) -> Result<Frame, BcapError> {
+    /// One UDP call: where the accepted reply lies in `dgram`.
+    fn call_udp<A: WireValue>(
+        &mut self,
+        function: FunctionId,
+        args: &[A],
+    ) -> Result<Range<usize>, BcapError> {
         let tries = self.opts.udp_tries;
         let timeout = self.opts.timeout;
         let mut first_serial = 0u16;
@@ -316,12 +372,12 @@ impl Client {
             if attempt == 0 {
                 first_serial = serial;
             }
-            let packet = encode_packet(serial, retry_field, function.0, args)
+            encode_packet_into(&mut self.tx, serial, retry_field, function.0, args)
                 .map_err(|source| BcapError::Encode { function, source })?;
-            if packet.len() > UDP_MAX_PACKET {
+            if self.tx.len() > UDP_MAX_PACKET {
                 return Err(BcapError::TooMuchData {
                     function,
-                    len: packet.len(),
+                    len: self.tx.len(),
                     limit: UDP_MAX_PACKET,
                 });
             }
@@ -330,7 +386,7 @@ impl Client {
             };
             self.timing.t_sent_ns = (self.opts.clock)();
             self.timing.tries = attempt + 1;
-            if let Err(source) = sock.send(&packet) {
+            if let Err(source) = sock.send(&self.tx) {
                 return Err(BcapError::Io { function, source });
             }
             let mut deadline = Instant::now() + timeout;
@@ -353,18 +409,20 @@ impl Client {
                     Err(source) => return Err(BcapError::Io { function, source }),
                 };
                 // A garbled datagram is dropped like a lost one: the retry covers it.
-                let Ok(frame) = Frame::decode(&self.dgram[..n]) else {
+                let Ok((got, hresult)) =
+                    FrameView::decode(&self.dgram[..n]).map(|f| (f.serial, f.hresult()))
+                else {
                     continue;
                 };
-                if frame.serial != serial {
+                if got != serial {
                     continue; // the reply to an earlier try arriving late
                 }
-                if frame.hresult() == Hresult::S_EXECUTING {
+                if hresult == Hresult::S_EXECUTING {
                     deadline = Instant::now() + timeout;
                     continue;
                 }
                 self.timing.t_reply_ns = (self.opts.clock)();
-                return Ok(frame);
+                return Ok(0..n);
             }
         }
         Err(BcapError::Timeout {
@@ -575,6 +633,58 @@ impl Client {
         self.call_unit(FunctionId::VARIABLE_PUT_VALUE, &[h, value])
     }
 
+    // ---- borrowed typed calls (nothing allocated per call once warm) --------------------
+
+    /// A handle as an argument, in the configured type.
+    pub fn handle(&self, h: Handle) -> Arg<'static> {
+        match self.opts.handle_type {
+            HandleType::I4 => Arg::I4(h.0 as i32),
+            HandleType::Ui4 => Arg::Ui4(h.0),
+        }
+    }
+
+    /// `Variable_PutValue(h, values)` with `values` as VT_ARRAY | VT_R8 (a pose), the same
+    /// bytes as [`Client::variable_put_value`] with [`Variant::R8Array`].
+    pub fn variable_put_r8_array(
+        &mut self,
+        variable: Handle,
+        values: &[f64],
+    ) -> Result<(), BcapError> {
+        let h = self.handle(variable);
+        self.call_view(FunctionId::VARIABLE_PUT_VALUE, &[h, Arg::R8Array(values)])
+            .map(|_| ())
+    }
+
+    /// [`Client::variable_get_value`], the value borrowed.
+    pub fn variable_get_value_view(
+        &mut self,
+        variable: Handle,
+    ) -> Result<VariantView<'_>, BcapError> {
+        let f = FunctionId::VARIABLE_GET_VALUE;
+        let h = self.handle(variable);
+        match self.call_view(f, &[h])? {
+            Some(v) => Ok(v),
+            None => Err(BcapError::UnexpectedReturn {
+                function: f,
+                expected: "a value",
+                found: "nothing".into(),
+            }),
+        }
+    }
+
+    /// [`Client::robot_execute`] with borrowed arguments, the value borrowed (VT_EMPTY when
+    /// none).
+    pub fn robot_execute_view(
+        &mut self,
+        robot: Handle,
+        command: &str,
+        param: Arg<'_>,
+    ) -> Result<VariantView<'_>, BcapError> {
+        let h = self.handle(robot);
+        let ret = self.call_view(FunctionId::ROBOT_EXECUTE, &[h, Arg::Bstr(command), param])?;
+        Ok(ret.unwrap_or(VariantView::EMPTY))
+    }
+
     /// `Variable_Release(h)`.
     pub fn variable_release(&mut self, variable: Handle) -> Result<(), BcapError> {
         let h = self.handle_arg(variable);
@@ -582,15 +692,17 @@ impl Client {
     }
 }
 
-fn finish(function: FunctionId, frame: Frame) -> Result<Option<Variant>, BcapError> {
+fn finish(
+    function: FunctionId,
+    frame: FrameView<'_>,
+) -> Result<Option<VariantView<'_>>, BcapError> {
     let hresult = frame.hresult();
     if hresult.is_error() {
         return Err(BcapError::Controller { function, hresult });
     }
-    let mut args = frame.args;
-    match args.len() {
+    match frame.argc {
         0 => Ok(None),
-        1 => Ok(args.pop()),
+        1 => Ok(frame.first),
         n => Err(BcapError::UnexpectedReturn {
             function,
             expected: "at most one return value",

@@ -1,7 +1,9 @@
 //! The b-CAP packet: `SOH, u32 length, u16 serial, u16 retry, i32 function/HRESULT,
 //! u16 argc, argc × (u32 length, VARIANT), EOT`, all little-endian.
 
+use crate::arg::WireValue;
 use crate::variant::{EncodeError, Reader, Variant, VariantError};
+use crate::view::VariantView;
 use crate::{FunctionId, Hresult};
 
 /// Start of a packet.
@@ -116,37 +118,50 @@ pub enum FrameError {
     },
 }
 
-/// Encodes a packet without building a [`Frame`] (the client's hot path).
+/// Encodes a packet without building a [`Frame`].
 pub fn encode_packet(
     serial: u16,
     retry: u16,
     code: i32,
     args: &[Variant],
 ) -> Result<Vec<u8>, EncodeError> {
+    let mut out = Vec::new();
+    encode_packet_into(&mut out, serial, retry, code, args)?;
+    Ok(out)
+}
+
+/// Encodes a packet into `out` (cleared first; its capacity is kept, so a client reusing one
+/// buffer allocates nothing per call once it is large enough). On an error `out` is empty.
+pub fn encode_packet_into<A: WireValue>(
+    out: &mut Vec<u8>,
+    serial: u16,
+    retry: u16,
+    code: i32,
+    args: &[A],
+) -> Result<(), EncodeError> {
+    out.clear();
     let mut total: u64 = MIN_PACKET as u64;
-    let mut lens = Vec::with_capacity(args.len());
     for a in args {
-        let l = a.encoded_len()?;
-        lens.push(l);
-        total += 4 + l as u64;
+        total += 4 + a.wire_len()? as u64;
     }
     if total > u64::from(u32::MAX) {
         return Err(EncodeError::TooLarge { len: total });
     }
     let argc = u16::try_from(args.len()).map_err(|_| EncodeError::TooLarge { len: total })?;
-    let mut out = Vec::with_capacity(total as usize);
+    out.reserve(total as usize);
     out.push(SOH);
     out.extend_from_slice(&(total as u32).to_le_bytes());
     out.extend_from_slice(&serial.to_le_bytes());
     out.extend_from_slice(&retry.to_le_bytes());
     out.extend_from_slice(&code.to_le_bytes());
     out.extend_from_slice(&argc.to_le_bytes());
-    for (a, l) in args.iter().zip(lens) {
-        out.extend_from_slice(&(l as u32).to_le_bytes());
-        a.encode_into(&mut out)?;
+    for a in args {
+        // Checked above: the length fits u32.
+        out.extend_from_slice(&(a.wire_len()? as u32).to_le_bytes());
+        a.put_wire(out);
     }
     out.push(EOT);
-    Ok(out)
+    Ok(())
 }
 
 /// From the first bytes of a stream, the whole packet's length: `Ok(None)` while fewer than 5
@@ -220,87 +235,148 @@ impl Frame {
 
     /// Decodes exactly one whole packet (`packet` must be the packet and nothing more).
     pub fn decode(packet: &[u8]) -> Result<Frame, FrameError> {
-        let len = packet.len();
-        if len < MIN_PACKET {
-            return Err(FrameError::TooShort { len });
-        }
-        if packet[0] != SOH {
-            return Err(FrameError::BadSoh { found: packet[0] });
-        }
-        let declared = u32::from_le_bytes([packet[1], packet[2], packet[3], packet[4]]);
-        if declared as usize != len {
-            return Err(FrameError::LengthMismatch {
-                declared,
-                actual: len,
-            });
-        }
-        if packet[len - 1] != EOT {
-            return Err(FrameError::BadEot {
-                found: packet[len - 1],
-            });
-        }
-        let serial = u16::from_le_bytes([packet[5], packet[6]]);
-        let retry = u16::from_le_bytes([packet[7], packet[8]]);
-        let code = i32::from_le_bytes([packet[9], packet[10], packet[11], packet[12]]);
-        let argc = u16::from_le_bytes([packet[13], packet[14]]);
-        // Arguments live between the header and EOT.
-        let body = &packet[..len - 1];
-        let mut r = Reader::new(body, HEADER_LEN);
-        // Each argument is at least a 4-byte prefix and a 6-byte VARIANT header.
-        if usize::from(argc) * 10 > r.remaining() {
-            return Err(FrameError::TooManyArgs {
-                argc,
-                remaining: r.remaining(),
-            });
-        }
-        let mut args = Vec::with_capacity(usize::from(argc));
-        for index in 0..usize::from(argc) {
-            let at = r.pos();
-            let remaining = r.remaining();
-            let declared = r
-                .u32("argument length")
-                .map_err(|_| FrameError::ArgLength {
-                    index,
-                    at,
-                    declared: 0,
-                    remaining,
-                })?;
-            if declared as usize > r.remaining() {
-                return Err(FrameError::ArgLength {
-                    index,
-                    at,
-                    declared,
-                    remaining: r.remaining(),
-                });
-            }
-            // Decode within the declared window so a VARIANT cannot read past it.
-            let start = r.pos();
-            let end = start + declared as usize;
-            let mut inner = Reader::new(&body[..end], start);
-            let v = Variant::read(&mut inner, 0)
-                .map_err(|source| FrameError::Variant { index, source })?;
-            let used = inner.pos() - start;
-            if used != declared as usize {
-                return Err(FrameError::ArgLengthMismatch {
-                    index,
-                    declared,
-                    used,
-                });
-            }
-            r.take(declared as usize, "argument")
-                .map_err(|source| FrameError::Variant { index, source })?;
-            args.push(v);
-        }
-        if r.remaining() != 0 {
-            return Err(FrameError::TrailingBytes {
-                extra: r.remaining(),
-            });
-        }
+        let mut args = Vec::new();
+        let h = walk(packet, |v| args.push(v.to_variant()))?;
         Ok(Frame {
-            serial,
-            retry,
-            code,
+            serial: h.serial,
+            retry: h.retry,
+            code: h.code,
             args,
         })
     }
+}
+
+/// A packet decoded without copying: checked exactly as [`Frame::decode`] checks it, its
+/// return value (the first argument) borrowed from the bytes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameView<'a> {
+    /// The serial.
+    pub serial: u16,
+    /// The retry field.
+    pub retry: u16,
+    /// The function ID (request) or the HRESULT (reply).
+    pub code: i32,
+    /// How many arguments the packet carries.
+    pub argc: u16,
+    /// The first argument, if any (a reply's return value).
+    pub first: Option<VariantView<'a>>,
+}
+
+impl<'a> FrameView<'a> {
+    /// Decodes exactly one whole packet; allocates nothing.
+    pub fn decode(packet: &'a [u8]) -> Result<FrameView<'a>, FrameError> {
+        let mut first = None;
+        let h = walk(packet, |v| {
+            if first.is_none() {
+                first = Some(v);
+            }
+        })?;
+        Ok(FrameView {
+            serial: h.serial,
+            retry: h.retry,
+            code: h.code,
+            argc: h.argc,
+            first,
+        })
+    }
+
+    /// The code read as an HRESULT.
+    pub fn hresult(&self) -> Hresult {
+        Hresult(self.code)
+    }
+}
+
+struct Header {
+    serial: u16,
+    retry: u16,
+    code: i32,
+    argc: u16,
+}
+
+/// Checks a whole packet and hands each argument, in order, to `on_arg`.
+fn walk<'a>(
+    packet: &'a [u8],
+    mut on_arg: impl FnMut(VariantView<'a>),
+) -> Result<Header, FrameError> {
+    let len = packet.len();
+    if len < MIN_PACKET {
+        return Err(FrameError::TooShort { len });
+    }
+    if packet[0] != SOH {
+        return Err(FrameError::BadSoh { found: packet[0] });
+    }
+    let declared = u32::from_le_bytes([packet[1], packet[2], packet[3], packet[4]]);
+    if declared as usize != len {
+        return Err(FrameError::LengthMismatch {
+            declared,
+            actual: len,
+        });
+    }
+    if packet[len - 1] != EOT {
+        return Err(FrameError::BadEot {
+            found: packet[len - 1],
+        });
+    }
+    let serial = u16::from_le_bytes([packet[5], packet[6]]);
+    let retry = u16::from_le_bytes([packet[7], packet[8]]);
+    let code = i32::from_le_bytes([packet[9], packet[10], packet[11], packet[12]]);
+    let argc = u16::from_le_bytes([packet[13], packet[14]]);
+    // Arguments live between the header and EOT.
+    let body = &packet[..len - 1];
+    let mut r = Reader::new(body, HEADER_LEN);
+    // Each argument is at least a 4-byte prefix and a 6-byte VARIANT header.
+    if usize::from(argc) * 10 > r.remaining() {
+        return Err(FrameError::TooManyArgs {
+            argc,
+            remaining: r.remaining(),
+        });
+    }
+    for index in 0..usize::from(argc) {
+        let at = r.pos();
+        let remaining = r.remaining();
+        let declared = r
+            .u32("argument length")
+            .map_err(|_| FrameError::ArgLength {
+                index,
+                at,
+                declared: 0,
+                remaining,
+            })?;
+        if declared as usize > r.remaining() {
+            return Err(FrameError::ArgLength {
+                index,
+                at,
+                declared,
+                remaining: r.remaining(),
+            });
+        }
+        // Decode within the declared window so a VARIANT cannot read past it.
+        let start = r.pos();
+        let end = start + declared as usize;
+        let mut inner = Reader::new(&body[..end], start);
+        let v = VariantView::read(&mut inner, 0)
+            .map_err(|source| FrameError::Variant { index, source })?;
+        let used = inner.pos() - start;
+        if used != declared as usize {
+            return Err(FrameError::ArgLengthMismatch {
+                index,
+                declared,
+                used,
+            });
+        }
+        r.take(declared as usize, "argument")
+            .map_err(|source| FrameError::Variant { index, source })?;
+        on_arg(v);
+    }
+    if r.remaining() != 0 {
+        return Err(FrameError::TrailingBytes {
+            extra: r.remaining(),
+        });
+    }
+    Ok(Header {
+        serial,
+        retry,
+        code,
+        argc,
+    })
 }

@@ -3,12 +3,16 @@
 //! The wire facts it relies on are in docs/bcap.md; this crate implements them:
 //! - [`Variant`]: every VARIANT type (scalars, arrays, BSTR as UTF-16LE, `VT_ARRAY|VT_VARIANT`),
 //!   decoded without a panic or an unbounded allocation on any input;
-//! - [`Frame`]: the packet, [`encode_packet`], [`packet_length`] for streams;
+//! - [`Frame`]: the packet, [`encode_packet`], [`packet_length`] for streams; [`Arg`],
+//!   [`encode_packet_into`], [`FrameView`] and [`VariantView`] to send and read without
+//!   allocating;
 //! - [`Hresult`] and [`FunctionId`] with named constants;
-//! - [`Client`]: TCP or UDP, serials, UDP retries, keep-alive skipping, typed calls;
+//! - [`Client`]: TCP or UDP, serials, UDP retries, keep-alive skipping, typed calls (and
+//!   borrowed ones that allocate nothing per call once warm);
 //! - [`server`]: framing, E_INVALIDPACKET and the UDP retry cache for a [`server::Handler`].
 #![deny(missing_docs)]
 
+pub mod arg;
 pub mod client;
 pub mod error;
 pub mod frame;
@@ -16,13 +20,16 @@ pub mod function;
 pub mod hresult;
 pub mod server;
 pub mod variant;
+pub mod view;
 
+pub use arg::{Arg, WireValue};
 pub use client::{CallTiming, Client, ClientOptions, Handle, HandleType, slave_timeout};
 pub use error::{BcapError, Transport};
-pub use frame::{Frame, FrameError, encode_packet, packet_length};
+pub use frame::{Frame, FrameError, FrameView, encode_packet, encode_packet_into, packet_length};
 pub use function::FunctionId;
 pub use hresult::Hresult;
 pub use variant::{EncodeError, Variant, VariantError};
+pub use view::VariantView;
 
 /// dynreg's convention over Controller_Connect's free-form name: when the configuration calls
 /// the controller simulated, the output connects as `dynreg:<instance>` and dynreg-sim-rc8

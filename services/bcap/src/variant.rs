@@ -6,6 +6,8 @@
 
 use std::fmt;
 
+use crate::view::VariantView;
+
 /// VARIANT type codes (`vt`).
 pub mod vt {
     /// VT_EMPTY: no data.
@@ -211,6 +213,7 @@ pub enum EncodeError {
 }
 
 /// A bounds-checked little-endian reader over a byte slice.
+#[derive(Clone)]
 pub(crate) struct Reader<'a> {
     buf: &'a [u8],
     pos: usize,
@@ -245,6 +248,11 @@ impl<'a> Reader<'a> {
         Ok(s)
     }
 
+    /// The bytes from `start` to the position.
+    pub(crate) fn since(&self, start: usize) -> &'a [u8] {
+        &self.buf[start.min(self.pos)..self.pos]
+    }
+
     fn array<const N: usize>(&mut self, what: &'static str) -> Result<[u8; N], VariantError> {
         let s = self.take(N, what)?;
         let mut a = [0u8; N];
@@ -262,7 +270,7 @@ impl<'a> Reader<'a> {
 }
 
 /// Fixed element size of a scalar type's data, `None` for EMPTY/NULL/BSTR/VARIANT/unknown.
-fn fixed_size(vt_code: u16) -> Option<usize> {
+pub(crate) fn fixed_size(vt_code: u16) -> Option<usize> {
     Some(match vt_code {
         vt::UI1 => 1,
         vt::I2 | vt::BOOL | vt::UI2 => 2,
@@ -272,26 +280,11 @@ fn fixed_size(vt_code: u16) -> Option<usize> {
     })
 }
 
-fn decode_bstr(r: &mut Reader<'_>) -> Result<String, VariantError> {
-    let at = r.pos();
-    let len = r.u32("BSTR byte length")?;
-    if len % 2 != 0 {
-        return Err(VariantError::OddBstrLength { at, len });
-    }
-    let bytes = r.take(len as usize, "BSTR text")?;
-    let units = bytes
-        .chunks_exact(2)
-        .map(|c| u16::from_le_bytes([c[0], c[1]]));
-    char::decode_utf16(units)
-        .collect::<Result<String, _>>()
-        .map_err(|_| VariantError::InvalidUtf16 { at })
-}
-
-fn bstr_len(s: &str) -> u64 {
+pub(crate) fn bstr_len(s: &str) -> u64 {
     4 + 2 * s.encode_utf16().count() as u64
 }
 
-fn put_bstr(out: &mut Vec<u8>, s: &str) {
+pub(crate) fn put_bstr(out: &mut Vec<u8>, s: &str) {
     let units = s.encode_utf16().count();
     // The caller checked the whole encoding against u32 first, so this cannot truncate.
     out.extend_from_slice(&((units * 2) as u32).to_le_bytes());
@@ -411,7 +404,7 @@ impl Variant {
     }
 
     /// Writes the value; only called after `encoded_len` succeeded (so counts fit u32).
-    fn put(&self, out: &mut Vec<u8>) {
+    pub(crate) fn put(&self, out: &mut Vec<u8>) {
         use Variant::*;
         out.extend_from_slice(&self.vt().to_le_bytes());
         out.extend_from_slice(&(self.count() as u32).to_le_bytes());
@@ -468,123 +461,9 @@ impl Variant {
         Ok((v, r.pos()))
     }
 
-    /// Decodes one VARIANT at the reader's position.
+    /// Decodes one VARIANT at the reader's position: the checked view, copied.
     pub(crate) fn read(r: &mut Reader<'_>, depth: usize) -> Result<Variant, VariantError> {
-        let at = r.pos();
-        let vtc = r.u16("VARIANT type")?;
-        let count = r.u32("VARIANT count")?;
-        if vtc & vt::ARRAY != 0 {
-            Self::read_array(r, at, vtc, count, depth)
-        } else {
-            Self::read_scalar(r, at, vtc, count)
-        }
-    }
-
-    fn read_scalar(
-        r: &mut Reader<'_>,
-        at: usize,
-        vtc: u16,
-        count: u32,
-    ) -> Result<Variant, VariantError> {
-        let empty_like = vtc == vt::EMPTY || vtc == vt::NULL;
-        let known = empty_like || vtc == vt::BSTR || fixed_size(vtc).is_some();
-        if !known {
-            return Err(VariantError::UnsupportedType { at, vt: vtc });
-        }
-        if count != 1 && !(empty_like && count == 0) {
-            return Err(VariantError::BadScalarCount { at, vt: vtc, count });
-        }
-        Ok(match vtc {
-            vt::EMPTY => Variant::Empty,
-            vt::NULL => Variant::Null,
-            vt::BSTR => Variant::Bstr(decode_bstr(r)?),
-            _ => scalar_from(vtc, r)?,
-        })
-    }
-
-    fn read_array(
-        r: &mut Reader<'_>,
-        at: usize,
-        vtc: u16,
-        count: u32,
-        depth: usize,
-    ) -> Result<Variant, VariantError> {
-        let elem = vtc & !vt::ARRAY;
-        let remaining = r.remaining();
-        // The smallest possible element size bounds the count before any allocation.
-        let min_elem = match elem {
-            vt::BSTR => 4,
-            vt::VARIANT => 6,
-            e => match fixed_size(e) {
-                Some(s) => s,
-                None => return Err(VariantError::UnsupportedType { at, vt: vtc }),
-            },
-        };
-        let n = count as usize;
-        if n.saturating_mul(min_elem) > remaining {
-            return Err(VariantError::CountTooLarge {
-                at,
-                vt: vtc,
-                count,
-                remaining,
-            });
-        }
-        macro_rules! fixed {
-            ($variant:ident, $ty:ty, $size:expr) => {{
-                let bytes = r.take(n * $size, "array data")?;
-                Variant::$variant(
-                    bytes
-                        .chunks_exact($size)
-                        .map(|c| {
-                            let mut a = [0u8; $size];
-                            a.copy_from_slice(c);
-                            <$ty>::from_le_bytes(a)
-                        })
-                        .collect(),
-                )
-            }};
-        }
-        Ok(match elem {
-            vt::I2 => fixed!(I2Array, i16, 2),
-            vt::I4 => fixed!(I4Array, i32, 4),
-            vt::R4 => fixed!(R4Array, f32, 4),
-            vt::R8 => fixed!(R8Array, f64, 8),
-            vt::CY => fixed!(CyArray, i64, 8),
-            vt::DATE => fixed!(DateArray, f64, 8),
-            vt::ERROR => fixed!(ErrorArray, i32, 4),
-            vt::UI2 => fixed!(Ui2Array, u16, 2),
-            vt::UI4 => fixed!(Ui4Array, u32, 4),
-            vt::I8 => fixed!(I8Array, i64, 8),
-            vt::UI8 => fixed!(Ui8Array, u64, 8),
-            vt::UI1 => Variant::Ui1Array(r.take(n, "array data")?.to_vec()),
-            vt::BOOL => {
-                let bytes = r.take(n * 2, "array data")?;
-                Variant::BoolArray(
-                    bytes
-                        .chunks_exact(2)
-                        .map(|c| i16::from_le_bytes([c[0], c[1]]) != 0)
-                        .collect(),
-                )
-            }
-            vt::BSTR => {
-                let mut v = Vec::with_capacity(n);
-                for _ in 0..n {
-                    v.push(decode_bstr(r)?);
-                }
-                Variant::BstrArray(v)
-            }
-            vt::VARIANT => {
-                if depth >= MAX_DEPTH {
-                    return Err(VariantError::TooDeep { at, max: MAX_DEPTH });
-                }
-                let mut v = Vec::with_capacity(n);
-                for _ in 0..n {
-                    v.push(Self::read(r, depth + 1)?);
-                }
-                Variant::VariantArray(v)
-            }
-            _ => return Err(VariantError::UnsupportedType { at, vt: vtc }),
-        })
+        VariantView::read(r, depth).map(|v| v.to_variant())
     }
 
     // ---- convenience views -------------------------------------------------------------
@@ -685,7 +564,7 @@ fn bool_word(b: bool) -> i16 {
     if b { -1 } else { 0 }
 }
 
-fn scalar_from(vtc: u16, r: &mut Reader<'_>) -> Result<Variant, VariantError> {
+pub(crate) fn scalar_from(vtc: u16, r: &mut Reader<'_>) -> Result<Variant, VariantError> {
     let size = fixed_size(vtc).unwrap_or(0);
     let b = r.take(size, "scalar data")?;
     let mut a8 = [0u8; 8];
