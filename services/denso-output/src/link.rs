@@ -31,7 +31,7 @@ mod variable;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::time::Duration;
 
-use dynreg_bcap::{BcapError, FunctionId, Hresult, Transport};
+use dynreg_bcap::{BcapError, FunctionId, Hresult, Transport, VariantView};
 use dynreg_config::output::{OutputConfig, OutputTransport};
 use dynreg_kinematics::denso::DensoP;
 use dynreg_messages::{OutputMode, OutputStatus};
@@ -362,6 +362,25 @@ pub(crate) fn p_from_values(v: &[f64]) -> Option<DensoP> {
         rz_deg: v[5],
         fig: v.get(6).map_or(-1, |f| f.round() as i32),
     })
+}
+
+/// The numbers of a reply's value as [`dynreg_bcap::Variant::as_f64_vec`] reads them, the
+/// first 8 kept (a P value has 7, a J value 8): read in place, nothing allocated.
+fn reply_values(v: &VariantView<'_>) -> Option<([f64; 8], usize)> {
+    v.f64_prefix::<8>()
+}
+
+/// [`p_from_values`] of a reply's value (what the owned path read through `as_f64_vec`:
+/// it looks at the first 7 numbers and the count only).
+pub(crate) fn p_from_view(v: &VariantView<'_>) -> Option<DensoP> {
+    let (values, n) = reply_values(v)?;
+    p_from_values(&values[..n.min(values.len())])
+}
+
+/// [`q_from_degrees`] of a reply's value (the first 6 numbers and the count only).
+pub(crate) fn q_from_view(v: &VariantView<'_>) -> Option<[f64; JOINTS]> {
+    let (values, n) = reply_values(v)?;
+    q_from_degrees(&values[..n.min(values.len())])
 }
 
 /// Joints (rad) from a reply's J values (degrees, 6 or more).

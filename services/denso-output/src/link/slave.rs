@@ -3,14 +3,15 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use dynreg_bcap::{BcapError, Client, Handle, Hresult, Variant};
+use dynreg_bcap::variant::vt;
+use dynreg_bcap::{Arg, BcapError, Client, Handle, Hresult, Variant, VariantView};
 use dynreg_kinematics::denso::DensoP;
 use dynreg_messages::OutputMode;
 
 use super::bcap_core::{BcapSettings, Core, Session};
 use super::{
     ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
-    Skip, p_from_values, q_from_degrees,
+    Skip, p_from_values, p_from_view, q_from_degrees, q_from_view,
 };
 
 /// slvRecvFormat asked for: P and J values (pose codes 4), no timestamp.
@@ -112,24 +113,27 @@ fn open(s: &SlaveSettings) -> Result<SlvSession, LinkError> {
 }
 
 /// The actual pose in a slvMove reply: `[P, J]` as a VARIANT array (what the link asks for),
-/// or a bare R8 array of a P (7) or J (8) value.
-fn parse_reply(v: &Variant, t_ns: u64) -> Option<ActualPose> {
-    match v {
-        Variant::VariantArray(parts) => {
-            let p = parts
-                .first()?
-                .as_f64_vec()
-                .and_then(|x| p_from_values(&x))?;
-            let q = parts
-                .get(1)
-                .and_then(|j| j.as_f64_vec())
-                .and_then(|x| q_from_degrees(&x));
-            Some(ActualPose { p, q_rad: q, t_ns })
+/// or a bare R8 array of a P (7) value; read where it lies, stamped later.
+fn parse_reply(v: &VariantView<'_>) -> Option<ActualPose> {
+    match *v {
+        VariantView::VariantArray { .. } => {
+            let mut parts = v.elements();
+            let p = p_from_view(&parts.next()?)?;
+            let q = parts.next().and_then(|j| q_from_view(&j));
+            Some(ActualPose {
+                p,
+                q_rad: q,
+                t_ns: 0,
+            })
         }
-        Variant::R8Array(x) if x.len() == 7 => Some(ActualPose {
-            p: p_from_values(x)?,
+        VariantView::Fixed {
+            elem: vt::R8,
+            count: 7,
+            ..
+        } => Some(ActualPose {
+            p: p_from_view(v)?,
             q_rad: None,
-            t_ns,
+            t_ns: 0,
         }),
         _ => None,
     }
@@ -192,19 +196,23 @@ impl SlaveLink {
 
     /// One slvMove with `cmd`; `Ok(None)` when the controller's buffer was full.
     fn cycle(&mut self, cmd: LinkCommand, now_ns: u64) -> Result<Option<LinkReply>, LinkError> {
-        let value = if self.mode_word & 0xF == 2 {
-            let mut j: Vec<f64> = cmd.q_rad.iter().map(|q| q.to_degrees()).collect();
-            j.resize(8, 0.0);
-            Variant::R8Array(j)
-        } else {
-            Variant::R8Array(cmd.p.to_array().to_vec())
-        };
+        // A J value: the six joints in degrees and two zeros (8 values); a P value: 7.
+        let mut j = [0.0; 8];
+        for (o, q) in j.iter_mut().zip(&cmd.q_rad) {
+            *o = q.to_degrees();
+        }
+        let p = cmd.p.to_array();
+        let value: &[f64] = if self.mode_word & 0xF == 2 { &j } else { &p };
         let Some(s) = self.core.session() else {
             return Ok(None);
         };
-        let result = s.client.robot_execute(s.robot, "slvMove", value);
+        // The reply is read where it lies: its description is made only when it is refused.
+        let result = s
+            .client
+            .robot_execute_view(s.robot, "slvMove", Arg::R8Array(value))
+            .map(|v| parse_reply(&v).ok_or_else(|| v.describe()));
         let timing = s.client.last_timing();
-        let reply = match result {
+        let parsed = match result {
             Ok(v) => v,
             Err(BcapError::Controller { hresult, .. }) if hresult == Hresult::E_BUF_FULL => {
                 // DENSO's driver tolerates this: the target was not taken; try next cycle.
@@ -239,15 +247,17 @@ impl SlaveLink {
             }
         };
         let t_ack = timing.t_reply_ns;
-        let actual = parse_reply(&reply, t_ack);
-        if actual.is_none() {
-            self.core.fail(now_ns);
-            self.next_due_ns = None;
-            return Err(LinkError::BadReply {
-                step: "slvMove",
-                found: reply.describe(),
-            });
-        }
+        let actual = match parsed {
+            Ok(a) => Some(ActualPose { t_ns: t_ack, ..a }),
+            Err(found) => {
+                self.core.fail(now_ns);
+                self.next_due_ns = None;
+                return Err(LinkError::BadReply {
+                    step: "slvMove",
+                    found,
+                });
+            }
+        };
         self.actual = actual;
         self.last_sent_count = Some(cmd.count);
         // Keep the cycle grid; restart it when more than a cycle late.
@@ -342,8 +352,12 @@ impl RobotLink for SlaveLink {
             return Ok(None);
         };
         let step = "Variable_GetValue(@CURRENT_POSITION)";
-        let v = match s.client.variable_get_value(s.position) {
-            Ok(v) => v,
+        let read = s
+            .client
+            .variable_get_value_view(s.position)
+            .map(|v| p_from_view(&v).ok_or_else(|| v.describe()));
+        let p = match read {
+            Ok(p) => p,
             Err(source) => {
                 self.core.fail(now_ns);
                 self.next_due_ns = None;
@@ -351,16 +365,16 @@ impl RobotLink for SlaveLink {
             }
         };
         let t_reply = s.client.last_timing().t_reply_ns;
-        let Some(p) = v.as_f64_vec().and_then(|vals| p_from_values(&vals)) else {
-            self.core.fail(now_ns);
-            self.next_due_ns = None;
-            return Err(LinkError::BadReply {
-                step,
-                found: v.describe(),
-            });
+        let p = match p {
+            Ok(p) => p,
+            Err(found) => {
+                self.core.fail(now_ns);
+                self.next_due_ns = None;
+                return Err(LinkError::BadReply { step, found });
+            }
         };
-        let q_rad = match s.client.variable_get_value(s.angle) {
-            Ok(j) => j.as_f64_vec().and_then(|vals| q_from_degrees(&vals)),
+        let q_rad = match s.client.variable_get_value_view(s.angle) {
+            Ok(j) => q_from_view(&j),
             Err(source) => {
                 self.core.fail(now_ns);
                 self.next_due_ns = None;

@@ -3,14 +3,14 @@
 
 use std::sync::Arc;
 
-use dynreg_bcap::{Client, Handle, Variant};
+use dynreg_bcap::{Client, Handle};
 use dynreg_kinematics::denso::DensoP;
 use dynreg_messages::OutputMode;
 
 use super::bcap_core::{BcapSettings, Core, Session};
 use super::{
     ActualPose, Hold, LinkCommand, LinkError, LinkReply, LinkState, Outcome, PollEvent, RobotLink,
-    Skip, p_from_values, q_from_degrees,
+    Skip, p_from_view, q_from_view,
 };
 
 /// The variable link's settings.
@@ -56,25 +56,23 @@ fn read_position(
     t_ns: u64,
     step: &'static str,
 ) -> Result<ActualPose, LinkError> {
-    let v = client
-        .variable_get_value(h)
+    // The replies are read where they lie (nothing allocated unless one is refused).
+    let p = client
+        .variable_get_value_view(h)
         .map_err(|source| LinkError::Call { step, source })?;
+    let p = p_from_view(&p).ok_or_else(|| LinkError::BadReply {
+        step,
+        found: p.describe(),
+    })?;
     let t_reply = client.last_timing().t_reply_ns;
-    let p = v
-        .as_f64_vec()
-        .and_then(|vals| p_from_values(&vals))
-        .ok_or_else(|| LinkError::BadReply {
-            step,
-            found: v.describe(),
-        })?;
     let angle_step = "Variable_GetValue(@CURRENT_ANGLE)";
     let j = client
-        .variable_get_value(angle)
+        .variable_get_value_view(angle)
         .map_err(|source| LinkError::Call {
             step: angle_step,
             source,
         })?;
-    let q_rad = j.as_f64_vec().and_then(|vals| q_from_degrees(&vals));
+    let q_rad = q_from_view(&j);
     if q_rad.is_none() {
         return Err(LinkError::BadReply {
             step: angle_step,
@@ -115,7 +113,7 @@ fn open(s: &VariableSettings) -> Result<VarSession, LinkError> {
     // before (a previous session, a pendant edit); P0 = where the arm stands stops it there
     // until the first vetted command.
     client
-        .variable_put_value(target, Variant::R8Array(here.p.to_array().to_vec()))
+        .variable_put_r8_array(target, &here.p.to_array())
         .map_err(step("Variable_PutValue (hold at connect)"))?;
     let initial = Some(here);
     Ok(VarSession {
@@ -181,8 +179,7 @@ impl RobotLink for VariableLink {
         if cmd.t_cmd_ns <= up_since {
             return Ok(Outcome::Skipped(Skip::Stale));
         }
-        let value = Variant::R8Array(cmd.p.to_array().to_vec());
-        if let Err(source) = s.client.variable_put_value(s.target, value) {
+        if let Err(source) = s.client.variable_put_r8_array(s.target, &cmd.p.to_array()) {
             self.core.fail(now_ns);
             return Err(LinkError::Call {
                 step: "Variable_PutValue",
@@ -268,8 +265,7 @@ impl RobotLink for VariableLink {
             return Ok(Hold::NoPose);
         };
         // P0 = the pose to stay at: the program's `MOVE P, P0` goes there and stops.
-        let value = Variant::R8Array(p.to_array().to_vec());
-        if let Err(source) = s.client.variable_put_value(s.target, value) {
+        if let Err(source) = s.client.variable_put_r8_array(s.target, &p.to_array()) {
             self.core.fail(now_ns);
             return Err(LinkError::Call {
                 step: "Variable_PutValue (final hold)",
