@@ -18,7 +18,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -36,6 +36,13 @@ use crate::{SampleSource, SourceError};
 /// register: a quarter turn of a 16384-count joint within one period) cannot be the arm
 /// moving; the sample is flagged [`SampleQuality::OUT_OF_RANGE`].
 pub const IMPLAUSIBLE_STEP_COUNTS: i64 = 4096;
+
+/// Samples the reader thread may hand on ahead of the process: about 2 s of the arm's
+/// ~1.1 ms stream. A bounded channel keeps its slots from the start, where an unbounded one
+/// allocates a block every 31 samples; a process behind by more than this holds the reader
+/// (the arm's bytes then wait in the serial driver, and what overflows it is resynchronised
+/// and flagged), long after the gate has held for stale input.
+const EVENTS_BUFFERED: usize = 2048;
 
 /// How the source finds and reads the arm.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,7 +181,7 @@ impl MicroscribeSource {
                 options.port
             ))
         })?;
-        let (tx, events) = mpsc::channel();
+        let (tx, events) = mpsc::sync_channel(EVENTS_BUFFERED);
         let stop = Arc::new(AtomicBool::new(false));
         let reader = {
             let options = options.clone();
@@ -349,13 +356,24 @@ impl Drop for MicroscribeSource {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(r) = self.reader.take() {
+            // A reader blocked on a full channel sees `stop` once a slot frees: empty it
+            // until the thread ends.
+            while !r.is_finished() {
+                while self.events.try_recv().is_ok() {}
+                std::thread::sleep(Duration::from_millis(1));
+            }
             let _ = r.join();
         }
     }
 }
 
 /// The reader thread: stream, and on any link failure reconnect with backoff.
-fn reader(arm: Microscribe, options: MicroscribeOptions, tx: Sender<Event>, stop: Arc<AtomicBool>) {
+fn reader(
+    arm: Microscribe,
+    options: MicroscribeOptions,
+    tx: SyncSender<Event>,
+    stop: Arc<AtomicBool>,
+) {
     let mut arm = Some(arm);
     let mut reconnected = false;
     let mut last_fresh = Instant::now();
