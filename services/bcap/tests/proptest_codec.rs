@@ -1,6 +1,8 @@
 //! Round trips for every VARIANT type, and no panic on arbitrary or mutated bytes.
 
-use dynreg_bcap::{Frame, Variant, encode_packet, fuzz_decode, same_frame, same_variant};
+use dynreg_bcap::{
+    Frame, FrameView, Variant, VariantView, encode_packet, fuzz_decode, same_frame, same_variant,
+};
 use proptest::prelude::*;
 
 fn text() -> impl Strategy<Value = String> {
@@ -112,6 +114,76 @@ proptest! {
             bytes[i % n] = b;
         }
         let _ = fuzz_decode(&bytes);
+    }
+}
+
+/// The borrowed frame reader against the owned decode on the same bytes: the same verdict
+/// (the same error), and the same return value.
+fn same_verdict(bytes: &[u8]) -> Result<(), TestCaseError> {
+    match (FrameView::decode(bytes), Frame::decode(bytes)) {
+        (Ok(view), Ok(frame)) => {
+            prop_assert_eq!(
+                (view.serial, view.retry, view.code, usize::from(view.argc)),
+                (frame.serial, frame.retry, frame.code, frame.args.len())
+            );
+            match (view.first, frame.args.first()) {
+                (Some(v), Some(f)) => prop_assert!(same_variant(&v.to_variant(), f)),
+                (None, None) => {}
+                (v, f) => prop_assert!(false, "{:?} vs {:?}", v, f),
+            }
+        }
+        (Err(a), Err(b)) => prop_assert_eq!(a, b),
+        (a, b) => prop_assert!(false, "view {:?}, owned {:?}", a, b),
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_borrowed_view_reads_what_the_owned_decode_reads(v in variant()) {
+        let bytes = v.encode().unwrap();
+        let (view, used) = VariantView::decode(&bytes).unwrap();
+        prop_assert_eq!(used, bytes.len());
+        prop_assert!(same_variant(&view.to_variant(), &v));
+        prop_assert_eq!(view.count(), v.count());
+        // The numbers the output reads a pose from, in place, as `as_f64_vec` reads them.
+        match (view.f64_prefix::<8>(), v.as_f64_vec()) {
+            (None, None) => {}
+            (Some((first, n)), Some(all)) => {
+                prop_assert_eq!(n, all.len());
+                let k = n.min(8);
+                prop_assert_eq!(
+                    first[..k].iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    all[..k].iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                );
+            }
+            (a, b) => prop_assert!(false, "{:?} vs {:?}", a, b),
+        }
+    }
+
+    #[test]
+    fn the_borrowed_frame_refuses_what_the_owned_decode_refuses(
+        args in proptest::collection::vec(variant(), 0..4),
+        flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..4),
+        cut in any::<usize>(),
+    ) {
+        let mut bytes = encode_packet(7, 0, 0, &args).unwrap();
+        same_verdict(&bytes)?;
+        for (i, b) in flips {
+            let n = bytes.len();
+            bytes[i % n] = b;
+        }
+        same_verdict(&bytes)?;
+        same_verdict(&bytes[..cut % (bytes.len() + 1)])?;
+    }
+
+    #[test]
+    fn the_borrowed_frame_refuses_random_bytes_like_the_owned_decode(
+        data in proptest::collection::vec(any::<u8>(), 0..300)
+    ) {
+        same_verdict(&data)?;
     }
 }
 
