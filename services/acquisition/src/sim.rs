@@ -131,14 +131,7 @@ mod tests {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
         let config = dynreg_config::CellConfig::load(&dir.join("dynreg.toml")).unwrap();
         let profile = dynreg_motion::Profile::load(&dir.join("profiles/still.toml")).unwrap();
-        let generator = JointGenerator::new(
-            config.digitizer_chain(),
-            config.counts_per_rev(),
-            config.cell.T_M6_implant.pose(),
-            &config.digitizer_home_rad(),
-            profile,
-        )
-        .unwrap();
+        let generator = JointGenerator::for_cell(&config, profile).unwrap();
         // 1 kHz: what acquisition's heartbeats then carry as `period_ns`.
         let mut source = SimSource::new(generator, 1_000_000);
         assert_eq!(source.period_ns(), Some(1_000_000));
@@ -156,14 +149,7 @@ mod tests {
         let chain = config.digitizer_chain();
         let T_M6_implant = config.cell.T_M6_implant.pose();
         let T_D0_M0 = config.cell.T_D0_M0.pose();
-        let generator = JointGenerator::new(
-            chain.clone(),
-            config.counts_per_rev(),
-            T_M6_implant,
-            &config.digitizer_home_rad(),
-            profile,
-        )
-        .unwrap();
+        let generator = JointGenerator::for_cell(&config, profile).unwrap();
         let plain = SimSource::new(generator.clone(), 1_000_000);
         assert!(plain.truth().is_none(), "no truth unless asked for");
         let mut source = SimSource::new(generator, 1_000_000).with_truth(T_D0_M0, T_M6_implant);

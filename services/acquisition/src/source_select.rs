@@ -145,14 +145,10 @@ pub fn open_source(
             let path = dynreg_motion::profile_path(config_path, &profile_arg);
             let profile = dynreg_motion::Profile::load(&path)
                 .map_err(|e| Failure::new(ExitReason::Input, e))?;
-            let generator = dynreg_motion::JointGenerator::new(
-                config.digitizer_chain(),
-                config.counts_per_rev(),
-                config.cell.T_M6_implant.pose(),
-                &config.digitizer_home_rad(),
-                profile,
-            )
-            .map_err(|e| Failure::new(ExitReason::Config, format!("simulated digitizer: {e}")))?;
+            let generator =
+                dynreg_motion::JointGenerator::for_cell(config, profile).map_err(|e| {
+                    Failure::new(ExitReason::Config, format!("simulated digitizer: {e}"))
+                })?;
             let period_ns = sim_period_ns(args, config)?;
             tracing::info!(
                 profile = %path.display(),

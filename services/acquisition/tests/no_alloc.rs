@@ -44,14 +44,7 @@ fn the_simulated_sources_truth_allocates_nothing_per_sample() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
     let config = CellConfig::load(&dir.join("dynreg.toml")).unwrap();
     let profile = Profile::load(&dir.join("profiles/sinusoid.toml")).unwrap();
-    let generator = JointGenerator::new(
-        config.digitizer_chain(),
-        config.counts_per_rev(),
-        config.cell.T_M6_implant.pose(),
-        &config.digitizer_home_rad(),
-        profile,
-    )
-    .unwrap();
+    let generator = JointGenerator::for_cell(&config, profile).unwrap();
     // 4 kHz: the fastest period the configuration allows, so the count covers many samples.
     let mut source = SimSource::new(generator, 250_000)
         .with_truth(config.cell.T_D0_M0.pose(), config.cell.T_M6_implant.pose());

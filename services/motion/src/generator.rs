@@ -133,6 +133,21 @@ pub struct JointGenerator {
 }
 
 impl JointGenerator {
+    /// The generator of `cell`'s digitizer: its chain, encoders, implant site and home, moved
+    /// as `profile` (what the simulated acquisition and its tests run).
+    pub fn for_cell(
+        cell: &dynreg_config::CellConfig,
+        profile: Profile,
+    ) -> Result<JointGenerator, MotionError> {
+        JointGenerator::new(
+            cell.digitizer_chain(),
+            cell.counts_per_rev(),
+            cell.cell.T_M6_implant.pose(),
+            &cell.digitizer_home_rad(),
+            profile,
+        )
+    }
+
     /// A generator for the digitizer `chain` whose jaw (implant site at `T_M6_implant` from the
     /// tip) is registered at the joint values `home` (rad) and moves as `profile`. Joints with
     /// `counts_per_rev[i] == 0` have no encoder: they stay at their home value.
