@@ -58,6 +58,12 @@ fn setup(speed_mm_s: f64, jaw_too: bool) -> (Rig, Wave) {
 
 fn setup_with(config: &GateConfig, speed_mm_s: f64, jaw_too: bool) -> (Rig, Wave) {
     let mut rig = Rig::tracking(config);
+    if !jaw_too {
+        // The flange alone moving against a still jaw changes the tool-in-implant relation:
+        // a move along the plan, fed here well above the wave's speed (else `plan-jump`
+        // would hold before the limiter is reached).
+        rig.gate.set_plan_feed(1000.0, 360.0);
+    }
     rig.samples(60);
     rig.mirror = false;
     // The output's feedback, repeated unchanged: it keeps the output present (not
