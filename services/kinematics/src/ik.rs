@@ -193,6 +193,37 @@ struct Branch {
     fig: i32,
 }
 
+/// One shoulder's solution of the wrist centre's position: θ1, the wrist centre in the arm
+/// plane relative to the J2 axis, and the elbow's half-angle (θ3 = φ ± ψ).
+#[derive(Debug, Clone, Copy)]
+struct Shoulder {
+    th1: f64,
+    x2: f64,
+    y2: f64,
+    psi: f64,
+    /// FIG bit 0 of the shoulder.
+    fig: i32,
+}
+
+/// Joints 1..3 of one shoulder and elbow, in DH angles.
+#[derive(Debug, Clone, Copy)]
+struct Arm {
+    theta: [f64; 3],
+    /// FIG bits 0..1 (shoulder, elbow).
+    fig: i32,
+}
+
+/// The elbow signs (and the wrist signs) in solve order.
+const ELBOWS: [f64; 2] = [1.0, -1.0];
+
+/// Sum of squared joint differences, accumulated joint by joint from joint 1: a prefix of
+/// the joints gives a lower bound of the whole (see [`RobotIk::solve_nearest_in_branch`]).
+fn distance_sq(q: &[f64], near: &[f64]) -> f64 {
+    q.iter()
+        .zip(near)
+        .fold(0.0, |sum, (a, b)| sum + (a - b) * (a - b))
+}
+
 /// All branches found for one pose; `n` valid in `b[..n]`.
 struct Branches {
     b: [Branch; 8],
@@ -384,9 +415,14 @@ impl RobotIk {
         Ok(())
     }
 
-    /// Solve every branch in DH angles. `theta_near` supplies θ1 and θ4 at singularities.
-    fn branches(&self, flange: &Frame, theta_near: &[f64; 6]) -> Result<Branches, IkError> {
-        let f = flange;
+    /// The wrist centre's shoulder solutions in solve order (RIGHTY first), `None` where the
+    /// arm cannot reach it from that shoulder; `Err` when neither can (or it is not finite).
+    /// `theta_near` supplies θ1 with the wrist centre on the J1 axis.
+    fn shoulders(
+        &self,
+        f: &Frame,
+        theta_near: &[f64; 6],
+    ) -> Result<[Option<Shoulder>; 2], IkError> {
         let z6 = [f.r[0][2], f.r[1][2], f.r[2][2]];
         let w = [
             f.p[0] - self.d6 * z6[0],
@@ -396,14 +432,6 @@ impl RobotIk {
         let rho2 = w[0] * w[0] + w[1] * w[1];
         let l = self.lateral;
         let (reach_min, reach_max) = self.reach();
-        let empty = Branch {
-            theta: [0.0; 6],
-            fig: 0,
-        };
-        let mut out = Branches {
-            b: [empty; 8],
-            n: 0,
-        };
         let r_sq = rho2 - l * l;
         if r_sq < -1e-9 * (1.0 + l * l) {
             return Err(IkError::Unreachable {
@@ -415,10 +443,11 @@ impl RobotIk {
         }
         let r_abs = r_sq.max(0.0).sqrt();
         let mut best_miss: Option<Miss> = None;
+        let mut out = [None; 2];
         // Wrist centre on the J1 axis (only possible without lateral offset): θ1 is free.
         let shoulder_singular =
             rho2.sqrt() < SHOULDER_SINGULAR_MM && l.abs() < SHOULDER_SINGULAR_MM;
-        for shoulder in [1.0f64, -1.0] {
+        for (slot, shoulder) in [1.0f64, -1.0].into_iter().enumerate() {
             let (r, th1) = if shoulder_singular {
                 // Keep the reference θ1 (and its half-turn for the second branch).
                 (
@@ -462,67 +491,15 @@ impl RobotIk {
                 }
                 continue;
             }
-            let psi = c.clamp(-1.0, 1.0).acos();
-            let fig_shoulder = if shoulder > 0.0 { FIG_RIGHTY } else { 0 };
-            // T_0_1 is shared by both elbows of this shoulder.
-            let t01 = self.chain.link(0, th1);
-            for elbow in [1.0f64, -1.0] {
-                let th3 = self.elbow_phi + elbow * psi;
-                let (s3p, c3p) = (th3 - self.elbow_phi).sin_cos();
-                let big_x = a2 + m * c3p;
-                let big_y = m * s3p;
-                let th2 = y2.atan2(x2) - big_y.atan2(big_x);
-                let fig_elbow = if elbow * self.above_sign > 0.0 {
-                    0
-                } else {
-                    FIG_BELOW
-                };
-                // Wrist: M = RotX(α3)ᵀ·R03ᵀ·R06 = Rz(θ4)·RotX(α4)·Rz(θ5)·RotX(α5)·Rz(θ6).
-                let t04_0 = t01
-                    .mul(&self.chain.link(1, th2))
-                    .mul(&self.chain.link(2, th3))
-                    .mul(&self.link4_at_zero); // = T_0_3·RotX(α3)·TransX(a3)·TransZ(d4), θ4 = 0
-                let mm = transpose_mul(&t04_0.r, &f.r);
-                let (s4a, s5a) = (self.s_alpha4, self.s_alpha5);
-                let c5 = -s4a * s5a * mm[2][2];
-                let s5_abs = (mm[0][2] * mm[0][2] + mm[1][2] * mm[1][2]).sqrt();
-                // The non-flipped solution (sin θ5 ≥ 0) ...
-                let (th4, th5, th6) = if s5_abs >= WRIST_CLOSED_FORM_SIN {
-                    // M13 = σ5 s5 c4, M23 = σ5 s5 s4, M31 = σ4 s5 c6, M32 = −σ4 s5 s6.
-                    (
-                        (s5a * mm[1][2]).atan2(s5a * mm[0][2]),
-                        s5_abs.atan2(c5),
-                        (-s4a * mm[2][1]).atan2(s4a * mm[2][0]),
-                    )
-                } else {
-                    let (th4, th5) = if s5_abs < WRIST_SINGULAR_SIN {
-                        (theta_near[3], if c5 >= 0.0 { 0.0 } else { PI })
-                    } else {
-                        ((s5a * mm[1][2]).atan2(s5a * mm[0][2]), s5_abs.atan2(c5))
-                    };
-                    // Close to the singularity θ4 is poorly conditioned; θ6 is taken from what
-                    // is left of the rotation, so the pair is exact to rounding.
-                    let t06_0 = t04_0
-                        .mul(&rot_z(th4))
-                        .mul(&self.chain.link(4, th5))
-                        .mul(&self.link6_at_zero);
-                    let n = transpose_mul(&t06_0.r, &f.r);
-                    (th4, th5, n[1][0].atan2(n[0][0]))
-                };
-                // ... and its wrist flip: (θ4 + π, −θ5, θ6 + π) gives the same M.
-                let sign5 = self.chain.rows()[4].sign;
-                for (wrist, th) in [(1.0, [th4, th5, th6]), (-1.0, [th4 + PI, -th5, th6 + PI])] {
-                    // sin θ5 has the sign of `wrist` (zero at the singularity).
-                    let fig_wrist = if sign5 * wrist > 0.0 { FIG_FLIP } else { 0 };
-                    out.b[out.n] = Branch {
-                        theta: [th1, th2, th3, th[0], th[1], th[2]],
-                        fig: fig_shoulder | fig_elbow | fig_wrist,
-                    };
-                    out.n += 1;
-                }
-            }
+            out[slot] = Some(Shoulder {
+                th1,
+                x2,
+                y2,
+                psi: c.clamp(-1.0, 1.0).acos(),
+                fig: if shoulder > 0.0 { FIG_RIGHTY } else { 0 },
+            });
         }
-        if out.n == 0 {
+        if out.iter().all(Option::is_none) {
             let miss = best_miss.unwrap_or(Miss {
                 why: "no branch",
                 distance_mm: f64::NAN,
@@ -538,6 +515,144 @@ impl RobotIk {
         Ok(out)
     }
 
+    /// Joints 1..3 of `shoulder` with the elbow `elbow` (±1).
+    fn arm(&self, s: &Shoulder, elbow: f64) -> Arm {
+        let m = self.elbow_m;
+        let a2 = self.a2;
+        let th3 = self.elbow_phi + elbow * s.psi;
+        let (s3p, c3p) = (th3 - self.elbow_phi).sin_cos();
+        let big_x = a2 + m * c3p;
+        let big_y = m * s3p;
+        let th2 = s.y2.atan2(s.x2) - big_y.atan2(big_x);
+        let fig_elbow = if elbow * self.above_sign > 0.0 {
+            0
+        } else {
+            FIG_BELOW
+        };
+        Arm {
+            theta: [s.th1, th2, th3],
+            fig: s.fig | fig_elbow,
+        }
+    }
+
+    /// The non-flipped wrist (θ4, θ5, θ6; sin θ5 ≥ 0) of `arm` for the flange `f`.
+    /// `theta_near` supplies θ4 at the wrist singularity.
+    fn wrist(&self, arm: &Arm, f: &Frame, theta_near: &[f64; 6]) -> [f64; 3] {
+        let [th1, th2, th3] = arm.theta;
+        // Wrist: M = RotX(α3)ᵀ·R03ᵀ·R06 = Rz(θ4)·RotX(α4)·Rz(θ5)·RotX(α5)·Rz(θ6).
+        let t04_0 = self
+            .chain
+            .link(0, th1)
+            .mul(&self.chain.link(1, th2))
+            .mul(&self.chain.link(2, th3))
+            .mul(&self.link4_at_zero); // = T_0_3·RotX(α3)·TransX(a3)·TransZ(d4), θ4 = 0
+        let mm = transpose_mul(&t04_0.r, &f.r);
+        let (s4a, s5a) = (self.s_alpha4, self.s_alpha5);
+        let c5 = -s4a * s5a * mm[2][2];
+        let s5_abs = (mm[0][2] * mm[0][2] + mm[1][2] * mm[1][2]).sqrt();
+        if s5_abs >= WRIST_CLOSED_FORM_SIN {
+            // M13 = σ5 s5 c4, M23 = σ5 s5 s4, M31 = σ4 s5 c6, M32 = −σ4 s5 s6.
+            return [
+                (s5a * mm[1][2]).atan2(s5a * mm[0][2]),
+                s5_abs.atan2(c5),
+                (-s4a * mm[2][1]).atan2(s4a * mm[2][0]),
+            ];
+        }
+        let (th4, th5) = if s5_abs < WRIST_SINGULAR_SIN {
+            (theta_near[3], if c5 >= 0.0 { 0.0 } else { PI })
+        } else {
+            ((s5a * mm[1][2]).atan2(s5a * mm[0][2]), s5_abs.atan2(c5))
+        };
+        // Close to the singularity θ4 is poorly conditioned; θ6 is taken from what is left
+        // of the rotation, so the pair is exact to rounding.
+        let t06_0 = t04_0
+            .mul(&rot_z(th4))
+            .mul(&self.chain.link(4, th5))
+            .mul(&self.link6_at_zero);
+        let n = transpose_mul(&t06_0.r, &f.r);
+        [th4, th5, n[1][0].atan2(n[0][0])]
+    }
+
+    /// The FIG bit of the wrist branch `wrist` (+1: the non-flipped solution, −1: its flip).
+    fn fig_wrist(&self, wrist: f64) -> i32 {
+        // sin θ5 has the sign of `wrist` (zero at the singularity).
+        if self.chain.rows()[4].sign * wrist > 0.0 {
+            FIG_FLIP
+        } else {
+            0
+        }
+    }
+
+    /// The two wrist branches of `arm` from its non-flipped wrist `w`, in solve order: `w`
+    /// and its flip (θ4 + π, −θ5, θ6 + π), which gives the same rotation.
+    fn wrist_branches(&self, arm: &Arm, w: [f64; 3]) -> [Branch; 2] {
+        let [th1, th2, th3] = arm.theta;
+        [(1.0, w), (-1.0, [w[0] + PI, -w[1], w[2] + PI])].map(|(wrist, th)| Branch {
+            theta: [th1, th2, th3, th[0], th[1], th[2]],
+            fig: arm.fig | self.fig_wrist(wrist),
+        })
+    }
+
+    /// Solve every branch in DH angles, in solve order (shoulder, then elbow, then wrist;
+    /// each the + sign first). `theta_near` supplies θ1 and θ4 at singularities.
+    fn branches(&self, flange: &Frame, theta_near: &[f64; 6]) -> Result<Branches, IkError> {
+        let shoulders = self.shoulders(flange, theta_near)?;
+        let empty = Branch {
+            theta: [0.0; 6],
+            fig: 0,
+        };
+        let mut out = Branches {
+            b: [empty; 8],
+            n: 0,
+        };
+        for s in shoulders.iter().flatten() {
+            for elbow in ELBOWS {
+                let arm = self.arm(s, elbow);
+                let w = self.wrist(&arm, flange, theta_near);
+                for b in self.wrist_branches(&arm, w) {
+                    out.b[out.n] = b;
+                    out.n += 1;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Joint `i`'s value for the DH angle `theta`: the `q + 2πk` within its limits and
+    /// `range` nearest to `q_ref`, `None` when there is none.
+    fn joint_value(&self, i: usize, theta: f64, q_ref: f64, range: Range) -> Option<f64> {
+        let row = &self.chain.rows()[i];
+        let q0 = row.q_of(wrap_pi(theta));
+        let (lo, hi) = match row.limits {
+            Some(l) => (l.min_rad, l.max_rad),
+            None => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        let pick = |lo: f64, hi: f64| -> Option<f64> {
+            if lo.is_infinite() && hi.is_infinite() {
+                Some(q0 + TAU * round_fast((q_ref - q0) * INV_TAU))
+            } else {
+                nearest_in(q0, q_ref, lo, hi)
+            }
+        };
+        match range {
+            Range::Any => pick(lo, hi),
+            // Single: (−π, π]; nudging −π out keeps the DENSO boundary convention.
+            Range::Single => pick(lo.max(-PI + 1e-12), hi.min(PI)),
+            Range::Double => {
+                let a = pick(lo, -PI);
+                let c = pick(PI + 1e-12, hi);
+                match (a, c) {
+                    (Some(a), Some(c)) => Some(if (a - q_ref).abs() <= (c - q_ref).abs() {
+                        a
+                    } else {
+                        c
+                    }),
+                    (a, c) => a.or(c),
+                }
+            }
+        }
+    }
+
     /// Map a branch to joint values: per joint, the `q + 2πk` within limits (and the FIG's
     /// range bit, when given) nearest to `q_ref`. `Err` names the first joint with none.
     fn map_branch(
@@ -548,46 +663,17 @@ impl RobotIk {
     ) -> Result<[f64; 6], (usize, f64)> {
         let mut q = [0.0; 6];
         for i in 0..6 {
-            let row = &self.chain.rows()[i];
-            let q0 = row.q_of(wrap_pi(b.theta[i]));
-            let (lo, hi) = match row.limits {
-                Some(l) => (l.min_rad, l.max_rad),
-                None => (f64::NEG_INFINITY, f64::INFINITY),
-            };
-            let pick = |lo: f64, hi: f64| -> Option<f64> {
-                if lo.is_infinite() && hi.is_infinite() {
-                    Some(q0 + TAU * round_fast((q_ref[i] - q0) * INV_TAU))
-                } else {
-                    nearest_in(q0, q_ref[i], lo, hi)
-                }
-            };
-            let v = match ranges[i] {
-                Range::Any => pick(lo, hi),
-                // Single: (−π, π]; nudging −π out keeps the DENSO boundary convention.
-                Range::Single => pick(lo.max(-PI + 1e-12), hi.min(PI)),
-                Range::Double => {
-                    let a = pick(lo, -PI);
-                    let c = pick(PI + 1e-12, hi);
-                    match (a, c) {
-                        (Some(a), Some(c)) => {
-                            Some(if (a - q_ref[i]).abs() <= (c - q_ref[i]).abs() {
-                                a
-                            } else {
-                                c
-                            })
-                        }
-                        (a, c) => a.or(c),
-                    }
-                }
-            };
-            match v {
+            match self.joint_value(i, b.theta[i], q_ref[i], ranges[i]) {
                 Some(v) => q[i] = v,
                 None => {
                     // Report the alternative nearest to the limits.
-                    let mid = if lo.is_finite() && hi.is_finite() {
-                        0.5 * (lo + hi)
-                    } else {
-                        0.0
+                    let row = &self.chain.rows()[i];
+                    let q0 = row.q_of(wrap_pi(b.theta[i]));
+                    let mid = match row.limits {
+                        Some(l) if l.min_rad.is_finite() && l.max_rad.is_finite() => {
+                            0.5 * (l.min_rad + l.max_rad)
+                        }
+                        _ => 0.0,
                     };
                     let near = q0 + TAU * ((mid - q0) / TAU).round();
                     return Err((i, near));
@@ -711,6 +797,105 @@ impl RobotIk {
         self.solve_filtered(flange, Some(fig), q_near)
     }
 
+    /// [`RobotIk::solve_nearest`]'s solution when its arm branch (FIG bits 0..2) is
+    /// `branch`'s (bits 0..2), `None` otherwise: another branch is nearer (or as near and
+    /// solved first), or there is no solution within limits, or an input is refused.
+    ///
+    /// The same answer as `solve_nearest(..).ok().filter(|s| s.fig & 7 == branch & 7)`,
+    /// without solving the branches that cannot be nearest. A candidate's distance to
+    /// `q_near` is a sum of per-joint squares, each joint's value chosen on its own, so the
+    /// sum over joints 1..3 bounds the total from below (a floating-point sum of
+    /// non-negative terms never decreases). The candidates in `branch` are solved first;
+    /// any other arm whose bound exceeds the nearest of them can be neither nearest nor tied,
+    /// and its wrist is never solved. Where anything is not a number the full solve decides.
+    pub fn solve_nearest_in_branch(
+        &self,
+        flange: &Pose,
+        q_near: &[f64; 6],
+        branch: i32,
+    ) -> Option<IkSolution> {
+        let want = branch & 7;
+        Self::check_reference(q_near).ok()?;
+        let f = Self::check_pose(flange).ok()?;
+        let theta_near = self.theta_of_q(q_near);
+        let shoulders = self.shoulders(&f, &theta_near).ok()?;
+        // The four arms in solve order, each with its bound; `None`: absent, or a joint 1..3
+        // with no value within limits (both its branches then fail the mapping).
+        let mut arms: [Option<(Arm, f64)>; 4] = [None; 4];
+        for (i, s) in shoulders.iter().enumerate() {
+            let Some(s) = s else { continue };
+            for (k, elbow) in ELBOWS.into_iter().enumerate() {
+                let arm = self.arm(s, elbow);
+                let mut q = [0.0; 3];
+                let mapped = (0..3).all(|j| {
+                    self.joint_value(j, arm.theta[j], q_near[j], Range::Any)
+                        .map(|v| q[j] = v)
+                        .is_some()
+                });
+                if mapped {
+                    arms[2 * i + k] = Some((arm, distance_sq(&q, &q_near[..3])));
+                }
+            }
+        }
+        // (distance, joints, branch FIG) of each solved candidate within limits, in solve
+        // order (arm `a`'s branches at 2a and 2a + 1, as `branches` lists them).
+        let mut solved: [Option<(f64, [f64; 6], i32)>; 8] = [None; 8];
+        let solve = |solved: &mut [Option<(f64, [f64; 6], i32)>; 8], a: usize, arm: &Arm| {
+            let w = self.wrist(arm, &f, &theta_near);
+            for (j, b) in self.wrist_branches(arm, w).iter().enumerate() {
+                if let Ok(q) = self.map_branch(b, q_near, &[Range::Any; 6]) {
+                    solved[2 * a + j] = Some((distance_sq(&q, q_near), q, b.fig));
+                }
+            }
+        };
+        let in_branch = |arm: &Arm| ELBOWS.iter().any(|&w| arm.fig | self.fig_wrist(w) == want);
+        let mut done = [false; 4];
+        for (a, slot) in arms.iter().enumerate() {
+            if let Some((arm, _)) = slot
+                && in_branch(arm)
+            {
+                solve(&mut solved, a, arm);
+                done[a] = true;
+            }
+        }
+        let nearest_wanted = solved
+            .iter()
+            .flatten()
+            .filter(|c| c.2 == want)
+            .map(|c| c.0)
+            .reduce(f64::min)?;
+        let not_a_number = nearest_wanted.is_nan()
+            || arms.iter().flatten().any(|(_, bound)| bound.is_nan())
+            || solved.iter().flatten().any(|c| c.0.is_nan());
+        if not_a_number {
+            return self.solve_nearest(flange, q_near).ok().filter(|s| s.fig & 7 == want);
+        }
+        for (a, slot) in arms.iter().enumerate() {
+            if let Some((arm, bound)) = slot
+                && !done[a]
+                && *bound <= nearest_wanted
+            {
+                solve(&mut solved, a, arm);
+            }
+        }
+        if solved.iter().flatten().any(|c| c.0.is_nan()) {
+            return self.solve_nearest(flange, q_near).ok().filter(|s| s.fig & 7 == want);
+        }
+        // The first nearest in solve order, as `solve_filtered` picks it.
+        let mut best: Option<(f64, [f64; 6], i32)> = None;
+        for c in solved.iter().flatten() {
+            if best.is_none_or(|(bd, _, _)| c.0 < bd) {
+                best = Some(*c);
+            }
+        }
+        let (_, q, fig) = best?;
+        (fig == want).then(|| IkSolution {
+            q,
+            fig: self.full_fig(fig, &q),
+            within_limits: true,
+        })
+    }
+
     fn solve_filtered(
         &self,
         flange: &Pose,
@@ -733,7 +918,7 @@ impl RobotIk {
             matching += 1;
             match self.map_branch(b, q_near, &ranges) {
                 Ok(q) => {
-                    let d: f64 = q.iter().zip(q_near).map(|(a, b)| (a - b) * (a - b)).sum();
+                    let d = distance_sq(&q, q_near);
                     if best.is_none_or(|(bd, _, _)| d < bd) {
                         best = Some((d, q, b.fig));
                     }

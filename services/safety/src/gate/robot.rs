@@ -82,17 +82,16 @@ impl Robot {
         if !self.inside_workspace(pose) {
             out.reasons.insert(Reasons::OUTSIDE_WORKSPACE);
         }
-        let solution = match self.ik.solve_nearest(pose, seed) {
-            Ok(s)
-                if s.within_limits
-                    && branch.is_none_or(|b| (b & BRANCH_BITS) == (s.fig & BRANCH_BITS)) =>
-            {
-                s
-            }
-            _ => {
-                out.reasons.insert(Reasons::UNREACHABLE);
-                return out;
-            }
+        // The solution nearest the seed, and with a branch held, only if that nearest one
+        // lies in it (`solve_nearest_in_branch` decides exactly that, without solving the
+        // branches that cannot be nearest).
+        let found = match branch {
+            Some(b) => self.ik.solve_nearest_in_branch(pose, seed, b & BRANCH_BITS),
+            None => self.ik.solve_nearest(pose, seed).ok(),
+        };
+        let Some(solution) = found.filter(|s| s.within_limits) else {
+            out.reasons.insert(Reasons::UNREACHABLE);
+            return out;
         };
         out.q = solution.q;
         out.fig = solution.fig;
@@ -278,6 +277,41 @@ mod tests {
             })
             .collect();
         Chain::new(rows).expect("valid table")
+    }
+
+    #[test]
+    fn a_held_branch_reaching_the_pose_is_refused_when_another_is_nearer() {
+        // The wrist just through its singularity: the last safe joints have J5 = +0.5°
+        // (FLIP), the target J5 = −0.5°. The held branch reaches the target within limits
+        // with J4 and J6 half a turn away; the nearest solution is the NONFLIP one.
+        let chain = denso_chain();
+        let robot = Robot::new(
+            RobotIk::new(chain.clone()).expect("supported"),
+            RobotLimits {
+                margin_rad: 0.0,
+                min_conditioning: 0.0,
+                length_mm: 500.0,
+                workspace_min_mm: [-2000.0; 3],
+                workspace_max_mm: [2000.0; 3],
+            },
+        );
+        let seed = [20.0, 30.0, 60.0, 40.0, 0.5, -30.0].map(f64::to_radians);
+        let held = robot.ik.fig_of(&seed);
+        let mut q = seed;
+        q[4] = -q[4];
+        let pose = chain.fk(&q).expect("finite");
+        assert!(robot.ik.solve_fig(&pose, held & BRANCH_BITS, &seed).is_ok());
+        let check = robot.check(&pose, &seed, Some(held));
+        assert!(check.reasons.contains(Reasons::UNREACHABLE), "{check:?}");
+        // Unheld, the nearest solution is taken; held in its own branch, too.
+        let free = robot.check(&pose, &seed, None);
+        assert!(!free.reasons.contains(Reasons::UNREACHABLE), "{free:?}");
+        let own = robot.check(&pose, &seed, Some(free.fig));
+        assert_eq!(own.q, free.q);
+        // Near the seed's own pose, the held branch is the nearest.
+        let near = chain.fk(&seed).expect("finite");
+        let same = robot.check(&near, &seed, Some(held));
+        assert!(!same.reasons.contains(Reasons::UNREACHABLE), "{same:?}");
     }
 
     #[test]
