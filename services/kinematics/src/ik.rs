@@ -216,8 +216,9 @@ struct Arm {
 /// The elbow signs (and the wrist signs) in solve order.
 const ELBOWS: [f64; 2] = [1.0, -1.0];
 
-/// Sum of squared joint differences, accumulated joint by joint from joint 1: a prefix of
-/// the joints gives a lower bound of the whole (see [`RobotIk::solve_nearest_in_branch`]).
+/// Sum of squared joint differences, accumulated joint by joint from joint 1: the same sum
+/// over some of the joints, in the same order, is a lower bound of it (see
+/// [`RobotIk::solve_nearest_in_branch`]).
 fn distance_sq(q: &[f64], near: &[f64]) -> f64 {
     q.iter()
         .zip(near)
@@ -519,19 +520,28 @@ impl RobotIk {
     fn arm(&self, s: &Shoulder, elbow: f64) -> Arm {
         let m = self.elbow_m;
         let a2 = self.a2;
-        let th3 = self.elbow_phi + elbow * s.psi;
+        let th3 = self.elbow_theta(s, elbow);
         let (s3p, c3p) = (th3 - self.elbow_phi).sin_cos();
         let big_x = a2 + m * c3p;
         let big_y = m * s3p;
         let th2 = s.y2.atan2(s.x2) - big_y.atan2(big_x);
-        let fig_elbow = if elbow * self.above_sign > 0.0 {
+        Arm {
+            theta: [s.th1, th2, th3],
+            fig: s.fig | self.fig_elbow(elbow),
+        }
+    }
+
+    /// θ3 of `shoulder` with the elbow `elbow` (±1): no transcendental of its own.
+    fn elbow_theta(&self, s: &Shoulder, elbow: f64) -> f64 {
+        self.elbow_phi + elbow * s.psi
+    }
+
+    /// The FIG bit of the elbow `elbow` (±1).
+    fn fig_elbow(&self, elbow: f64) -> i32 {
+        if elbow * self.above_sign > 0.0 {
             0
         } else {
             FIG_BELOW
-        };
-        Arm {
-            theta: [s.th1, th2, th3],
-            fig: s.fig | fig_elbow,
         }
     }
 
@@ -802,12 +812,15 @@ impl RobotIk {
     /// solved first), or there is no solution within limits, or an input is refused.
     ///
     /// The same answer as `solve_nearest(..).ok().filter(|s| s.fig & 7 == branch & 7)`,
-    /// without solving the branches that cannot be nearest. A candidate's distance to
-    /// `q_near` is a sum of per-joint squares, each joint's value chosen on its own, so the
-    /// sum over joints 1..3 bounds the total from below (a floating-point sum of
-    /// non-negative terms never decreases). The candidates in `branch` are solved first;
-    /// any other arm whose bound exceeds the nearest of them can be neither nearest nor tied,
-    /// and its wrist is never solved. Where anything is not a number the full solve decides.
+    /// without solving the arms that cannot be nearest. A candidate's distance to `q_near`
+    /// is a sum of per-joint squares accumulated from joint 1, each joint's value chosen on
+    /// its own; the sum of joints 1 and 3 alone (θ1 and θ3 come from the shoulder without a
+    /// further transcendental) bounds the total from below, because a rounded sum of
+    /// non-negative terms never decreases with a term added or grown. The arms with a
+    /// branch in `branch` are solved first; any other arm whose bound exceeds the nearest of
+    /// them can be neither nearest nor tied, and neither its θ2 nor its wrist is solved. The
+    /// first nearest in solve order is picked, as `solve_nearest` does. Where anything is
+    /// not a number the full solve decides.
     pub fn solve_nearest_in_branch(
         &self,
         flange: &Pose,
@@ -819,42 +832,46 @@ impl RobotIk {
         let f = Self::check_pose(flange).ok()?;
         let theta_near = self.theta_of_q(q_near);
         let shoulders = self.shoulders(&f, &theta_near).ok()?;
-        // The four arms in solve order, each with its bound; `None`: absent, or a joint 1..3
-        // with no value within limits (both its branches then fail the mapping).
-        let mut arms: [Option<(Arm, f64)>; 4] = [None; 4];
+        // The four arms in solve order (shoulder, elbow), each with its bound; `None`:
+        // absent, or joint 1 or 3 has no value within limits (its branches fail the mapping).
+        let mut arms: [Option<(Shoulder, f64, f64)>; 4] = [None; 4];
         for (i, s) in shoulders.iter().enumerate() {
             let Some(s) = s else { continue };
             for (k, elbow) in ELBOWS.into_iter().enumerate() {
-                let arm = self.arm(s, elbow);
-                let mut q = [0.0; 3];
-                let mapped = (0..3).all(|j| {
-                    self.joint_value(j, arm.theta[j], q_near[j], Range::Any)
-                        .map(|v| q[j] = v)
-                        .is_some()
-                });
-                if mapped {
-                    arms[2 * i + k] = Some((arm, distance_sq(&q, &q_near[..3])));
-                }
+                let th3 = self.elbow_theta(s, elbow);
+                let (Some(v1), Some(v3)) = (
+                    self.joint_value(0, s.th1, q_near[0], Range::Any),
+                    self.joint_value(2, th3, q_near[2], Range::Any),
+                ) else {
+                    continue;
+                };
+                let bound = distance_sq(&[v1, v3], &[q_near[0], q_near[2]]);
+                arms[2 * i + k] = Some((*s, elbow, bound));
             }
         }
         // (distance, joints, branch FIG) of each solved candidate within limits, in solve
         // order (arm `a`'s branches at 2a and 2a + 1, as `branches` lists them).
         let mut solved: [Option<(f64, [f64; 6], i32)>; 8] = [None; 8];
-        let solve = |solved: &mut [Option<(f64, [f64; 6], i32)>; 8], a: usize, arm: &Arm| {
-            let w = self.wrist(arm, &f, &theta_near);
-            for (j, b) in self.wrist_branches(arm, w).iter().enumerate() {
+        let solve = |solved: &mut [Option<(f64, [f64; 6], i32)>; 8], a: usize, s, elbow| {
+            let arm = self.arm(s, elbow);
+            let w = self.wrist(&arm, &f, &theta_near);
+            for (j, b) in self.wrist_branches(&arm, w).iter().enumerate() {
                 if let Ok(q) = self.map_branch(b, q_near, &[Range::Any; 6]) {
                     solved[2 * a + j] = Some((distance_sq(&q, q_near), q, b.fig));
                 }
             }
         };
-        let in_branch = |arm: &Arm| ELBOWS.iter().any(|&w| arm.fig | self.fig_wrist(w) == want);
+        let in_branch = |s: &Shoulder, elbow: f64| {
+            ELBOWS
+                .iter()
+                .any(|&w| s.fig | self.fig_elbow(elbow) | self.fig_wrist(w) == want)
+        };
         let mut done = [false; 4];
-        for (a, slot) in arms.iter().enumerate() {
-            if let Some((arm, _)) = slot
-                && in_branch(arm)
+        for (a, arm) in arms.iter().enumerate() {
+            if let Some((s, elbow, _)) = arm
+                && in_branch(s, *elbow)
             {
-                solve(&mut solved, a, arm);
+                solve(&mut solved, a, s, *elbow);
                 done[a] = true;
             }
         }
@@ -864,22 +881,27 @@ impl RobotIk {
             .filter(|c| c.2 == want)
             .map(|c| c.0)
             .reduce(f64::min)?;
-        let not_a_number = nearest_wanted.is_nan()
-            || arms.iter().flatten().any(|(_, bound)| bound.is_nan())
-            || solved.iter().flatten().any(|c| c.0.is_nan());
-        if not_a_number {
-            return self.solve_nearest(flange, q_near).ok().filter(|s| s.fig & 7 == want);
+        let full = || {
+            self.solve_nearest(flange, q_near)
+                .ok()
+                .filter(|s| s.fig & 7 == want)
+        };
+        if nearest_wanted.is_nan()
+            || arms.iter().flatten().any(|(_, _, bound)| bound.is_nan())
+            || solved.iter().flatten().any(|c| c.0.is_nan())
+        {
+            return full();
         }
-        for (a, slot) in arms.iter().enumerate() {
-            if let Some((arm, bound)) = slot
+        for (a, arm) in arms.iter().enumerate() {
+            if let Some((s, elbow, bound)) = arm
                 && !done[a]
                 && *bound <= nearest_wanted
             {
-                solve(&mut solved, a, arm);
+                solve(&mut solved, a, s, *elbow);
             }
         }
         if solved.iter().flatten().any(|c| c.0.is_nan()) {
-            return self.solve_nearest(flange, q_near).ok().filter(|s| s.fig & 7 == want);
+            return full();
         }
         // The first nearest in solve order, as `solve_filtered` picks it.
         let mut best: Option<(f64, [f64; 6], i32)> = None;
