@@ -448,6 +448,8 @@ impl RobotIk {
         // Wrist centre on the J1 axis (only possible without lateral offset): θ1 is free.
         let shoulder_singular =
             rho2.sqrt() < SHOULDER_SINGULAR_MM && l.abs() < SHOULDER_SINGULAR_MM;
+        // The wrist centre's azimuth, shared by both shoulders.
+        let azimuth = w[1].atan2(w[0]);
         for (slot, shoulder) in [1.0f64, -1.0].into_iter().enumerate() {
             let (r, th1) = if shoulder_singular {
                 // Keep the reference θ1 (and its half-turn for the second branch).
@@ -461,7 +463,7 @@ impl RobotIk {
                 )
             } else {
                 let r = shoulder * r_abs;
-                (r, w[1].atan2(w[0]) - l.atan2(r))
+                (r, azimuth - l.atan2(r))
             };
             let x2 = r - self.a1;
             let y2 = self.s_alpha1 * (w[2] - self.d1);

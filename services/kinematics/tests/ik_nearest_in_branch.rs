@@ -196,7 +196,9 @@ fn a_reachable_held_branch_is_refused_when_another_is_nearer() {
     q[4] = -q[4];
     let p = denso_chain().fk(&q).expect("finite joints");
     let held = ik.fig_of(&seed) & 7;
-    let in_held = ik.solve_fig(&p, held, &seed).expect("the held branch reaches it");
+    let in_held = ik
+        .solve_fig(&p, held, &seed)
+        .expect("the held branch reaches it");
     assert!(in_held.within_limits);
     assert!((in_held.q[3] - seed[3]).abs() > 3.0, "J4 turns half a turn");
     assert_eq!(ik.solve_nearest_in_branch(&p, &seed, held), None);
@@ -224,7 +226,8 @@ fn refused_inputs_give_none_as_the_rule_does() {
         broken.translation.vector[1] = bad;
         assert_eq!(assert_same(&ik, &broken, &q, fig), None);
         let mut broken = p;
-        broken.rotation = nalgebra::Unit::new_unchecked(nalgebra::Quaternion::new(bad, 0.0, 0.0, 0.0));
+        broken.rotation =
+            nalgebra::Unit::new_unchecked(nalgebra::Quaternion::new(bad, 0.0, 0.0, 0.0));
         assert_eq!(assert_same(&ik, &broken, &q, fig), None);
     }
     // Seeds that are finite but absurd: every distance overflows to infinity.
@@ -234,7 +237,10 @@ fn refused_inputs_give_none_as_the_rule_does() {
         }
     }
     // Unreachable: beyond reach, inside the folded arm.
-    for far in [Pose::translation(3000.0, 0.0, 500.0), Pose::translation(0.0, 0.0, 475.0)] {
+    for far in [
+        Pose::translation(3000.0, 0.0, 500.0),
+        Pose::translation(0.0, 0.0, 475.0),
+    ] {
         for b in 0..8 {
             assert_eq!(assert_same(&ik, &far, &q, b), None);
         }
