@@ -161,6 +161,10 @@ struct Streaming {
     motion: RespondToMotion,
 }
 
+/// The most bytes one streaming read takes (a packet is at least one byte, so at most this
+/// many packets come of one read).
+const READ_CHUNK: usize = 256;
+
 /// A MicroScribe in session.
 pub struct Microscribe<T: Transport = SerialTransport> {
     link: T,
@@ -168,6 +172,8 @@ pub struct Microscribe<T: Transport = SerialTransport> {
     timeouts: Timeouts,
     rx: VecDeque<u8>,
     decoder: PacketDecoder,
+    /// Packets decoded and not yet returned; room for every packet one read can hold
+    /// ([`READ_CHUNK`] bytes), so a burst after a stall never grows it mid-stream.
     ready: VecDeque<(DataPacket, u64)>,
     encoders: [EncoderUnwrap; MAX_ANGLES],
     clock: TimestampUnwrap,
@@ -267,7 +273,7 @@ impl<T: Transport> Microscribe<T> {
             timeouts: *timeouts,
             rx: VecDeque::new(),
             decoder: PacketDecoder::new(),
-            ready: VecDeque::new(),
+            ready: VecDeque::with_capacity(READ_CHUNK),
             encoders: [EncoderUnwrap::default(); MAX_ANGLES],
             clock: TimestampUnwrap::default(),
             streaming: None,
@@ -411,7 +417,7 @@ impl<T: Transport> Microscribe<T> {
                     after: timeout,
                 });
             }
-            let mut buf = [0u8; 256];
+            let mut buf = [0u8; READ_CHUNK];
             let n = self.link.read_some(&mut buf, deadline - now)?;
             if n > 0 {
                 let t = now_ns();
