@@ -21,9 +21,13 @@ use crate::stop::{
     FinalWait, STOP_WAIT_NS, StageWatch, WaitEnd, drain_until_stages_exit, process_alive,
 };
 
-/// How often the recorder drains its subscribers: well inside the shortest flush interval
-/// (10 ms is the configuration's floor), and a small fraction of what its buffers hold.
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(5);
+/// How often the recorder drains its subscribers: the configuration's shortest flush
+/// interval (10 ms), and a small fraction of what its buffers hold (8192 samples a topic:
+/// 10 ms is 40 samples at 4 kHz, 5 at 500 Hz). Each drain is a wake-up and a poll of every
+/// topic; fewer of them cost less CPU, and the flush check looks one drain ahead
+/// ([`McapWriter::maybe_flush_before`]), so the interval between flushes, what a killed
+/// recorder may lose, does not grow with the drain period.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(10);
 
 /// Where the recording goes (`--out`, `--overwrite`).
 #[derive(Debug, Clone)]
@@ -102,7 +106,7 @@ pub fn run(start: Start, out: &Output) -> Result<ExitReason, Failure> {
             heartbeat.count_messages(n);
         }
         recorder
-            .maybe_flush(wake.now_ns)
+            .maybe_flush_before(wake.now_ns, wake.now_ns + DRAIN_PERIOD.as_nanos() as u64)
             .map_err(StepError::Record)?;
         heartbeat.set_input_age(last_input_ns, wake.now_ns);
         heartbeat.status_mut().health = Health::Ok.code();

@@ -570,9 +570,21 @@ impl McapWriter {
     /// recorder's CLOCK_MONOTONIC) and something was written since. Call it from the
     /// recorder's loop at least a few times a second. Returns whether it flushed.
     pub fn maybe_flush(&mut self, now_ns: u64) -> Result<bool, RecordError> {
+        self.maybe_flush_before(now_ns, now_ns)
+    }
+
+    /// [`McapWriter::maybe_flush`] for a loop that calls it next at `next_check_ns`: flushes
+    /// now when the interval will have passed by then, so that checking only every drain
+    /// period never leaves more than `flush_interval_ns` between two flushes (what a killed
+    /// recorder may lose, docs/recording.md).
+    pub fn maybe_flush_before(
+        &mut self,
+        now_ns: u64,
+        next_check_ns: u64,
+    ) -> Result<bool, RecordError> {
         self.latest_ns = self.latest_ns.max(now_ns);
         let last = *self.last_flush_ns.get_or_insert(now_ns);
-        let due = now_ns.saturating_sub(last) >= self.flush_interval_ns;
+        let due = next_check_ns.max(now_ns).saturating_sub(last) >= self.flush_interval_ns;
         let pending = self.since_flush > 0 || self.gaps_changed();
         if due && pending {
             self.flush()?;

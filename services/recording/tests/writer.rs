@@ -484,3 +484,49 @@ fn bad_options_are_refused() {
     .unwrap_err();
     assert!(matches!(e, RecordError::Options(_)), "{e}");
 }
+
+#[test]
+fn a_flush_checked_once_per_drain_is_never_later_than_the_interval() {
+    let d = dir();
+    let path = d.path().join("ahead.mcap");
+    let interval = 100_000_000;
+    let mut rec = McapWriter::create(
+        &path,
+        McapWriterOptions {
+            flush_interval_ns: interval,
+            ..options()
+        },
+    )
+    .unwrap();
+    let (j, ..) = payloads(1);
+    // Checked every 10 ms, as the recorder's loop does: each check looks one drain ahead.
+    let drain = 10_000_000;
+    let start = 5_000_000_000u64;
+    let mut flushes = Vec::new();
+    for k in 0..100u64 {
+        let now = start + k * drain;
+        let mut x = j;
+        x.header.seq = k + 1;
+        rec.record(&x, now).unwrap();
+        if rec.maybe_flush_before(now, now + drain).unwrap() {
+            flushes.push(now);
+        }
+    }
+    assert!(flushes.len() >= 9, "{flushes:?}");
+    // The first flush comes within one interval of the first check, each next one within
+    // one interval of the last (never an interval plus a drain period), and none more than
+    // a drain period before it is due.
+    assert!(flushes[0] - start <= interval, "{flushes:?}");
+    for w in flushes.windows(2) {
+        let gap = w[1] - w[0];
+        assert!(gap <= interval && gap >= interval - drain, "{flushes:?}");
+    }
+    // Nothing written since: no flush, however late the check.
+    let last = *flushes.last().unwrap();
+    rec.flush().unwrap();
+    assert!(
+        !rec.maybe_flush_before(last + 10 * interval, last + 11 * interval)
+            .unwrap()
+    );
+    rec.finish().unwrap();
+}
