@@ -188,10 +188,8 @@ fn a_websocket_client_receives_the_frame_transforms() {
         assert_eq!(frame, &sent[first + i]);
         assert_eq!(*log_time, frame.timestamp.to_ns());
     }
-    let children: std::collections::BTreeSet<&str> = received
-        .iter()
-        .map(|(_, f)| f.child_frame_id.as_str())
-        .collect();
+    let children: std::collections::BTreeSet<&str> =
+        received.iter().map(|(_, f)| &*f.child_frame_id).collect();
     assert!(
         children.contains("implant") && children.contains("tool_target"),
         "{children:?}"

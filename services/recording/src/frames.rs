@@ -26,6 +26,7 @@ use dynreg_kinematics::Pose;
 use dynreg_kinematics::pose::from_rows;
 use dynreg_messages::{Command, Feedback, Target, TargetFlags};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 /// The schema name Foxglove recognises.
 pub const FRAME_TRANSFORM_SCHEMA: &str = "foxglove.FrameTransform";
@@ -114,10 +115,11 @@ pub struct Quaternion {
 pub struct FrameTransform {
     /// When the pose held.
     pub timestamp: Time,
-    /// The parent frame.
-    pub parent_frame_id: String,
+    /// The parent frame (one of [`frame`]'s names when written: borrowed, so a frame costs
+    /// no allocation; owned when read back).
+    pub parent_frame_id: Cow<'static, str>,
     /// The child frame.
-    pub child_frame_id: String,
+    pub child_frame_id: Cow<'static, str>,
     /// The child's origin in the parent, metres.
     pub translation: Vector3,
     /// The child's orientation in the parent.
@@ -126,13 +128,18 @@ pub struct FrameTransform {
 
 impl FrameTransform {
     /// `T_parent_child` (dynreg's pose, mm) at `t_ns` as Foxglove's message (m).
-    pub fn from_pose(parent: &str, child: &str, t_ns: u64, T_parent_child: &Pose) -> Self {
+    pub fn from_pose(
+        parent: &'static str,
+        child: &'static str,
+        t_ns: u64,
+        T_parent_child: &Pose,
+    ) -> Self {
         let t = &T_parent_child.translation.vector;
         let q = T_parent_child.rotation.coords;
         FrameTransform {
             timestamp: Time::from_ns(t_ns),
-            parent_frame_id: parent.to_owned(),
-            child_frame_id: child.to_owned(),
+            parent_frame_id: Cow::Borrowed(parent),
+            child_frame_id: Cow::Borrowed(child),
             translation: Vector3 {
                 x: t[0] / 1000.0,
                 y: t[1] / 1000.0,
@@ -379,7 +386,7 @@ mod tests {
     }
 
     fn children(out: &[FrameTransform]) -> Vec<&str> {
-        out.iter().map(|f| f.child_frame_id.as_str()).collect()
+        out.iter().map(|f| &*f.child_frame_id).collect()
     }
 
     #[test]
