@@ -90,7 +90,7 @@ impl Period {
         self.frames_of(w, now, |c, out| c.feedback(&feedback, out));
         w.record_truth(&truth, now).unwrap();
         w.record_truth(&truth, now).unwrap();
-        if k % 50 == 0 {
+        if k.is_multiple_of(50) {
             let status = StageStatus {
                 stage: 3,
                 pid: 4242,
