@@ -337,12 +337,24 @@ impl Chain {
     /// Geometric Jacobian in the base frame, columns ∂/∂q_i (sign applied): rows 0..3 the
     /// linear velocity of the last frame's origin (mm/rad), rows 3..6 the angular velocity.
     pub fn jacobian(&self, q: &[f64]) -> Result<Matrix6xX<f64>, KinematicsError> {
-        self.check_input(q)?;
-        let frames = self.frames_unchecked(q);
-        let tip = frames[frames.len() - 1].p;
-        let tip = Vector3::new(tip[0], tip[1], tip[2]);
         let mut j = Matrix6xX::zeros(q.len());
-        for (i, f) in frames.iter().enumerate() {
+        self.jacobian_into(q, &mut j)?;
+        Ok(j)
+    }
+
+    /// [`Chain::jacobian`] written into `j` (resized only when its column count is not the
+    /// joint count): no allocation on a per-sample path. The frames are multiplied out twice,
+    /// in the same order as before, so the columns are the same to the bit.
+    pub fn jacobian_into(&self, q: &[f64], j: &mut Matrix6xX<f64>) -> Result<(), KinematicsError> {
+        self.check_input(q)?;
+        if j.ncols() != q.len() {
+            *j = Matrix6xX::zeros(q.len());
+        }
+        let tip = self.frame_q_unchecked(q).p;
+        let tip = Vector3::new(tip[0], tip[1], tip[2]);
+        let mut f = Frame::IDENTITY;
+        for (i, &qi) in q.iter().enumerate() {
+            f = f.mul(&self.link(i, self.rows[i].theta_of(qi)));
             // Joint i turns about z_i of frame i; the axis passes through frame i's origin.
             let z = Vector3::new(f.r[0][2], f.r[1][2], f.r[2][2]) * self.rows[i].sign;
             let o = Vector3::new(f.p[0], f.p[1], f.p[2]);
@@ -352,7 +364,7 @@ impl Chain {
                 j[(k + 3, i)] = z[k];
             }
         }
-        Ok(j)
+        Ok(())
     }
 
     /// `Ok` when every joint with limits is within them; else the first offender, named.

@@ -20,7 +20,7 @@ pub mod pose;
 pub use chain::{Chain, DhRow, JointLimits, conditioning};
 pub use error::{ChainError, KinematicsError};
 pub use ik::{IkError, IkSolution, RobotIk};
-pub use numeric::{DlsOptions, solve_dls};
+pub use numeric::{DlsOptions, DlsWork, solve_dls, solve_dls_in};
 
 /// A rigid transform `T_a_b` (the pose of frame b in frame a), translation in mm.
 pub type Pose = nalgebra::Isometry3<f64>;

@@ -4,7 +4,7 @@
 use crate::Pose;
 use crate::chain::Chain;
 use crate::error::KinematicsError;
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{DVector, Matrix6, Matrix6xX, MatrixXx6, Vector3, Vector6};
 
 /// Options of [`solve_dls`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,6 +61,40 @@ pub fn solve_dls(
     active: &[bool],
     opts: &DlsOptions,
 ) -> Result<Vec<f64>, KinematicsError> {
+    let mut work = DlsWork::default();
+    solve_dls_in(chain, target, seed, active, opts, &mut work)?;
+    Ok(work.q)
+}
+
+/// The matrices and vectors [`solve_dls_in`] works in, kept between calls so that a
+/// per-sample solve allocates nothing (sized on first use and when the joint count changes).
+#[derive(Debug, Clone, Default)]
+pub struct DlsWork {
+    q: Vec<f64>,
+    trial: Vec<f64>,
+    j: Matrix6xX<f64>,
+    js_t: MatrixXx6<f64>,
+    dq: DVector<f64>,
+}
+
+impl DlsWork {
+    /// The last solution (the joints of a successful [`solve_dls_in`]).
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+}
+
+/// [`solve_dls`] in `work`, the same arithmetic in the same order (the same result to the
+/// bit): on `Ok` the joints are `work.q()`. Allocates only when the joint count changes and
+/// when it fails (the error carries the best joints).
+pub fn solve_dls_in(
+    chain: &Chain,
+    target: &Pose,
+    seed: &[f64],
+    active: &[bool],
+    opts: &DlsOptions,
+    work: &mut DlsWork,
+) -> Result<(), KinematicsError> {
     chain.check_input(seed)?;
     let n = chain.n_joints();
     if active.len() != n {
@@ -92,18 +126,31 @@ pub fn solve_dls(
     let scale = 1.0 / opts.length_scale_mm;
     let cost =
         |dp: &Vector3<f64>, dr: &Vector3<f64>| (dp * scale).norm_squared() + dr.norm_squared();
-    let mut q = seed.to_vec();
-    let (mut dp, mut dr) = pose_error(chain, &q, target);
+    let DlsWork {
+        q,
+        trial,
+        j,
+        js_t,
+        dq,
+    } = work;
+    q.clear();
+    q.extend_from_slice(seed);
+    trial.clear();
+    trial.extend_from_slice(seed);
+    if js_t.nrows() != n {
+        *js_t = MatrixXx6::zeros(n);
+        *dq = DVector::zeros(n);
+    }
+    let (mut dp, mut dr) = pose_error(chain, q, target);
     let mut c = cost(&dp, &dr);
     let mut lambda = opts.damping;
-    let mut trial = q.clone();
     let mut iterations = 0;
     while iterations < opts.max_iterations {
         if dp.norm() < opts.tolerance_mm && dr.norm() < opts.tolerance_rad {
-            return Ok(q);
+            return Ok(());
         }
         iterations += 1;
-        let j = chain.jacobian(&q)?;
+        chain.jacobian_into(q, j)?;
         // Scaled 6 x n Jacobian and error; only active columns.
         let e = Vector6::new(
             dp[0] * scale,
@@ -113,7 +160,7 @@ pub fn solve_dls(
             dr[1],
             dr[2],
         );
-        let mut js = j;
+        let js = &mut *j;
         for mut row in js.rows_mut(0, 3).row_iter_mut() {
             row *= scale;
         }
@@ -124,7 +171,9 @@ pub fn solve_dls(
         }
         // Normal equations in the 6-dimensional task space keep everything fixed-size:
         // δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, identical to (JᵀJ + λ²I)⁻¹ Jᵀ e.
-        let jjt: Matrix6<f64> = &js * js.transpose();
+        js.transpose_to(js_t);
+        let mut jjt = Matrix6::<f64>::zeros();
+        js.mul_to(js_t, &mut jjt);
         let mut accepted = false;
         // A rejected step raises λ from at least 1e-8 by ×4 up to 40 times (to ~1e16): far
         // enough to reach a plain, tiny gradient step, which always lowers the error unless
@@ -137,28 +186,30 @@ pub fn solve_dls(
                 continue;
             };
             let y = chol.solve(&e);
-            let mut dq = js.transpose() * y;
+            js_t.mul_to(&y, dq);
             let big = dq.amax();
             if big > opts.max_step_rad {
-                dq *= opts.max_step_rad / big;
+                *dq *= opts.max_step_rad / big;
             }
             for i in 0..n {
                 trial[i] = q[i] + dq[i];
             }
-            let (tp, tr) = pose_error(chain, &trial, target);
+            let (tp, tr) = pose_error(chain, trial, target);
             let tc = cost(&tp, &tr);
             // Gain ratio: actual decrease over the linear model's predicted decrease. Only a
             // step the model describes well is taken, so a large step through a strongly
             // curved region (which may lower the error a little but leave for another
             // basin) is refused in favour of a more damped one.
-            let predicted = c - (e - &js * &dq).norm_squared();
+            let mut jdq = Vector6::<f64>::zeros();
+            js.mul_to(dq, &mut jdq);
+            let predicted = c - (e - jdq).norm_squared();
             let gain = if predicted > 0.0 {
                 (c - tc) / predicted
             } else {
                 -1.0
             };
             if tc < c && gain > 0.25 {
-                q.copy_from_slice(&trial);
+                q.copy_from_slice(trial);
                 dp = tp;
                 dr = tr;
                 c = tc;
@@ -175,12 +226,12 @@ pub fn solve_dls(
         }
     }
     if dp.norm() < opts.tolerance_mm && dr.norm() < opts.tolerance_rad {
-        return Ok(q);
+        return Ok(());
     }
     Err(KinematicsError::NotConverged {
         iterations,
         residual_mm: dp.norm(),
         residual_rad: dr.norm(),
-        best_q: q,
+        best_q: q.clone(),
     })
 }

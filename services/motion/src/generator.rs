@@ -2,8 +2,8 @@
 
 use std::f64::consts::TAU;
 
-use dynreg_kinematics::{Chain, DlsOptions, KinematicsError, Pose, solve_dls};
-use nalgebra::{DMatrix, DVector, Vector3};
+use dynreg_kinematics::{Chain, DlsOptions, DlsWork, KinematicsError, Pose, solve_dls_in};
+use nalgebra::{Cholesky, DMatrix, DVector, Matrix6xX, Vector3};
 
 use crate::offset::apply_offset;
 use crate::profile::Profile;
@@ -130,6 +130,50 @@ pub struct JointGenerator {
     /// The previous solution (warm start).
     q: Vec<f64>,
     noise: Stream,
+    /// The solvers' matrices, kept so that a sample allocates nothing.
+    work: Work,
+}
+
+/// What the per-sample solves work in, sized once for the chain.
+#[derive(Debug, Clone)]
+struct Work {
+    dls: DlsWork,
+    /// The encoded joints' indices.
+    cols: Vec<usize>,
+    trial: Vec<f64>,
+    j: Matrix6xX<f64>,
+    jm: DMatrix<f64>,
+    jm_t: DMatrix<f64>,
+    e: DVector<f64>,
+    jtj: DMatrix<f64>,
+    jte: DVector<f64>,
+    dq: DVector<f64>,
+    /// The warm start, put back when the solve fails (the next sample starts from it).
+    start: Vec<f64>,
+    /// The damped normal matrix; `None` only after a Cholesky refused it (it took the
+    /// storage), until the next iteration makes it anew.
+    a: Option<DMatrix<f64>>,
+}
+
+impl Work {
+    fn new(active: &[bool], with_axis: bool) -> Work {
+        let cols: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
+        let (rows, k) = (if with_axis { 6 } else { 3 }, cols.len());
+        Work {
+            dls: DlsWork::default(),
+            trial: vec![0.0; active.len()],
+            j: Matrix6xX::zeros(active.len()),
+            jm: DMatrix::zeros(rows, k),
+            jm_t: DMatrix::zeros(k, rows),
+            e: DVector::zeros(rows),
+            jtj: DMatrix::zeros(k, k),
+            jte: DVector::zeros(k),
+            dq: DVector::zeros(k),
+            start: vec![0.0; active.len()],
+            a: Some(DMatrix::zeros(k, k)),
+            cols,
+        }
+    }
 }
 
 impl JointGenerator {
@@ -201,6 +245,7 @@ impl JointGenerator {
             _ => FollowTask::FullPose,
         };
         let T_M0_implant_home = chain.fk(home)? * T_M6_implant;
+        let active_for_work = active.clone();
         Ok(JointGenerator {
             noise: Stream::new(profile.seed),
             chain,
@@ -212,6 +257,7 @@ impl JointGenerator {
             home: home.to_vec(),
             profile,
             q: home.to_vec(),
+            work: Work::new(&active_for_work, task == FollowTask::PositionAndStylusAxis),
         })
     }
 
@@ -270,7 +316,7 @@ impl JointGenerator {
             return Err(MotionError::NonFiniteTime { t_s });
         }
         let target_implant = self.T_M0_implant_at(t_s);
-        let q = match self.task {
+        match self.task {
             FollowTask::FullPose => {
                 let target = target_implant * self.T_M6_implant.inverse();
                 let opts = DlsOptions {
@@ -281,8 +327,9 @@ impl JointGenerator {
                     length_scale_mm: LENGTH_SCALE_MM,
                     max_step_rad: MAX_STEP_RAD,
                 };
-                match solve_dls(&self.chain, &target, &self.q, &self.active, &opts) {
-                    Ok(q) => q,
+                let dls = &mut self.work.dls;
+                match solve_dls_in(&self.chain, &target, &self.q, &self.active, &opts, dls) {
+                    Ok(()) => self.q.copy_from_slice(dls.q()),
                     Err(KinematicsError::NotConverged {
                         residual_mm,
                         residual_rad,
@@ -300,14 +347,13 @@ impl JointGenerator {
             FollowTask::PositionAndStylusAxis | FollowTask::Position => {
                 self.solve_reduced(&target_implant, t_s)?
             }
-        };
-        self.q.clone_from(&q);
+        }
         let mut reading = JointReading {
             q_rad: [0.0; MAX_JOINTS],
             counts: [0; MAX_JOINTS],
-            n: q.len(),
+            n: self.q.len(),
         };
-        for (i, &qi) in q.iter().enumerate() {
+        for (i, &qi) in self.q.iter().enumerate() {
             reading.q_rad[i] = qi;
             let cpr = self.counts_per_rev[i];
             if cpr > 0 {
@@ -324,18 +370,18 @@ impl JointGenerator {
 
     /// Levenberg-Marquardt on what fewer than six encoders can follow: the implant site's
     /// position (3 rows) and, with five, the direction of the last z axis (3 rows of rank 2).
-    fn solve_reduced(&self, target: &Pose, t_s: f64) -> Result<Vec<f64>, MotionError> {
+    /// Warm-started from, and on success written into, `self.q`; works in `self.work`, so
+    /// it allocates nothing but on failure.
+    fn solve_reduced(&mut self, target: &Pose, t_s: f64) -> Result<(), MotionError> {
         let with_axis = self.task == FollowTask::PositionAndStylusAxis;
-        let rows = if with_axis { 6 } else { 3 };
-        let cols: Vec<usize> = (0..self.active.len()).filter(|&i| self.active[i]).collect();
         let p_target = target.translation.vector;
         // The stylus axis at the target: the last frame's z carried by the jaw.
         let a_target = (target * self.T_M6_implant.inverse()).rotation * Vector3::z();
         let c = self.T_M6_implant.translation.vector;
         let scale = 1.0 / LENGTH_SCALE_MM;
-
+        let chain = &self.chain;
         let residual = |q: &[f64]| -> Result<(Vector3<f64>, Vector3<f64>), KinematicsError> {
-            let m6 = self.chain.fk(q)?;
+            let m6 = chain.fk(q)?;
             let p = m6 * nalgebra::Point3::from(c);
             let a = m6.rotation * Vector3::z();
             Ok((p_target - p.coords, a_target - a))
@@ -343,8 +389,24 @@ impl JointGenerator {
         let cost = |ep: &Vector3<f64>, ea: &Vector3<f64>| {
             (ep * scale).norm_squared() + if with_axis { ea.norm_squared() } else { 0.0 }
         };
-        let mut q = self.q.clone();
-        let (mut ep, mut ea) = residual(&q)?;
+        let q = &mut self.q;
+        let Work {
+            cols,
+            trial,
+            j,
+            jm,
+            jm_t,
+            e,
+            jtj,
+            jte,
+            dq,
+            start,
+            a,
+            ..
+        } = &mut self.work;
+        start.copy_from_slice(q);
+        let k_cols = cols.len();
+        let (mut ep, mut ea) = residual(q)?;
         let mut current = cost(&ep, &ea);
         let mut lambda = 1e-6;
         let converged = |ep: &Vector3<f64>, ea: &Vector3<f64>| {
@@ -352,13 +414,12 @@ impl JointGenerator {
         };
         for _ in 0..MAX_ITERATIONS {
             if converged(&ep, &ea) {
-                return Ok(q);
+                return Ok(());
             }
-            let j = self.chain.jacobian(&q)?;
-            let m6 = self.chain.fk(&q)?;
+            chain.jacobian_into(q, j)?;
+            let m6 = chain.fk(q)?;
             let r = m6.rotation * c; // tip → implant site, in M0
-            let a = m6.rotation * Vector3::z();
-            let mut jm = DMatrix::<f64>::zeros(rows, cols.len());
+            let axis = m6.rotation * Vector3::z();
             for (k, &i) in cols.iter().enumerate() {
                 let v = Vector3::new(j[(0, i)], j[(1, i)], j[(2, i)]);
                 let w = Vector3::new(j[(3, i)], j[(4, i)], j[(5, i)]);
@@ -367,44 +428,47 @@ impl JointGenerator {
                     jm[(row, k)] = vp[row];
                 }
                 if with_axis {
-                    let da = w.cross(&a);
+                    let da = w.cross(&axis);
                     for row in 0..3 {
                         jm[(3 + row, k)] = da[row];
                     }
                 }
             }
-            let mut e = DVector::<f64>::zeros(rows);
             for row in 0..3 {
                 e[row] = ep[row] * scale;
                 if with_axis {
                     e[3 + row] = ea[row];
                 }
             }
-            let jtj = jm.transpose() * &jm;
-            let jte = jm.transpose() * &e;
+            jm.transpose_to(jm_t);
+            jm_t.mul_to(jm, jtj);
+            jm_t.mul_to(e, jte);
             let mut accepted = false;
             for _ in 0..30 {
-                let mut a_mat = jtj.clone();
-                for d in 0..cols.len() {
+                let mut a_mat = a.take().unwrap_or_else(|| DMatrix::zeros(k_cols, k_cols));
+                a_mat.copy_from(jtj);
+                for d in 0..k_cols {
                     a_mat[(d, d)] += lambda * lambda;
                 }
-                let Some(chol) = a_mat.cholesky() else {
+                let Some(chol) = Cholesky::new(a_mat) else {
                     lambda *= 10.0;
                     continue;
                 };
-                let mut dq = chol.solve(&jte);
+                dq.copy_from(jte);
+                chol.solve_mut(dq);
+                *a = Some(chol.unpack());
                 let big = dq.amax();
                 if big > MAX_STEP_RAD {
-                    dq *= MAX_STEP_RAD / big;
+                    *dq *= MAX_STEP_RAD / big;
                 }
-                let mut trial = q.clone();
+                trial.copy_from_slice(q);
                 for (k, &i) in cols.iter().enumerate() {
                     trial[i] += dq[k];
                 }
-                let (tp, ta) = residual(&trial)?;
+                let (tp, ta) = residual(trial)?;
                 let tc = cost(&tp, &ta);
                 if tc < current {
-                    q = trial;
+                    q.copy_from_slice(trial);
                     ep = tp;
                     ea = ta;
                     current = tc;
@@ -419,8 +483,9 @@ impl JointGenerator {
             }
         }
         if converged(&ep, &ea) {
-            return Ok(q);
+            return Ok(());
         }
+        q.copy_from_slice(start);
         Err(MotionError::NotFollowed {
             t_s,
             residual_mm: ep.norm(),
