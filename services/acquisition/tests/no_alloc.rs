@@ -34,13 +34,11 @@ fn moving(t: f64) -> [f64; N_ANGLES] {
     ]
 }
 
-/// The simulated source's own part of a sample (the truth, made from the exact joints with
-/// every sample) allocates nothing. The joint solve it calls (`JointGenerator::joints_at`,
-/// dynreg-motion over dynreg-kinematics' damped least squares with dynamic matrices) does
-/// allocate, a few dozen times a sample: counted and printed here, not held to zero (that
-/// solver is not the acquisition's).
+/// The simulated source's sample (the joint solve, `JointGenerator::joints_at`, in matrices
+/// kept between samples) and its truth (made from the exact joints with every sample)
+/// allocate nothing.
 #[test]
-fn the_simulated_sources_truth_allocates_nothing_per_sample() {
+fn the_simulated_source_allocates_nothing_per_sample() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
     let config = CellConfig::load(&dir.join("dynreg.toml")).unwrap();
     let profile = Profile::load(&dir.join("profiles/sinusoid.toml")).unwrap();
@@ -65,7 +63,7 @@ fn the_simulated_sources_truth_allocates_nothing_per_sample() {
         assert!(t_sample > last && t.t_true_ns <= t_sample);
         last = t_sample;
     }
-    eprintln!("the joint solve: {in_sample} allocations in 2000 samples");
+    assert_eq!(in_sample, 0, "2000 samples allocated {in_sample} times");
     assert_eq!(in_truth, 0, "2000 truths allocated {in_truth} times");
 }
 
