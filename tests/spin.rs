@@ -94,7 +94,7 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
     );
     let set = Set::new("spin", |t| {
         t.replace(
-            "# heartbeat_timeout_ms = 1000",
+            "# heartbeat_timeout_ms = 1200",
             &format!("heartbeat_timeout_ms = {HEARTBEAT_TIMEOUT_MS}"),
         )
     });
@@ -248,7 +248,20 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
             "tracking again without an operator after a spin longer than fault_after_ms"
         );
         if c.motion_allowed != 0 {
-            assert_eq!(c.T_D0_D6, held, "a {state:?} command moved the arm");
+            // Equal but for rounding: when the output comes back after the spin starved it,
+            // the gate re-seats its safe pose on the pose the output reports, the held pose
+            // through the controller's xyz-rpy and back (1e-15 apart, seen beside two loops).
+            let moved = c
+                .T_D0_D6
+                .iter()
+                .zip(&held)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                moved < 1e-9,
+                "a {state:?} command moved the arm ({moved:e} in {:?} against {held:?})",
+                c.T_D0_D6
+            );
         }
     }
     assert!(
