@@ -611,16 +611,8 @@ impl Client {
 
     /// `Variable_GetValue(h)` → the value.
     pub fn variable_get_value(&mut self, variable: Handle) -> Result<Variant, BcapError> {
-        let f = FunctionId::VARIABLE_GET_VALUE;
-        let h = self.handle_arg(variable);
-        match self.call(f, &[h])? {
-            Some(v) => Ok(v),
-            None => Err(BcapError::UnexpectedReturn {
-                function: f,
-                expected: "a value",
-                found: "nothing".into(),
-            }),
-        }
+        self.variable_get_value_view(variable)
+            .map(|v| v.to_variant())
     }
 
     /// `Variable_PutValue(h, value)`.

@@ -245,7 +245,7 @@ impl JointGenerator {
             _ => FollowTask::FullPose,
         };
         let T_M0_implant_home = chain.fk(home)? * T_M6_implant;
-        let active_for_work = active.clone();
+        let work = Work::new(&active, task == FollowTask::PositionAndStylusAxis);
         Ok(JointGenerator {
             noise: Stream::new(profile.seed),
             chain,
@@ -257,7 +257,7 @@ impl JointGenerator {
             home: home.to_vec(),
             profile,
             q: home.to_vec(),
-            work: Work::new(&active_for_work, task == FollowTask::PositionAndStylusAxis),
+            work,
         })
     }
 
