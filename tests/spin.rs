@@ -16,7 +16,7 @@ use std::fs;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use dynreg_analysis::witness::{Witness, WitnessOptions};
+use dynreg_analysis::witness::{HostRecord, Witness, WitnessOptions};
 use dynreg_config::CellConfig;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, GateState, ProcessKind, Reasons, Scheduling};
@@ -168,8 +168,14 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
     );
     let restarted_ns = now_ns();
     let late = witness.max_late_ns_within(spin_ns, restarted_ns);
-    let pinned = pinned.stop();
-    assert_eq!(pinned.cpu, Some(cpu), "pinning the witness to CPU {cpu}");
+    let pinned = HostRecord {
+        cpus: vec![pinned.stop()],
+    };
+    assert_eq!(
+        pinned.cpus[0].cpu,
+        Some(cpu),
+        "pinning the witness to CPU {cpu}"
+    );
     let pinned_wakes = pinned.stalls(spin_ns, restarted_ns).wakeups;
     // The longest it did not run: the millisecond it slept and how late it woke.
     let pinned_gap = pinned.max_late_ns_within(spin_ns, restarted_ns) + 1_000_000;

@@ -644,22 +644,23 @@ impl Drop for CpuLoad {
     }
 }
 
-/// A witness of the host's punctuality: a thread of the test process that sleeps to 1 ms
-/// absolute deadlines and records how late it woke (`dynreg_analysis::witness`). A timing
-/// bound on a stage is about dynreg only when the host ran things on time; the witness says
-/// when it did not, from the same monotonic clock the recordings use.
-pub struct HostWitness(dynreg_analysis::witness::Witness);
+/// A witness of the host's punctuality: a thread of the test process on each CPU, pinned
+/// there, that sleeps to 1 ms absolute deadlines and records how late it woke
+/// (`dynreg_analysis::witness`). A timing bound on a stage is about dynreg only when the host
+/// ran things on time; the witnesses say when it did not, on any CPU, from the same
+/// monotonic clock the recordings use.
+pub struct HostWitness(dynreg_analysis::witness::HostWitness);
 
 impl HostWitness {
-    /// Starts the witness.
+    /// Starts the witnesses.
     pub fn start() -> HostWitness {
-        HostWitness(dynreg_analysis::witness::Witness::start(
+        HostWitness(dynreg_analysis::witness::HostWitness::start(
             dynreg_analysis::witness::WitnessOptions::NORMAL,
         ))
     }
 
-    /// Stops the witness and returns the largest lateness (ns) of a wake-up it was due to
-    /// make within `[from_ns, to_ns]`, or of the sleep that spanned into it.
+    /// Stops the witnesses and returns the largest lateness (ns) of a wake-up one was due to
+    /// make within `[from_ns, to_ns]`, or of a sleep that spanned into it.
     pub fn max_late_ns_within(self, from_ns: u64, to_ns: u64) -> u64 {
         self.0.stop().max_late_ns_within(from_ns, to_ns)
     }

@@ -1,10 +1,16 @@
-//! A witness of the host's punctuality beside a measurement: a thread that sleeps to
-//! absolute deadlines and records how late it woke, on the same `CLOCK_MONOTONIC` the
-//! recordings use. Run at a `SCHED_FIFO` priority above every stage, a late wake-up means the
-//! machine itself (the hypervisor, the kernel) ran nothing of ours for that long: a stage's
-//! late sample in the same span is the host's, not dynreg's. [`crate::host::measure`] is the
-//! same sleeper on its own, summarised; this one keeps every wake-up, to be matched against
-//! recorded timestamps.
+//! A witness of the host's punctuality beside a measurement: a thread on each CPU this
+//! process may use, pinned there, that sleeps to absolute deadlines and records how late it
+//! woke, on the same `CLOCK_MONOTONIC` the recordings use. Run at a `SCHED_FIFO` priority
+//! above every stage, a late wake-up means the machine itself (the hypervisor, the kernel)
+//! ran nothing of ours on that CPU for that long: a stage's late sample in the same span is
+//! the host's, not dynreg's.
+//!
+//! One witness per CPU, because a hypervisor stalls its virtual CPUs one at a time: on this
+//! development VM the host throttles one virtual CPU, or both, for about 4.5 ms at 100 ms
+//! boundaries when the guest keeps both busy (docs/realtime.md, "whose miss"). A stage woken
+//! onto the stalled CPU waits, at any priority, while a single witness on the other CPU
+//! wakes on time. [`crate::host::measure`] is the same sleeper on its own, summarised; this
+//! one keeps every wake-up, to be matched against recorded timestamps.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,7 +29,8 @@ pub struct WitnessOptions {
     pub period_ns: u64,
     /// `SCHED_FIFO` at this priority for the witness thread (`None`: normal scheduling).
     pub fifo_priority: Option<i32>,
-    /// Pinned to this CPU (`None`: wherever the scheduler puts it).
+    /// Pinned to this CPU (`None`: wherever the scheduler puts it). [`HostWitness`] pins
+    /// one to each CPU, whatever this says.
     pub cpu: Option<usize>,
     /// How long it is expected to run, ns: its record is reserved for that up front, so that
     /// growing it does not make the witness itself late.
@@ -79,7 +86,10 @@ impl Witness {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let thread = std::thread::Builder::new()
-            .name("host-witness".into())
+            .name(match options.cpu {
+                Some(cpu) => format!("host-witness-{cpu}"),
+                None => "host-witness".into(),
+            })
             .spawn(move || run(options, &flag))
             .ok();
         Witness { stop, thread }
@@ -112,16 +122,9 @@ fn run(options: WitnessOptions, stop: &AtomicBool) -> WitnessRecord {
         // SAFETY: plain syscall on the calling thread (0) with a valid sched_param.
         unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
     });
-    let cpu = options.cpu.filter(|&cpu| {
-        // SAFETY: cpu_set_t is plain data written by CPU_ZERO/CPU_SET only within it, and
-        // sched_setaffinity reads it for the calling thread (0).
-        unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_ZERO(&mut set);
-            libc::CPU_SET(cpu, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-        }
-    });
+    let cpu = options
+        .cpu
+        .filter(|&cpu| dynreg_bb::cpus::pin(&[cpu]).is_ok());
     let period = options.period_ns.max(1);
     let mut wakes = Vec::with_capacity((options.expected_ns / period).min(1 << 24) as usize + 16);
     let mut deadline = now_ns() + period;
@@ -142,17 +145,23 @@ fn run(options: WitnessOptions, stop: &AtomicBool) -> WitnessRecord {
     WitnessRecord { fifo, cpu, wakes }
 }
 
-/// The witness over a window, for a report.
+/// The witnesses over a window, for a report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct HostStalls {
-    /// The witness ran at `SCHED_FIFO` (its lateness is the host's alone).
+    /// Every witness ran at `SCHED_FIFO` (its lateness is the host's alone).
     pub fifo: bool,
-    /// Wake-ups in the window.
+    /// The CPUs watched, one witness each (pinned; a witness whose pinning was refused
+    /// watches wherever it ran).
+    pub cpus: Vec<Option<usize>>,
+    /// Wake-ups in the window, all witnesses.
     pub wakeups: u64,
     /// How late they came, µs.
     pub late_us: LagStats,
-    /// Wake-ups at least [`HOST_STALL_NS`] late: the host stalled.
+    /// Wake-ups at least [`HOST_STALL_NS`] late, all witnesses: a CPU stalled.
     pub stalls: u64,
+    /// The share of the window (0..=1) in which at least one CPU was stalled: how likely a
+    /// miss of dynreg's own would be counted as the host's by chance.
+    pub stalled_share: f64,
 }
 
 /// A wake-up this late (1 ms, half the pipeline's period) is a stall of the host: no quiet
@@ -167,50 +176,123 @@ impl WitnessRecord {
             .filter(move |w| w.woke_ns() >= from_ns && w.deadline_ns <= to_ns)
     }
 
-    /// The largest lateness of a wake-up due within `[from_ns, to_ns]`, or of the sleep that
-    /// spanned into it (0: none).
+    /// The wake-ups due in `[from_ns, to_ns)`.
+    fn due_within(&self, from_ns: u64, to_ns: u64) -> impl Iterator<Item = &Wake> {
+        self.wakes
+            .iter()
+            .filter(move |w| w.deadline_ns >= from_ns && w.deadline_ns < to_ns)
+    }
+}
+
+/// One witness per CPU this process may run on, each pinned to its CPU.
+pub struct HostWitness {
+    witnesses: Vec<Witness>,
+}
+
+impl HostWitness {
+    /// Starts a witness on every CPU the calling thread may run on (`options.cpu` is
+    /// ignored); on one unpinned witness when the CPUs cannot be read.
+    pub fn start(options: WitnessOptions) -> HostWitness {
+        let cpus = dynreg_bb::cpus::allowed().unwrap_or_default();
+        let witnesses = if cpus.is_empty() {
+            vec![Witness::start(WitnessOptions {
+                cpu: None,
+                ..options
+            })]
+        } else {
+            cpus.into_iter()
+                .map(|cpu| {
+                    Witness::start(WitnessOptions {
+                        cpu: Some(cpu),
+                        ..options
+                    })
+                })
+                .collect()
+        };
+        HostWitness { witnesses }
+    }
+
+    /// Stops every witness and returns what they saw.
+    pub fn stop(self) -> HostRecord {
+        HostRecord {
+            cpus: self.witnesses.into_iter().map(Witness::stop).collect(),
+        }
+    }
+}
+
+/// What the witnesses of every CPU saw.
+#[derive(Debug, Clone, Default)]
+pub struct HostRecord {
+    /// One record per witness (per CPU).
+    pub cpus: Vec<WitnessRecord>,
+}
+
+impl HostRecord {
+    /// The largest lateness of a wake-up due within `[from_ns, to_ns]`, or of a sleep that
+    /// spanned into it, on any CPU (0: none).
     pub fn max_late_ns_within(&self, from_ns: u64, to_ns: u64) -> u64 {
-        self.overlapping(from_ns, to_ns)
+        self.cpus
+            .iter()
+            .flat_map(|r| r.overlapping(from_ns, to_ns))
             .map(|w| w.late_ns)
             .max()
             .unwrap_or(0)
     }
 
-    /// The host stalled (a wake-up at least `min_late_ns` late) during `[from_ns, to_ns]`.
+    /// Some CPU stalled (a wake-up at least `min_late_ns` late) during `[from_ns, to_ns]`.
     pub fn stalled_within(&self, from_ns: u64, to_ns: u64, min_late_ns: u64) -> bool {
-        self.overlapping(from_ns, to_ns)
+        self.cpus
+            .iter()
+            .flat_map(|r| r.overlapping(from_ns, to_ns))
             .any(|w| w.late_ns >= min_late_ns)
     }
 
-    /// The wake-ups due in `[from_ns, to_ns)`, summarised.
+    /// The wake-ups due in `[from_ns, to_ns)`, summarised over every CPU.
     pub fn stalls(&self, from_ns: u64, to_ns: u64) -> HostStalls {
         let mut late = Dist::new();
         let mut stalls = 0;
-        for w in self
-            .wakes
-            .iter()
-            .filter(|w| w.deadline_ns >= from_ns && w.deadline_ns < to_ns)
-        {
+        let mut spans = Vec::new();
+        for w in self.cpus.iter().flat_map(|r| r.due_within(from_ns, to_ns)) {
             late.add(w.late_ns);
-            stalls += u64::from(w.late_ns >= HOST_STALL_NS);
+            if w.late_ns >= HOST_STALL_NS {
+                stalls += 1;
+                spans.push((w.deadline_ns, w.woke_ns().min(to_ns)));
+            }
         }
         HostStalls {
-            fifo: self.fifo,
+            fifo: !self.cpus.is_empty() && self.cpus.iter().all(|r| r.fifo),
+            cpus: self.cpus.iter().map(|r| r.cpu).collect(),
             wakeups: late.count(),
             late_us: late.stats(),
             stalls,
+            stalled_share: covered_ns(spans) as f64 / to_ns.saturating_sub(from_ns).max(1) as f64,
         }
     }
+}
+
+/// The length of the union of `[start, end)` spans.
+fn covered_ns(mut spans: Vec<(u64, u64)>) -> u64 {
+    spans.sort_unstable();
+    let mut total = 0;
+    let mut reach = 0;
+    for (start, end) in spans {
+        let start = start.max(reach);
+        if end > start {
+            total += end - start;
+            reach = end;
+        }
+    }
+    total
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn record(wakes: &[(u64, u64)]) -> WitnessRecord {
+    fn cpu(cpu: usize, wakes: &[(u64, u64)]) -> WitnessRecord {
         WitnessRecord {
             fifo: true,
-            cpu: None,
+            cpu: Some(cpu),
             wakes: wakes
                 .iter()
                 .map(|&(deadline_ns, late_ns)| Wake {
@@ -218,6 +300,12 @@ mod tests {
                     late_ns,
                 })
                 .collect(),
+        }
+    }
+
+    fn record(wakes: &[(u64, u64)]) -> HostRecord {
+        HostRecord {
+            cpus: vec![cpu(0, wakes)],
         }
     }
 
@@ -248,6 +336,69 @@ mod tests {
         assert_eq!(s.wakeups, 2);
         assert_eq!(s.stalls, 1);
         assert!(s.fifo);
+    }
+
+    #[test]
+    fn a_stall_of_one_cpu_is_the_hosts_though_the_other_woke_on_time() {
+        // CPU 1 was stalled from 100 ms to 104.5 ms (a hypervisor throttling one virtual
+        // CPU); CPU 0 woke on time throughout.
+        let on_time: Vec<(u64, u64)> = (1..200).map(|k| (k * 1_000_000, 20_000)).collect();
+        let stalled: Vec<(u64, u64)> = (1..200)
+            .filter(|k| !(101..=104).contains(k))
+            .map(|k| (k * 1_000_000, if k == 100 { 4_500_000 } else { 20_000 }))
+            .collect();
+        let r = HostRecord {
+            cpus: vec![cpu(0, &on_time), cpu(1, &stalled)],
+        };
+        assert!(r.stalled_within(102_000_000, 103_000_000, HOST_STALL_NS));
+        assert!(!r.stalled_within(106_000_000, 107_000_000, HOST_STALL_NS));
+        assert_eq!(r.max_late_ns_within(102_000_000, 102_000_001), 4_500_000);
+        let s = r.stalls(0, 200_000_000);
+        assert_eq!(s.stalls, 1);
+        assert_eq!(s.cpus, vec![Some(0), Some(1)]);
+        assert!(
+            (s.stalled_share - 4.5 / 200.0).abs() < 1e-9,
+            "{}",
+            s.stalled_share
+        );
+    }
+
+    #[test]
+    fn stalls_of_both_cpus_at_once_are_covered_once() {
+        let r = HostRecord {
+            cpus: vec![
+                cpu(0, &[(10_000_000, 4_000_000)]),
+                cpu(1, &[(11_000_000, 4_000_000), (30_000_000, 2_000_000)]),
+            ],
+        };
+        // 10..15 ms and 30..32 ms: 7 ms of 100.
+        let s = r.stalls(0, 100_000_000);
+        assert_eq!(s.stalls, 3);
+        assert!((s.stalled_share - 0.07).abs() < 1e-9, "{}", s.stalled_share);
+        // A stall running past the window counts only inside it.
+        assert!((r.stalls(0, 12_000_000).stalled_share - 2.0 / 12.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_host_witness_watches_every_cpu_pinned_to_each() {
+        let allowed = dynreg_bb::cpus::allowed().unwrap();
+        let w = HostWitness::start(WitnessOptions {
+            expected_ns: 100_000_000,
+            ..WitnessOptions::NORMAL
+        });
+        let start = now_ns();
+        while now_ns() < start + 20_000_000 {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let r = w.stop();
+        let watched: Vec<Option<usize>> = r.cpus.iter().map(|c| c.cpu).collect();
+        assert_eq!(
+            watched,
+            allowed.iter().map(|&c| Some(c)).collect::<Vec<_>>()
+        );
+        assert!(r.cpus.iter().all(|c| !c.wakes.is_empty()));
+        // The test thread's own affinity is untouched.
+        assert_eq!(dynreg_bb::cpus::allowed().unwrap(), allowed);
     }
 
     #[test]

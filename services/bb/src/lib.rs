@@ -4,6 +4,7 @@
 //! - [`clock`]: `CLOCK_MONOTONIC` (the time base of every timeline), the process's CPU time,
 //!   and wall-clock Unix time;
 //! - [`utc`]: a Unix time as a UTC calendar date and time, and its text forms;
+//! - [`cpus`]: the CPUs a thread may run on, and pinning it;
 //! - [`backoff`]: an exponential backoff (doubling delays up to a maximum);
 //! - [`numbers`]: comma-separated number arguments (`x,y,z,rx,ry,rz` poses, joint lists);
 //! - [`privileges`]: this process's resource limits and capabilities;
@@ -12,6 +13,7 @@
 
 pub mod backoff;
 pub mod clock;
+pub mod cpus;
 pub mod numbers;
 pub mod privileges;
 pub mod process;

@@ -1,11 +1,14 @@
 //! Whose miss is it: a round's lags above the period and the gate's stale-input holds set
-//! against the host's own stalls, seen by a witness thread at a real-time priority above
-//! every stage (`dynreg_analysis::witness`). A miss that overlaps a stall of the witness is
-//! the machine's (a top-priority thread did not run either); one that does not is dynreg's.
+//! against the host's own stalls, seen by a witness thread on each CPU at a real-time
+//! priority above every stage (`dynreg_analysis::witness`). A miss that overlaps a stall of
+//! any CPU's witness is the machine's (a top-priority thread did not run there either); one
+//! that does not is dynreg's. Which CPU the late stage was on is not recorded, so a miss of
+//! dynreg's own that falls in a stall of the other CPU is counted as the host's: the report
+//! gives the share of the window some CPU was stalled, the chance of that.
 
 use serde::Serialize;
 
-use dynreg_analysis::witness::{HOST_STALL_NS, HostStalls, WitnessRecord};
+use dynreg_analysis::witness::{HOST_STALL_NS, HostRecord, HostStalls};
 
 use crate::trace::Window;
 
@@ -18,7 +21,7 @@ pub const WITNESS_PRIORITY: i32 = 50;
 pub struct HostAttribution {
     /// The witness over the round's window.
     pub witness: HostStalls,
-    /// Of the lags above the period, those during which the witness stalled too.
+    /// Of the lags above the period, those during which a CPU's witness stalled too.
     pub over_period_in_stalls: u64,
     /// Of the commands held for stale input, those whose missing input span (the hold's
     /// `hold_span_ns` before it) overlaps a stall.
@@ -29,7 +32,7 @@ pub struct HostAttribution {
 /// lags above the period, `stale_holds` when the gate published each stale-input hold, and
 /// `hold_span_ns` how long input was missing before such a hold is sent.
 pub fn attribute(
-    record: &WitnessRecord,
+    record: &HostRecord,
     window: Window,
     late: &[(u64, u64)],
     stale_holds: &[u64],
@@ -48,16 +51,19 @@ pub fn attribute(
 }
 
 impl HostAttribution {
-    /// `; the host stalled N times (witness max M µs): a of the lags above the period, b of
-    /// the stale-input holds in a stall`, for a report line.
+    /// `; the host stalled a CPU N times (witnesses, max M µs late, share S): a of the lags
+    /// above the period, b of the stale-input holds in a stall`, for a report line.
     pub fn to_text(&self, over_period: u64, stale_holds: u64) -> String {
         let w = &self.witness;
         let max = w.late_us.max.map_or("-".to_owned(), |m| format!("{m:.0}"));
         let mut s = format!(
-            "; the host stalled {} times (a {} witness {} µs late at most)",
+            "; the host stalled a CPU {} times ({} {} witnesses, one per CPU, {} µs late at \
+             most; a CPU stalled {:.1} % of the window)",
             w.stalls,
+            w.cpus.len(),
             if w.fifo { "SCHED_FIFO" } else { "normal" },
-            max
+            max,
+            w.stalled_share * 100.0
         );
         if over_period > 0 {
             s += &format!(
@@ -78,7 +84,7 @@ impl HostAttribution {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dynreg_analysis::witness::Wake;
+    use dynreg_analysis::witness::{Wake, WitnessRecord};
 
     #[test]
     fn a_miss_in_a_stall_is_the_hosts_and_one_outside_is_dynregs() {
@@ -89,10 +95,12 @@ mod tests {
                 late_ns: if k == 100 { 4_500_000 } else { 20_000 },
             })
             .collect();
-        let record = WitnessRecord {
-            fifo: true,
-            cpu: None,
-            wakes,
+        let record = HostRecord {
+            cpus: vec![WitnessRecord {
+                fifo: true,
+                cpu: Some(1),
+                wakes,
+            }],
         };
         let window = Window {
             start_ns: 0,
@@ -108,7 +116,8 @@ mod tests {
         assert_eq!(a.witness.stalls, 1);
         let text = a.to_text(2, 2);
         assert!(
-            text.contains("stalled 1 times")
+            text.contains("stalled a CPU 1 times")
+                && text.contains("a CPU stalled 2.2 % of the window")
                 && text.contains("1 of the 2 above the period")
                 && text.contains("1 of the 2 stale-input holds"),
             "{text}"

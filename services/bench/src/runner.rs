@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use dynreg_analysis::witness::{Witness, WitnessOptions, WitnessRecord};
+use dynreg_analysis::witness::{HostRecord, HostWitness, WitnessOptions};
 use dynreg_messages::ProcessKind;
 use dynreg_runtime::clock::now_ns;
 
@@ -78,9 +78,10 @@ fn sleep_s(s: f64) {
     std::thread::sleep(Duration::from_secs_f64(s.max(0.0)));
 }
 
-/// A witness of the host for a window of about `seconds` (docs/realtime.md: whose miss).
-fn witness(seconds: f64) -> Witness {
-    Witness::start(WitnessOptions {
+/// A witness of the host on each CPU for a window of about `seconds` (docs/realtime.md:
+/// whose miss).
+fn witness(seconds: f64) -> HostWitness {
+    HostWitness::start(WitnessOptions {
         period_ns: 1_000_000,
         fifo_priority: Some(WITNESS_PRIORITY),
         cpu: None,
@@ -340,7 +341,7 @@ impl Runner {
     /// A pipeline round's misses against the witness.
     fn attribute(
         &self,
-        host: &WitnessRecord,
+        host: &HostRecord,
         window: Window,
         run: &recorded::RecordedRun,
         period_us: u32,
