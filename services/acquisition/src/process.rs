@@ -5,7 +5,7 @@
 use dynreg_messages::model::model_from_chain;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{DigitizerModel, Health, JointSample, ModelOrigin, SampleQuality, Truth};
-use dynreg_runtime::process::{Process, Start};
+use dynreg_runtime::process::{Process, Start, enter_realtime};
 use dynreg_runtime::{ExitReason, Failure, PortsError, TopicPublisher, now_ns};
 
 use crate::source_select::{SourceArgs, open_source};
@@ -18,6 +18,7 @@ pub fn run(start: Start, args: &SourceArgs) -> Result<ExitReason, Failure> {
         shutdown,
         ports,
         mut heartbeat,
+        realtime,
         ..
     } = start.open_realtime(&config.realtime)?;
     let mut source = open_source(args, start.config_path(), &config, &ports)?;
@@ -34,6 +35,9 @@ pub fn run(start: Start, args: &SourceArgs) -> Result<ExitReason, Failure> {
     heartbeat.status_mut().mode = source.kind().code();
     heartbeat.status_mut().session = stamper.session();
     heartbeat.status_mut().period_ns = source.period_ns().unwrap_or(0);
+    // Everything is open: from here on at the plan's priority (opening ran normally
+    // scheduled, so a starting stage never held a CPU against the running ones).
+    enter_realtime(realtime, &mut heartbeat);
     tracing::info!(
         session = format!("{:016x}", stamper.session()),
         source = source.kind().name(),

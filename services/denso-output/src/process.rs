@@ -9,7 +9,7 @@ use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, Feedback, Health, OutputMode, OutputStatus, qos};
 use dynreg_runtime::heartbeat::Heartbeat;
-use dynreg_runtime::process::{Process, Start, pacing};
+use dynreg_runtime::process::{Process, Start, enter_realtime, pacing};
 use dynreg_runtime::wake::{Flow, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, PortsError, TopicPublisher, now_ns};
 
@@ -77,6 +77,7 @@ pub fn run(start: Start, overrides: &Overrides) -> Result<ExitReason, Failure> {
         shutdown,
         ports,
         mut heartbeat,
+        realtime,
         ..
     } = start.open_realtime(&config.realtime)?;
     let commands = ports.subscriber::<Command>(Topic::Command, qos::STAGE_SUBSCRIBER_BUFFER)?;
@@ -85,6 +86,9 @@ pub fn run(start: Start, overrides: &Overrides) -> Result<ExitReason, Failure> {
     let mut out = StageOutput::with_capacity(qos::STAGE_SUBSCRIBER_BUFFER + 4);
     stage.start(link.as_mut(), &now_ns, &mut out);
     publish(&feedback, &mut out, &mut heartbeat)?;
+    // Everything is open: from here on at the plan's priority (opening ran normally
+    // scheduled, so a starting stage never held a CPU against the running ones).
+    enter_realtime(realtime, &mut heartbeat);
     tracing::info!(mode = mode.name(), address = %output_config.address, "running");
 
     let mut last_input_ns = 0u64;

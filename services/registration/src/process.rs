@@ -10,7 +10,7 @@ use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{
     Command, ControlOp, DigitizerModel, Feedback, Health, JointSample, ModelOrigin, Target, qos,
 };
-use dynreg_runtime::process::{Process, Start, pacing};
+use dynreg_runtime::process::{Process, Start, enter_realtime, pacing};
 use dynreg_runtime::wake::{Flow, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, PortsError, now_ns};
 
@@ -30,6 +30,7 @@ pub fn run(start: Start, store: Option<PathBuf>) -> Result<ExitReason, Failure> 
         shutdown,
         ports,
         mut heartbeat,
+        realtime,
         ..
     } = start.open_realtime(&config.realtime)?;
     let joints = ports.subscriber::<JointSample>(Topic::Joints, qos::STAGE_SUBSCRIBER_BUFFER)?;
@@ -45,6 +46,9 @@ pub fn run(start: Start, store: Option<PathBuf>) -> Result<ExitReason, Failure> 
     let commands = ports.polled_subscriber::<Command>(Topic::Command, 64)?;
     let targets = ports.publisher::<Target>(Topic::Target)?;
     let control = ports.control_server(ControlService::Registration)?;
+    // Everything is open: from here on at the plan's priority (opening ran normally
+    // scheduled, so a starting stage never held a CPU against the running ones).
+    enter_realtime(realtime, &mut heartbeat);
     tracing::info!("running");
 
     // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.

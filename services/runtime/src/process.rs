@@ -19,7 +19,7 @@ use crate::args::ProcessArgs;
 use crate::exit::{ExitReason, Failure, run_process};
 use crate::heartbeat::Heartbeat;
 use crate::ports::Ports;
-use crate::realtime::Scheduled;
+use crate::realtime::{Prepared, Scheduled};
 use crate::signals::Shutdown;
 use crate::wake::Pacing;
 
@@ -73,10 +73,11 @@ impl Start {
         self.open_scheduled(None)
     }
 
-    /// Opens a pipeline stage: as [`Start::open`], scheduled as `[realtime]` says at the
-    /// kind's priority ([`crate::realtime::apply`]: `SCHED_FIFO`, locked memory) before its
-    /// ports are opened, so they are mapped into locked memory; the heartbeat says how it
-    /// ended up scheduled.
+    /// Opens a pipeline stage: as [`Start::open`], prepared for real time as `[realtime]`
+    /// says ([`crate::realtime::prepare`]: locked memory, timer slack, CPUs) before its
+    /// ports are opened, so they are mapped into locked memory. It is still normally
+    /// scheduled: the stage calls [`enter_realtime`] with [`Process::realtime`] once it has
+    /// opened everything, as its loop begins, and the heartbeat says how it ended up.
     pub fn open_realtime(&self, realtime: &RealtimeConfig) -> Result<Process, Failure> {
         self.open_scheduled(Some(realtime))
     }
@@ -84,23 +85,24 @@ impl Start {
     fn open_scheduled(&self, realtime: Option<&RealtimeConfig>) -> Result<Process, Failure> {
         let instance = self.instance()?;
         let shutdown = Shutdown::install()?;
-        let scheduled = match (self.kind.realtime_priority(), realtime) {
+        let realtime = match (self.kind.realtime_priority(), realtime) {
             (Some(priority), Some(config)) => {
-                crate::realtime::apply(self.kind.name(), priority, config)
+                crate::realtime::prepare(self.kind.name(), priority, config)
             }
-            _ => Scheduled::NORMAL,
+            _ => Prepared::NORMAL,
         };
         let ports = Ports::new(instance.clone(), self.kind.name())?;
         let mut heartbeat = Heartbeat::new(&ports, self.kind)?;
         let status = heartbeat.status_mut();
-        status.scheduling = scheduled.scheduling.code();
-        status.rt_priority = scheduled.priority;
+        status.scheduling = Scheduled::NORMAL.scheduling.code();
+        status.rt_priority = 0;
         Ok(Process {
             kind: self.kind,
             instance,
             shutdown,
             ports,
             heartbeat,
+            realtime,
         })
     }
 }
@@ -118,6 +120,20 @@ pub struct Process {
     pub ports: Ports,
     /// Its status on `<instance>/status`.
     pub heartbeat: Heartbeat,
+    /// Real time as prepared at the open, not yet entered ([`enter_realtime`]).
+    pub realtime: Prepared,
+}
+
+/// Enters real time as prepared at the open ([`Prepared::enter`]) and says in the
+/// heartbeat how the stage ended up scheduled. A stage calls it once, after its ports and
+/// logic are open, as its loop begins: everything before ran at normal priority, so a
+/// starting or restarting stage never holds a CPU against the running ones.
+pub fn enter_realtime(realtime: Prepared, heartbeat: &mut Heartbeat) -> Scheduled {
+    let scheduled = realtime.enter();
+    let status = heartbeat.status_mut();
+    status.scheduling = scheduled.scheduling.code();
+    status.rt_priority = scheduled.priority;
+    scheduled
 }
 
 /// How a stage paced by the pipeline's samples waits for them (`[wake]`): the event wait,

@@ -49,10 +49,29 @@ pub fn wanted(env: Option<&str>, enabled: bool) -> bool {
     }
 }
 
-/// Schedules this process as `config` says for a stage of `priority` (1..=99; the plan's,
-/// replaced by `DYNREG_RT_PRIORITY` when the supervisor set it): `SCHED_FIFO`, the minimal
-/// timer slack, the CPUs of `[realtime] cpus`, and locked, pre-faulted memory.
-pub fn apply(stage: &str, priority: i32, config: &RealtimeConfig) -> Scheduled {
+/// A stage made ready for real time at normal priority, not yet real-time: what
+/// [`prepare`] did, and the priority [`Prepared::enter`] will ask for.
+///
+/// Why two steps: a stage's start (locking and pre-faulting its memory, mapping its ports'
+/// segments into locked memory, building its logic) costs tens of milliseconds of CPU in
+/// the kernel. Done at `SCHED_FIFO`, it held a CPU against the running stages of equal
+/// priority: starting a second set, or restarting one stage, stalled the running
+/// acquisition for up to 99 ms (docs/realtime.md, "whose miss"). So a stage starts at
+/// normal priority and enters real time when its loop begins.
+#[derive(Debug)]
+#[must_use = "a prepared stage runs at normal priority until it enters real time"]
+pub struct Prepared {
+    stage: &'static str,
+    /// The `SCHED_FIFO` priority to ask for (`None`: real time not wanted).
+    priority: Option<i32>,
+    memory_locked: bool,
+}
+
+/// Prepares this process for real time as `config` says for a stage of `priority` (1..=99;
+/// the plan's, replaced by `DYNREG_RT_PRIORITY` when the supervisor set it), at normal
+/// priority: the minimal timer slack, the CPUs of `[realtime] cpus`, and locked,
+/// pre-faulted memory (present and future: the ports opened after it are mapped locked).
+pub fn prepare(stage: &'static str, priority: i32, config: &RealtimeConfig) -> Prepared {
     let priority = std::env::var(RT_PRIORITY_ENV)
         .ok()
         .and_then(|v| v.trim().parse::<i32>().ok())
@@ -61,23 +80,9 @@ pub fn apply(stage: &str, priority: i32, config: &RealtimeConfig) -> Scheduled {
     let env = std::env::var(REALTIME_ENV).ok();
     if !wanted(env.as_deref(), config.enabled) {
         tracing::info!(stage, "normal scheduling ([realtime] enabled = false)");
-        return Scheduled::NORMAL;
-    }
-    let param = libc::sched_param {
-        sched_priority: priority,
-    };
-    // SAFETY: plain syscall on this process (pid 0) with a valid sched_param.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc != 0 {
-        let e = std::io::Error::last_os_error();
-        tracing::warn!(
+        return Prepared {
             stage,
-            priority,
-            "real-time scheduling refused ({e}); running with normal priority (docs/realtime.md)"
-        );
-        return Scheduled {
-            scheduling: Scheduling::Refused,
-            priority: 0,
+            priority: None,
             memory_locked: false,
         };
     }
@@ -88,12 +93,88 @@ pub fn apply(stage: &str, priority: i32, config: &RealtimeConfig) -> Scheduled {
         pin(stage, &config.cpus);
     }
     let memory_locked = config.lock_memory && lock_memory(stage);
-    tracing::info!(stage, priority, memory_locked, "running with SCHED_FIFO");
-    Scheduled {
-        scheduling: Scheduling::Fifo,
-        priority: priority as u32,
+    Prepared {
+        stage,
+        priority: Some(priority),
         memory_locked,
     }
+}
+
+impl Prepared {
+    /// A process that never asks (the recorder, the viewers, the tools).
+    pub const NORMAL: Prepared = Prepared {
+        stage: "",
+        priority: None,
+        memory_locked: false,
+    };
+
+    /// Switches this process, every thread of it, to `SCHED_FIFO` at the prepared priority,
+    /// when real time is wanted: call it once everything is open, as the loop begins
+    /// (threads started at the open, such as the MicroScribe reader, switch too; threads
+    /// started later inherit it). A refusal is one warning, and the stage runs on at normal
+    /// priority.
+    pub fn enter(self) -> Scheduled {
+        let Some(priority) = self.priority else {
+            return Scheduled::NORMAL;
+        };
+        let stage = self.stage;
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on this process (pid 0) with a valid sched_param.
+        let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if rc != 0 {
+            let e = std::io::Error::last_os_error();
+            tracing::warn!(
+                stage,
+                priority,
+                "real-time scheduling refused ({e}); running with normal priority (docs/realtime.md)"
+            );
+            return Scheduled {
+                scheduling: Scheduling::Refused,
+                priority: 0,
+                memory_locked: self.memory_locked,
+            };
+        }
+        // The policy is per thread: the others follow the one that was granted it. One that
+        // ended meanwhile is not an error.
+        let others = other_threads();
+        for &tid in &others {
+            // SAFETY: as above, for a thread of this process.
+            if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } != 0 {
+                let e = std::io::Error::last_os_error();
+                if e.raw_os_error() != Some(libc::ESRCH) {
+                    tracing::warn!(stage, tid, "a thread stays normally scheduled ({e})");
+                }
+            }
+        }
+        let memory_locked = self.memory_locked;
+        tracing::info!(
+            stage,
+            priority,
+            memory_locked,
+            threads = others.len() + 1,
+            "running with SCHED_FIFO"
+        );
+        Scheduled {
+            scheduling: Scheduling::Fifo,
+            priority: priority as u32,
+            memory_locked,
+        }
+    }
+}
+
+/// The ids of this process's threads other than the calling one (`/proc/self/task`).
+fn other_threads() -> Vec<libc::pid_t> {
+    // SAFETY: gettid takes no arguments.
+    let me = unsafe { libc::gettid() };
+    std::fs::read_dir("/proc/self/task")
+        .map(|dir| {
+            dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<libc::pid_t>().ok())
+                .filter(|&tid| tid != me)
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 fn pin(stage: &str, cpus: &[u32]) {
@@ -155,6 +236,38 @@ fn prefault_stack() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_other_threads_are_listed_without_the_caller() {
+        let (ready, wait) = std::sync::mpsc::channel();
+        let (done, finish) = std::sync::mpsc::channel::<()>();
+        let helper = std::thread::spawn(move || {
+            // SAFETY: gettid takes no arguments.
+            ready.send(unsafe { libc::gettid() }).unwrap();
+            let _ = finish.recv();
+        });
+        let helper_tid = wait.recv().unwrap();
+        let others = other_threads();
+        // SAFETY: gettid takes no arguments.
+        let me = unsafe { libc::gettid() };
+        assert!(
+            others.contains(&helper_tid),
+            "{others:?} lacks {helper_tid}"
+        );
+        assert!(!others.contains(&me));
+        done.send(()).unwrap();
+        helper.join().unwrap();
+    }
+
+    #[test]
+    fn a_stage_with_real_time_off_is_prepared_normal_and_enters_nothing() {
+        let off = RealtimeConfig {
+            enabled: false,
+            ..RealtimeConfig::default()
+        };
+        let prepared = prepare("test", 20, &off);
+        assert_eq!(prepared.enter(), Scheduled::NORMAL);
+    }
 
     #[test]
     fn the_environment_overrides_the_configuration_either_way() {

@@ -9,7 +9,7 @@ use dynreg_config::commissioning::ArmPermit;
 use dynreg_kinematics::ik::RobotIk;
 use dynreg_messages::service::{ControlService, Topic};
 use dynreg_messages::{Command, ControlOp, Feedback, GateState, Health, Target, Text, qos};
-use dynreg_runtime::process::{Process, Start, pacing};
+use dynreg_runtime::process::{Process, Start, enter_realtime, pacing};
 use dynreg_runtime::wake::{Flow, STEP_BOUND, paced_loop};
 use dynreg_runtime::{ExitReason, Failure, PortsError, now_ns};
 
@@ -43,6 +43,7 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
         shutdown,
         ports,
         mut heartbeat,
+        realtime,
         ..
     } = start.open_realtime(&config.realtime)?;
     let targets = ports.subscriber::<Target>(Topic::Target, qos::STAGE_SUBSCRIBER_BUFFER)?;
@@ -52,6 +53,9 @@ pub fn run(start: Start) -> Result<ExitReason, Failure> {
         ports.polled_subscriber::<Feedback>(Topic::Feedback, qos::STAGE_SUBSCRIBER_BUFFER)?;
     let commands = ports.publisher::<Command>(Topic::Command)?;
     let control = ports.control_server(ControlService::Gate)?;
+    // Everything is open: from here on at the plan's priority (opening ran normally
+    // scheduled, so a starting stage never held a CPU against the running ones).
+    enter_realtime(realtime, &mut heartbeat);
     tracing::info!(state = %gate.state(), mode = %gate.mode(), "running");
 
     // `[wake]`: the event wait, or the opt-in low-latency poll before each input is due.

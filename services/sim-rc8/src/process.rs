@@ -71,17 +71,11 @@ pub fn run(options: &Options) -> Result<(), ProcessError> {
     // Under `dynreg up`: SIGTERM (the clean stop below) when the supervisor dies.
     let supervisor = parent::exit_with_supervisor()?;
     let settings = options.load()?;
-    // Before any thread starts, so the server's threads inherit it.
-    if let Some(priority) = dynreg_messages::ProcessKind::SimRc8.realtime_priority() {
-        let scheduled = dynreg_runtime::realtime::apply("sim-rc8", priority, &settings.realtime);
-        // Its own log has no tracing subscriber: the one warning goes to stderr.
-        if scheduled.scheduling == dynreg_messages::Scheduling::Refused {
-            eprintln!(
-                "dynreg-sim-rc8: real-time scheduling refused; running with normal priority \
-                 (docs/realtime.md)"
-            );
-        }
-    }
+    // Prepared (memory locked) at normal priority before any thread starts; real time is
+    // entered once the server is up, for every thread (docs/realtime.md).
+    let realtime = dynreg_messages::ProcessKind::SimRc8
+        .realtime_priority()
+        .map(|priority| dynreg_runtime::realtime::prepare("sim-rc8", priority, &settings.realtime));
     let sim = SimController::new(settings.sim).map_err(ProcessError::Build)?;
     let (tx, rx) = mpsc::channel();
     ctrlc::set_handler(move || {
@@ -93,6 +87,15 @@ pub fn run(options: &Options) -> Result<(), ProcessError> {
         .truth
         .map(|instance| TruthPublisher::start(sim.clone(), instance));
     let mut serving = Serving::start(sim, settings.transports, settings.listen)?;
+    if let Some(realtime) = realtime {
+        // Its own log has no tracing subscriber: the one warning goes to stderr.
+        if realtime.enter().scheduling == dynreg_messages::Scheduling::Refused {
+            eprintln!(
+                "dynreg-sim-rc8: real-time scheduling refused; running with normal priority \
+                 (docs/realtime.md)"
+            );
+        }
+    }
     // Until SIGINT/SIGTERM, checking for a servo error and a disconnect every 20 ms.
     while let Err(mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(POLL) {
         if SERVO_ERROR.swap(false, Ordering::SeqCst) {

@@ -60,11 +60,14 @@ fn run(args: Args) -> Result<(), udp::UdpError> {
         Role::Relay { .. } => "relay",
         Role::Sink { .. } => "sink",
     };
-    dynreg_runtime::realtime::apply(
+    // Its start is a socket and a buffer: entered at once (a stage enters after opening
+    // its ports, whose mapping is the costly part).
+    let _ = dynreg_runtime::realtime::prepare(
         name,
         udp::stand_in_for(name),
         &dynreg_config::realtime::RealtimeConfig::default(),
-    );
+    )
+    .enter();
     match args.role {
         Role::Source {
             to,
