@@ -41,9 +41,11 @@ fn read_port(child: &mut Child, name: &str) -> Result<u16, BenchError> {
 
 impl UdpChain {
     /// Starts the chain in `dir` (records and logs there): `seconds` of samples every
-    /// `period_us`.
+    /// `period_us`, each process scheduled by the `[realtime]` of `config` (the pipeline's
+    /// configuration), so that both chains run on the same CPUs at the same priorities.
     pub fn start(
         udp_bin: &Path,
+        config: &Path,
         dir: &Path,
         period_us: u32,
         seconds: f64,
@@ -70,6 +72,7 @@ impl UdpChain {
             // compared at the same priority (both real-time, or neither: `[realtime]`,
             // `DYNREG_REALTIME`).
             c.env(RT_PRIORITY_ENV, udp::stand_in_for(name).to_string());
+            c.arg("--config").arg(config);
             c.args(&args)
                 .stdin(Stdio::null())
                 .stdout(if announces {

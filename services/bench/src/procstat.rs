@@ -77,6 +77,29 @@ pub fn read(pid: u32) -> Option<CpuTicks> {
     parse_stat(&text).ok()
 }
 
+/// Context switches in one `/proc/PID/task/TID/status`: `voluntary_ctxt_switches` (it slept:
+/// one per wake-up) plus `nonvoluntary_ctxt_switches` (it was preempted). `None` without both.
+pub fn parse_switches(status: &str) -> Option<u64> {
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name)?.trim().parse::<u64>().ok())
+    };
+    Some(field("voluntary_ctxt_switches:")? + field("nonvoluntary_ctxt_switches:")?)
+}
+
+/// Context switches of every thread of process `pid` so far (`None` when it is gone): a
+/// stage woken once per sample and never preempted makes one per sample.
+pub fn read_switches(pid: u32) -> Option<u64> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    let mut total = 0;
+    for task in tasks.flatten() {
+        let text = std::fs::read_to_string(task.path().join("status")).ok()?;
+        total += parse_switches(&text)?;
+    }
+    Some(total)
+}
+
 /// Clock ticks per second.
 pub fn ticks_per_second() -> u64 {
     // SAFETY: sysconf has no preconditions.
@@ -127,6 +150,21 @@ mod tests {
                 value: "x".into()
             })
         );
+    }
+
+    #[test]
+    fn switches_are_voluntary_plus_preempted_and_need_both_lines() {
+        let status = "Name:\tdynreg-safety\nState:\tS (sleeping)\n\
+                      voluntary_ctxt_switches:\t5003\nnonvoluntary_ctxt_switches:\t12\n";
+        assert_eq!(parse_switches(status), Some(5015));
+        assert_eq!(parse_switches("voluntary_ctxt_switches:\t5003\n"), None);
+        assert_eq!(
+            parse_switches("voluntary_ctxt_switches: x\nnonvoluntary_ctxt_switches: 1"),
+            None
+        );
+        // This very process has a status with both lines.
+        assert!(read_switches(std::process::id()).is_some());
+        assert_eq!(read_switches(u32::MAX), None);
     }
 
     #[test]

@@ -98,6 +98,10 @@ pub struct StageCpu {
     pub ticks: u64,
     /// Length of the windows summed, s.
     pub seconds: f64,
+    /// Context switches of all its threads per sample period (`/proc/PID/task/*/status`): a
+    /// stage woken once per sample, never preempted, makes 1; more is an extra wake-up or a
+    /// preemption per sample.
+    pub switches_per_sample: f64,
 }
 
 /// One stage's system calls per sample.
@@ -252,6 +256,14 @@ fn syscalls_table(out: &mut String, title: &str, rows: &[StageSyscalls]) {
     }
 }
 
+fn switches_line(out: &mut String, title: &str, rows: &[StageCpu]) {
+    let cells: Vec<String> = rows
+        .iter()
+        .map(|c| format!("{} {:.2}", c.stage, c.switches_per_sample))
+        .collect();
+    let _ = writeln!(out, "{title:<10} {}", cells.join(", "));
+}
+
 fn cpu_line(out: &mut String, title: &str, rows: &[StageCpu]) {
     let cells: Vec<String> = rows
         .iter()
@@ -336,6 +348,12 @@ impl Report {
         );
         cpu_line(&mut out, "baseline", &self.baseline_cpu);
         cpu_line(&mut out, "pipeline", &self.pipeline_cpu);
+        let _ = writeln!(
+            out,
+            "context switches per sample (1: one wake-up per sample, never preempted):"
+        );
+        switches_line(&mut out, "baseline", &self.baseline_cpu);
+        switches_line(&mut out, "pipeline", &self.pipeline_cpu);
         let _ = writeln!(
             out,
             "\nsystem calls per sample (strace -c -f, one stage at a time, separate rounds):"
@@ -484,6 +502,7 @@ mod tests {
                 percent: 2.5,
                 ticks: 25,
                 seconds: 10.0,
+                switches_per_sample: 1.02,
             }],
             baseline_syscalls: vec![],
             pipeline_syscalls: vec![StageSyscalls {
@@ -542,6 +561,7 @@ mod tests {
         assert!(line("  drill tip").contains("rms 0.038 mm, max 0.131 mm over 1250 points"));
         assert!(line("pair 1").contains("2.00"));
         assert!(text.contains("safety 2.5"));
+        assert!(text.contains("safety 1.02"), "{text}");
         assert!(text.contains("strace: attach: not permitted"));
         assert!(
             text.lines()

@@ -19,7 +19,7 @@ use crate::error::{BenchError, io};
 use crate::events::restart_backoffs_ms;
 use crate::host::{HostAttribution, WITNESS_PRIORITY, attribute};
 use crate::pipeline::{Output, PipelineOptions, PipelineSet};
-use crate::procstat::{self, CpuTicks};
+use crate::procstat;
 use crate::recorded;
 use crate::report::{
     Report, Restart, Round, Side, StageCpu, StageSyscalls, SweepPoint, TrackingRound,
@@ -89,56 +89,85 @@ fn witness(seconds: f64) -> Witness {
 }
 
 /// Named processes' CPU ticks over a window of `seconds` from now.
-fn cpu_window(pids: &[(String, u32)], seconds: f64) -> (Window, Vec<(String, u64)>) {
-    let before: Vec<Option<CpuTicks>> = pids.iter().map(|(_, p)| procstat::read(*p)).collect();
+fn cpu_window(pids: &[(String, u32)], seconds: f64) -> (Window, Vec<StageUse>) {
+    let read = |pid: u32| (procstat::read(pid), procstat::read_switches(pid));
+    let before: Vec<_> = pids.iter().map(|(_, p)| read(*p)).collect();
     let start_ns = now_ns();
     sleep_s(seconds);
     let end_ns = now_ns();
     let used = pids
         .iter()
         .zip(before)
-        .map(|((name, pid), b)| {
-            let ticks = match (b, procstat::read(*pid)) {
+        .map(|((name, pid), (b, bs))| {
+            let (a, a_s) = read(*pid);
+            let ticks = match (b, a) {
                 (Some(b), Some(a)) => a.since(&b).total(),
                 _ => 0,
             };
-            (name.clone(), ticks)
+            let switches = match (bs, a_s) {
+                (Some(b), Some(a)) => a.saturating_sub(b),
+                _ => 0,
+            };
+            StageUse {
+                name: name.clone(),
+                ticks,
+                switches,
+            }
         })
         .collect();
     (Window { start_ns, end_ns }, used)
 }
 
-/// CPU ticks summed per process name over several windows.
+/// What one process used over one window: CPU ticks and context switches.
+#[derive(Debug, Clone)]
+struct StageUse {
+    name: String,
+    ticks: u64,
+    switches: u64,
+}
+
+/// CPU ticks and context switches summed per process name over several windows.
 #[derive(Debug, Default)]
 struct CpuSum {
     ticks: BTreeMap<String, u64>,
+    switches: BTreeMap<String, u64>,
     order: Vec<String>,
     seconds: f64,
 }
 
 impl CpuSum {
-    fn add(&mut self, w: Window, used: &[(String, u64)]) {
+    fn add(&mut self, w: Window, used: &[StageUse]) {
         self.seconds += w.len_ns() as f64 / 1e9;
-        for (name, t) in used {
-            if !self.ticks.contains_key(name) {
-                self.order.push(name.clone());
+        for u in used {
+            if !self.ticks.contains_key(&u.name) {
+                self.order.push(u.name.clone());
             }
-            *self.ticks.entry(name.clone()).or_default() += t;
+            *self.ticks.entry(u.name.clone()).or_default() += u.ticks;
+            *self.switches.entry(u.name.clone()).or_default() += u.switches;
         }
     }
 
-    fn rows(&self) -> Vec<StageCpu> {
+    /// One row per process; `period_us`: the sample period of the windows, for the
+    /// switches per sample.
+    fn rows(&self, period_us: u32) -> Vec<StageCpu> {
         let hz = procstat::ticks_per_second();
         let ns = (self.seconds * 1e9) as u64;
+        let samples = self.seconds * 1e6 / f64::from(period_us.max(1));
         self.order
             .iter()
             .map(|name| {
                 let ticks = self.ticks[name];
+                let switches = self.switches.get(name).copied().unwrap_or(0);
                 StageCpu {
                     stage: name.clone(),
                     percent: procstat::percent_of_core(ticks, hz, ns),
                     ticks,
                     seconds: self.seconds,
+                    switches_per_sample: if samples > 0.0 {
+                        switches as f64 / samples
+                    } else {
+                        0.0
+                    },
                 }
             })
             .collect()
@@ -152,7 +181,7 @@ type Traced = (String, Result<(Window, strace::SyscallCounts), String>);
 struct RoundData {
     result: WindowResult,
     window: Window,
-    cpu: Vec<(String, u64)>,
+    cpu: Vec<StageUse>,
     /// The gate's commands held for stale input in the window (0 for the UDP chain).
     stale_holds: u64,
     /// Its misses set against the host's stalls.
@@ -313,6 +342,7 @@ impl Runner {
         let warmup = self.options.warmup_seconds;
         let chain = UdpChain::start(
             &self.options.udp_bin,
+            &self.options.config,
             &dir,
             period_us,
             warmup + seconds + 0.5,
@@ -450,7 +480,7 @@ impl Runner {
         let o = &self.options;
         let seconds =
             o.warmup_seconds + baseline::STAGES.len() as f64 * (o.strace_seconds + 1.5) + 1.0;
-        let chain = UdpChain::start(&o.udp_bin, &dir, LATENCY_PERIOD_US, seconds)?;
+        let chain = UdpChain::start(&o.udp_bin, &o.config, &dir, LATENCY_PERIOD_US, seconds)?;
         sleep_s(o.warmup_seconds);
         let pids: Vec<(String, u32)> = chain
             .pids()
@@ -628,7 +658,7 @@ impl Runner {
                     expected: r.result.expected,
                     lost: r.result.lost,
                     e2e_us: r.result.latencies.summary(),
-                    cpu: c.rows(),
+                    cpu: c.rows(period_us),
                 });
             }
         }
@@ -661,8 +691,8 @@ impl Runner {
             pipeline_e2e_us: p,
             ratio: p.zip(b).map(|(p, b)| p.ratio_to(&b)),
             paired_ratios,
-            baseline_cpu: cpu[0].rows(),
-            pipeline_cpu: cpu[1].rows(),
+            baseline_cpu: cpu[0].rows(LATENCY_PERIOD_US),
+            pipeline_cpu: cpu[1].rows(LATENCY_PERIOD_US),
             baseline_syscalls,
             pipeline_syscalls,
             sweep,

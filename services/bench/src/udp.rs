@@ -99,6 +99,9 @@ pub enum UdpError {
         /// Why.
         source: std::io::Error,
     },
+    /// The pipeline's configuration, whose `[realtime]` schedules the chain, was refused.
+    #[error("{0}")]
+    Config(String),
     /// A record line is not `seq t_sample_ns [t_end_ns]`.
     #[error("{path}: line {line}: expected numbers \"seq t_sample_ns [t_end_ns]\"")]
     BadRecord {
@@ -302,6 +305,20 @@ pub fn stand_in_for(name: &str) -> i32 {
     kind.realtime_priority().unwrap_or(1)
 }
 
+/// How a process of the chain is scheduled: by the `[realtime]` of the pipeline's
+/// configuration `config` (enabled, CPUs, locked memory: the two chains compared on the same
+/// CPUs), or by the defaults without one.
+pub fn realtime_of(
+    config: Option<&Path>,
+) -> Result<dynreg_config::realtime::RealtimeConfig, UdpError> {
+    match config {
+        Some(path) => dynreg_config::CellConfig::load(path)
+            .map(|c| c.realtime)
+            .map_err(|e| UdpError::Config(e.to_string())),
+        None => Ok(dynreg_config::realtime::RealtimeConfig::default()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -353,5 +370,30 @@ mod tests {
         assert_eq!(stand_in_for("relay-1"), p(ProcessKind::Registration));
         assert_eq!(stand_in_for("relay-2"), p(ProcessKind::Safety));
         assert_eq!(stand_in_for("sink"), p(ProcessKind::Output));
+    }
+
+    #[test]
+    fn the_chain_is_scheduled_by_the_pipelines_realtime_section() {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/dynreg.toml");
+        let dir = std::env::temp_dir().join(format!("udp-realtime-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pinned = dir.join("dynreg.toml");
+        let text = std::fs::read_to_string(&shipped).unwrap();
+        std::fs::write(&pinned, format!("{text}\n[realtime]\ncpus = [1]\n")).unwrap();
+        // The profile is found relative to the configuration's folder.
+        std::os::unix::fs::symlink(
+            shipped.parent().unwrap().join("profiles"),
+            dir.join("profiles"),
+        )
+        .unwrap();
+        assert_eq!(realtime_of(Some(&pinned)).unwrap().cpus, vec![1]);
+        assert!(realtime_of(Some(&shipped)).unwrap().cpus.is_empty());
+        assert_eq!(
+            realtime_of(None).unwrap(),
+            dynreg_config::realtime::RealtimeConfig::default()
+        );
+        let missing = realtime_of(Some(&dir.join("none.toml"))).unwrap_err();
+        assert!(missing.to_string().contains("none.toml"), "{missing}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -11,6 +11,10 @@ use dynreg_bench::udp;
 #[derive(Debug, Parser)]
 #[command(name = "dynreg-bench-udp", version)]
 struct Args {
+    /// The pipeline's configuration: its `[realtime]` (on or off, the CPUs, locked memory)
+    /// schedules this process as it does the stage in its place. Without it: the defaults.
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
     #[command(subcommand)]
     role: Role,
 }
@@ -53,6 +57,7 @@ enum Role {
 }
 
 fn run(args: Args) -> Result<(), udp::UdpError> {
+    let realtime = udp::realtime_of(args.config.as_deref())?;
     // Scheduled as the pipeline stage it stands in for (`dynreg-bench` passes that stage's
     // priority; `DYNREG_REALTIME=0` turns it off for both chains).
     let name = match &args.role {
@@ -60,11 +65,7 @@ fn run(args: Args) -> Result<(), udp::UdpError> {
         Role::Relay { .. } => "relay",
         Role::Sink { .. } => "sink",
     };
-    dynreg_runtime::realtime::apply(
-        name,
-        udp::stand_in_for(name),
-        &dynreg_config::realtime::RealtimeConfig::default(),
-    );
+    dynreg_runtime::realtime::apply(name, udp::stand_in_for(name), &realtime);
     match args.role {
         Role::Source {
             to,
