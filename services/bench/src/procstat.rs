@@ -89,12 +89,15 @@ pub fn parse_switches(status: &str) -> Option<u64> {
 }
 
 /// Context switches of every thread of process `pid` so far (`None` when it is gone): a
-/// stage woken once per sample and never preempted makes one per sample.
+/// stage woken once per sample and never preempted makes one per sample. A thread that ends
+/// between the listing and its read is left out (its switches are gone with it).
 pub fn read_switches(pid: u32) -> Option<u64> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
     let mut total = 0;
     for task in tasks.flatten() {
-        let text = std::fs::read_to_string(task.path().join("status")).ok()?;
+        let Ok(text) = std::fs::read_to_string(task.path().join("status")) else {
+            continue;
+        };
         total += parse_switches(&text)?;
     }
     Some(total)
