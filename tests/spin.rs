@@ -22,7 +22,7 @@ use dynreg_messages::service::Topic;
 use dynreg_messages::{Command, GateState, ProcessKind, Reasons, Scheduling};
 use dynreg_runtime::{Ports, now_ns};
 use dynreg_supervision::process::SUPERVISOR_BINARY;
-use dynreg_system_tests::{HostWitness, Set, bin, bin_dir};
+use dynreg_system_tests::{Set, bin, bin_dir};
 
 /// The watchdog's bound in this test: longer than one RT period (1 s), so the spin spans a
 /// whole period and throttling must leave the spun CPU's normal threads their share.
@@ -153,7 +153,10 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
 
     // The fault: the acquisition spins at its priority on the last CPU.
     let cpu = std::thread::available_parallelism().map_or(0, |n| n.get() - 1);
-    let witness = HostWitness::start();
+    // A normal thread free to run on any CPU: the machine was not starved if it ran on time
+    // (the system tests' `HostWitness` pins one to each CPU, the spun one included, which is
+    // what this test starves on purpose).
+    let witness = Witness::start(WitnessOptions::NORMAL);
     let pinned = Witness::start(WitnessOptions {
         cpu: Some(cpu),
         ..WitnessOptions::NORMAL
@@ -167,7 +170,10 @@ fn a_spinning_real_time_stage_is_killed_by_the_watchdog_and_the_machine_runs_mea
         |s| s.pid != spun_pid,
     );
     let restarted_ns = now_ns();
-    let late = witness.max_late_ns_within(spin_ns, restarted_ns);
+    let late = HostRecord {
+        cpus: vec![witness.stop()],
+    }
+    .max_late_ns_within(spin_ns, restarted_ns);
     let pinned = HostRecord {
         cpus: vec![pinned.stop()],
     };
