@@ -276,6 +276,22 @@ fn round_fast(x: f64) -> f64 {
 
 const INV_TAU: f64 = 1.0 / TAU;
 
+/// `l.atan2(r)` without the library call where `l` is ±0 (an arm without lateral shoulder
+/// offset, the VM-60B1: twice per solve). IEEE 754 fixes atan2(±0, x) exactly: ±0 for
+/// x > 0 and x = +0, ±π for x < 0 and x = −0, the values the library returns; anything
+/// else (and a NaN `r`) goes to the library.
+#[inline]
+fn atan2_lateral(l: f64, r: f64) -> f64 {
+    if l != 0.0 || r.is_nan() {
+        return l.atan2(r);
+    }
+    if r > 0.0 || (r == 0.0 && r.is_sign_positive()) {
+        l
+    } else {
+        PI.copysign(l)
+    }
+}
+
 fn is_quarter_turn(a: f64) -> Option<f64> {
     if (a - FRAC_PI_2).abs() < GEOMETRY_TOLERANCE_RAD {
         Some(1.0)
@@ -463,7 +479,7 @@ impl RobotIk {
                 )
             } else {
                 let r = shoulder * r_abs;
-                (r, azimuth - l.atan2(r))
+                (r, azimuth - atan2_lateral(l, r))
             };
             let x2 = r - self.a1;
             let y2 = self.s_alpha1 * (w[2] - self.d1);
@@ -1023,4 +1039,39 @@ fn transpose_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atan2_lateral_is_the_library_atan2_bit_for_bit() {
+        let xs = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            1e-300,
+            -1e-300,
+            f64::MIN_POSITIVE / 4.0,
+            -f64::MIN_POSITIVE / 4.0,
+            123.456,
+            -987.6,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for l in xs {
+            for r in xs {
+                let (a, b) = (atan2_lateral(l, r), l.atan2(r));
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "atan2({l:?}, {r:?}): {a:?} vs {b:?}"
+                );
+            }
+        }
+    }
 }

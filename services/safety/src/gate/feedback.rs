@@ -31,8 +31,8 @@ pub(crate) struct RobotReport {
 /// The feedback monitor.
 #[derive(Debug, Clone)]
 pub(crate) struct FeedbackMonitor {
-    t_ns: Vec<u64>,
-    pose: Vec<Pose>,
+    /// (when, pose) of each command, together: remembering one touches one slot.
+    commands: Vec<(u64, Pose)>,
     head: usize,
     len: usize,
     mismatch_since: Option<u64>,
@@ -61,8 +61,7 @@ pub(crate) enum Verdict {
 impl FeedbackMonitor {
     pub fn new() -> FeedbackMonitor {
         FeedbackMonitor {
-            t_ns: vec![0; HISTORY],
-            pose: vec![Pose::identity(); HISTORY],
+            commands: vec![(0, Pose::identity()); HISTORY],
             head: 0,
             len: 0,
             mismatch_since: None,
@@ -80,8 +79,7 @@ impl FeedbackMonitor {
 
     /// Remember a motion-allowed command.
     pub fn commanded(&mut self, t_ns: u64, pose: &Pose) {
-        self.t_ns[self.head] = t_ns;
-        self.pose[self.head] = *pose;
+        self.commands[self.head] = (t_ns, *pose);
         self.head = (self.head + 1) % HISTORY;
         self.len = (self.len + 1).min(HISTORY);
     }
@@ -89,7 +87,8 @@ impl FeedbackMonitor {
     /// The newest command at index k back (0 = newest).
     fn back(&self, k: usize) -> (u64, &Pose) {
         let i = (self.head + HISTORY - 1 - k) % HISTORY;
-        (self.t_ns[i], &self.pose[i])
+        let (t, pose) = &self.commands[i];
+        (*t, pose)
     }
 
     /// Judge a report read at `report.t_ns`: it must be within tolerance of one of the

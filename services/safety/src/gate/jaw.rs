@@ -117,7 +117,8 @@ pub struct JawReading {
     pub speed_mm_s: f64,
     /// Rotational speed, rad/s.
     pub speed_rad_s: f64,
-    /// Distance from the reference pose, mm (0 without a reference).
+    /// Distance from the reference pose, mm (0 without a reference, or when the push did
+    /// not judge displacement).
     pub displacement_mm: f64,
     /// Rotation from the reference pose, rad.
     pub displacement_rad: f64,
@@ -129,15 +130,23 @@ pub struct JawReading {
     pub followable_for_ns: u64,
 }
 
-/// The jaw-motion detector of one session.
-#[derive(Debug, Clone)]
-pub struct JawMonitor {
-    t_ns: [u64; RING],
-    pose: [Pose; RING],
+/// One sample of the ring, kept together: a push reads the newest and the window's oldest
+/// and writes one, so a sample's fields share cache lines (88 bytes) instead of lying in
+/// three arrays kilobytes apart.
+#[derive(Debug, Clone, Copy)]
+struct JawSample {
+    t_ns: u64,
+    pose: Pose,
     /// The jaw's rotation integrated sample by sample as a rotation vector (rad): its slope
     /// is the angular velocity, with one logarithm per sample instead of one per sample
     /// per window.
-    turned: [Vector3<f64>; RING],
+    turned: Vector3<f64>,
+}
+
+/// The jaw-motion detector of one session.
+#[derive(Debug, Clone)]
+pub struct JawMonitor {
+    ring: [JawSample; RING],
     head: usize,
     len: usize,
     /// The speed window: its oldest sample's ring index and its sample count (the newest
@@ -163,9 +172,11 @@ impl JawMonitor {
     /// A monitor that has seen nothing.
     pub fn new() -> JawMonitor {
         JawMonitor {
-            t_ns: [0; RING],
-            pose: [Pose::identity(); RING],
-            turned: [Vector3::zeros(); RING],
+            ring: [JawSample {
+                t_ns: 0,
+                pose: Pose::identity(),
+                turned: Vector3::zeros(),
+            }; RING],
             head: 0,
             len: 0,
             window_start: 0,
@@ -202,7 +213,7 @@ impl JawMonitor {
 
     /// The newest jaw pose, if any.
     pub fn latest(&self) -> Option<&Pose> {
-        (self.len > 0).then(|| &self.pose[(self.head + RING - 1) % RING])
+        (self.len > 0).then(|| &self.ring[(self.head + RING - 1) % RING].pose)
     }
 
     /// The reading of the last sample pushed (what a repeated reading still says).
@@ -211,7 +222,8 @@ impl JawMonitor {
     }
 
     /// Add the implant pose read at `t_ns`. `use_displacement` selects the stop-and-replan
-    /// criterion (speed or displacement) over track's (speed only).
+    /// criterion (speed or displacement) over track's (speed only); the reading's
+    /// displacement is measured only then (0 otherwise: nothing judges it).
     pub fn push(
         &mut self,
         t_ns: u64,
@@ -222,26 +234,28 @@ impl JawMonitor {
         if let Some(newest) = self
             .len
             .checked_sub(1)
-            .map(|_| self.t_ns[(self.head + RING - 1) % RING])
+            .map(|_| self.ring[(self.head + RING - 1) % RING].t_ns)
             && t_ns <= newest
         {
             // Time did not advance (duplicate stamp): nothing new to measure.
             return self.last;
         }
-        let turned = match self.latest() {
-            Some(prev) => {
-                let prev_turned = self.turned[(self.head + RING - 1) % RING];
-                prev_turned + (prev.rotation.inverse() * implant.rotation).scaled_axis()
+        let turned = match self.len {
+            0 => Vector3::zeros(),
+            _ => {
+                let prev = &self.ring[(self.head + RING - 1) % RING];
+                prev.turned + (prev.pose.rotation.inverse() * implant.rotation).scaled_axis()
             }
-            None => Vector3::zeros(),
         };
         // The slot about to be overwritten leaves the window first (a full ring).
         if self.window_len == RING {
             self.drop_oldest();
         }
-        self.turned[self.head] = turned;
-        self.t_ns[self.head] = t_ns;
-        self.pose[self.head] = *implant;
+        self.ring[self.head] = JawSample {
+            t_ns,
+            pose: *implant,
+            turned,
+        };
         let newest = self.head;
         self.head = (self.head + 1) % RING;
         self.len = (self.len + 1).min(RING);
@@ -250,9 +264,9 @@ impl JawMonitor {
         }
         self.window_len += 1;
         self.sums
-            .add(t_ns, &implant.translation.vector, &self.turned[newest], 1.0);
+            .add(t_ns, &implant.translation.vector, &turned, 1.0);
         // The window: every sample within `window_ns` of this one.
-        while self.window_len > 1 && t_ns - self.t_ns[self.window_start] > l.window_ns {
+        while self.window_len > 1 && t_ns - self.ring[self.window_start].t_ns > l.window_ns {
             self.drop_oldest();
         }
         self.since_reanchor += 1;
@@ -268,14 +282,15 @@ impl JawMonitor {
         // sample in the window, not the difference of its ends: one encoder count flipping
         // at the window's edge (0.4 mm at the jaw on the MicroScribe's elbow) would otherwise
         // read as motion.
-        let oldest = oldest.filter(|&i| t_ns - self.t_ns[i] >= l.window_ns / 2);
+        let oldest = oldest.filter(|&i| t_ns - self.ring[i].t_ns >= l.window_ns / 2);
         if oldest.is_some() {
             let (speed_mm_s, speed_rad_s) = self.sums.speed(self.window_len);
             r.known = true;
             r.speed_mm_s = speed_mm_s;
             r.speed_rad_s = speed_rad_s;
         }
-        if let Some(reference) = &self.reference {
+        // Only stop-and-replan judges the displacement (a rotation distance per sample).
+        if use_displacement && let Some(reference) = &self.reference {
             r.displacement_mm = translation_distance_mm(reference, implant);
             r.displacement_rad = rotation_distance_rad(reference, implant);
         }
@@ -313,13 +328,10 @@ impl JawMonitor {
 impl JawMonitor {
     /// Removes the window's oldest sample from the window and its sums.
     fn drop_oldest(&mut self) {
+        let s = self.ring[self.window_start];
+        self.sums
+            .add(s.t_ns, &s.pose.translation.vector, &s.turned, -1.0);
         let i = self.window_start;
-        self.sums.add(
-            self.t_ns[i],
-            &self.pose[i].translation.vector,
-            &self.turned[i],
-            -1.0,
-        );
         self.window_start = (i + 1) % RING;
         self.window_len -= 1;
     }
@@ -327,19 +339,12 @@ impl JawMonitor {
     /// Recomputes the window's sums from its samples, anchored at its oldest.
     fn reanchor(&mut self) {
         let i0 = self.window_start;
-        let mut sums = WindowSums::anchored(
-            self.t_ns[i0],
-            self.pose[i0].translation.vector,
-            self.turned[i0],
-        );
+        let first = &self.ring[i0];
+        let mut sums =
+            WindowSums::anchored(first.t_ns, first.pose.translation.vector, first.turned);
         for k in 0..self.window_len {
-            let i = (i0 + k) % RING;
-            sums.add(
-                self.t_ns[i],
-                &self.pose[i].translation.vector,
-                &self.turned[i],
-                1.0,
-            );
+            let s = &self.ring[(i0 + k) % RING];
+            sums.add(s.t_ns, &s.pose.translation.vector, &s.turned, 1.0);
         }
         self.sums = sums;
         self.since_reanchor = 0;
@@ -456,12 +461,12 @@ mod tests {
     fn direct_speed(j: &JawMonitor) -> (f64, f64) {
         let mut sums = WindowSums::anchored(0, Vector3::zeros(), Vector3::zeros());
         let i0 = j.window_start;
-        sums.t0_ns = j.t_ns[i0];
-        sums.p0 = j.pose[i0].translation.vector;
-        sums.w0 = j.turned[i0];
+        sums.t0_ns = j.ring[i0].t_ns;
+        sums.p0 = j.ring[i0].pose.translation.vector;
+        sums.w0 = j.ring[i0].turned;
         for k in 0..j.window_len {
-            let i = (i0 + k) % RING;
-            sums.add(j.t_ns[i], &j.pose[i].translation.vector, &j.turned[i], 1.0);
+            let s = &j.ring[(i0 + k) % RING];
+            sums.add(s.t_ns, &s.pose.translation.vector, &s.turned, 1.0);
         }
         sums.speed(j.window_len)
     }
@@ -492,7 +497,7 @@ mod tests {
                 let r = j.push(t, &pose, false, &L);
                 // The window never holds a sample older than the window or than the ring.
                 assert!(j.window_len <= RING && j.window_len <= j.len);
-                assert!(t - j.t_ns[j.window_start] <= L.window_ns);
+                assert!(t - j.ring[j.window_start].t_ns <= L.window_ns);
                 if r.known {
                     let (mm, rad) = direct_speed(&j);
                     assert!((r.speed_mm_s - mm).abs() <= 1e-9 * (1.0 + mm), "{k}");

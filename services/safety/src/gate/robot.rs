@@ -201,7 +201,25 @@ fn scaled_jtj(links: &Links, q: &[f64; 6], length_mm: f64) -> Option<Matrix6<f64
     if j.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    Some(j.transpose() * j)
+    Some(gram(&j))
+}
+
+/// JᵀJ from its upper triangle (21 of 36 dot products), mirrored: each entry summed over
+/// k = 0..6 in order from 0.0, as `j.transpose() * j` sums it, so the matrix is the same bit
+/// for bit (a test holds them equal).
+fn gram(j: &Matrix6<f64>) -> Matrix6<f64> {
+    let mut g = Matrix6::zeros();
+    for c in 0..6 {
+        for r in 0..=c {
+            let mut s = 0.0;
+            for k in 0..6 {
+                s += j[(k, r)] * j[(k, c)];
+            }
+            g[(r, c)] = s;
+            g[(c, r)] = s;
+        }
+    }
+    g
 }
 
 /// σmin/σmax from JᵀJ's eigenvalues, in [0, 1].
@@ -340,6 +358,35 @@ mod tests {
             let a = conditioning(&reference, 500.0);
             let b = conditioning6(chain.rows(), &q, 500.0);
             assert!((a - b).abs() < 1e-6, "q {qd:?}: conditioning {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn the_mirrored_gram_matrix_is_the_product_bit_for_bit() {
+        let chain = denso_chain();
+        let links = Links::new(chain.rows()).expect("six rows");
+        // A deterministic spread of joints (a multiplicative hash), singular ones included.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+        };
+        for n in 0..20_000 {
+            let mut q: [f64; 6] = std::array::from_fn(|_| next());
+            if n % 7 == 0 {
+                q[4] = 0.0; // the wrist singularity
+            }
+            let mut j = links.jacobian(&q);
+            for r in 0..3 {
+                for c in 0..6 {
+                    j[(r, c)] /= 500.0;
+                }
+            }
+            let product = j.transpose() * j;
+            let mirrored = gram(&j);
+            for (a, b) in product.iter().zip(mirrored.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "q {q:?}: {a:e} vs {b:e}");
+            }
         }
     }
 
