@@ -2,8 +2,8 @@
 //! in between, so every step starts with whatever the sleep left of the caches, TLB and
 //! branch predictors (the criterion bench `gate.rs` runs the step back to back: warm).
 //!
-//! `cargo bench -p dynreg-safety --bench gate_cold [-- --steps N] [--only WHAT]` prints, per
-//! case and mode, the step's wall time (CLOCK_MONOTONIC around the call, as the process stamps
+//! `cargo bench -p dynreg-safety --bench gate_cold [-- --steps N] [--only WHAT]` prints, per case and
+//! mode, the step's wall time (CLOCK_MONOTONIC around the call, as the process stamps
 //! `t_gate_recv_ns` / `t_gate_send_ns`) and its thread CPU time (CLOCK_THREAD_CPUTIME_ID
 //! around the call, less the median of an empty pair of reads), p50 / p90 / p99:
 //! - `warm`: back to back (what criterion measures);
@@ -14,23 +14,17 @@
 //!   evict L1 and fit L2, so their difference is the cost of the step's TLB misses;
 //! - `spin`: the 2 ms period spent polling the clock (the core never idles, the step's
 //!   code and data are left alone but for whatever preempts the thread);
-//! - `lead`: asleep until 100 µs before the step, then polling the clock (what `[wake] mode
-//!   = "low-latency"` does with its default `lead_us`: the core is awake when the step
-//!   starts);
-//! - `lead+warm`: as `lead`, with `Gate::warm_up` (the newest target's robot checks run
-//!   again, nothing kept) called on waking;
 //! - `sleep`: a 2 ms sleep between steps (the process's period): on an idle core the
 //!   thread wakes much as the process does (futex versus timer wake-up, the same
 //!   scheduler path); with other processes running meanwhile it also loses caches to them;
 //! - `sleep+evict`: both, the worst a busy machine does between two samples short of
 //!   evicting the code.
-//!
 //! What it does not mimic: the process's own work around the step (the port's receive and
 //! send, the heartbeat), which the demo's lag report counts in other hops.
 
-mod cases;
 #[path = "../tests/common/mod.rs"]
 mod common;
+mod cases;
 
 use cases::{Wave, note_output, setup};
 use common::Rig;
@@ -46,8 +40,6 @@ enum Mode {
     Lines,
     Pages,
     Spin,
-    Lead,
-    LeadWarm,
     Sleep,
     SleepEvict,
 }
@@ -60,8 +52,6 @@ impl Mode {
             Mode::Lines => "lines",
             Mode::Pages => "pages",
             Mode::Spin => "spin",
-            Mode::Lead => "lead",
-            Mode::LeadWarm => "lead+warm",
             Mode::Sleep => "sleep",
             Mode::SleepEvict => "sleep+evict",
         }
@@ -79,9 +69,6 @@ const EVICT_CACHE_BYTES: usize = 8 << 20;
 /// the L2 TLB holds, 512 KiB of lines, which L2 holds); `lines` writes as many lines
 /// contiguously (128 pages). Their difference is what the TLB misses cost the step.
 const PAGE: usize = 4096;
-/// `lead`: asleep until this long before the step is due, then polling (as `[wake] mode =
-/// "low-latency"` with its default `lead_us`).
-const LEAD: Duration = Duration::from_micros(100);
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
@@ -118,7 +105,7 @@ fn run(
             Mode::Evict | Mode::SleepEvict => (EVICT_CACHE_BYTES, 64),
             Mode::Pages => (EVICT_BYTES, PAGE),
             Mode::Lines => (EVICT_BYTES / PAGE * 64, 64),
-            Mode::Warm | Mode::Spin | Mode::Lead | Mode::LeadWarm | Mode::Sleep => (0, 64),
+            Mode::Warm | Mode::Spin | Mode::Sleep => (0, 64),
         };
         for i in (0..len).step_by(stride) {
             evict[i] = evict[i].wrapping_add(1);
@@ -127,16 +114,7 @@ fn run(
         if mode.sleeps() {
             std::thread::sleep(next.saturating_duration_since(Instant::now()));
             next += PERIOD;
-        } else if matches!(mode, Mode::Spin | Mode::Lead | Mode::LeadWarm) {
-            if mode != Mode::Spin {
-                std::thread::sleep(
-                    next.saturating_duration_since(Instant::now())
-                        .saturating_sub(LEAD),
-                );
-            }
-            if mode == Mode::LeadWarm {
-                black_box(rig.gate.warm_up());
-            }
+        } else if mode == Mode::Spin {
             while Instant::now() < next {
                 std::hint::spin_loop();
             }
@@ -178,10 +156,7 @@ fn main() {
     );
     // (name, jaw speed, jaw moving too): as the criterion bench's `tracking` and
     // `tracking_speed_limited`.
-    let cases = [
-        ("tracking", 5.0, true),
-        ("tracking_speed_limited", 120.0, false),
-    ];
+    let cases = [("tracking", 5.0, true), ("tracking_speed_limited", 120.0, false)];
     for (name, speed, jaw_too) in cases {
         for mode in [
             Mode::Warm,
@@ -189,8 +164,6 @@ fn main() {
             Mode::Lines,
             Mode::Pages,
             Mode::Spin,
-            Mode::Lead,
-            Mode::LeadWarm,
             Mode::Sleep,
             Mode::SleepEvict,
         ] {

@@ -510,21 +510,6 @@ impl Gate {
         .min()
     }
 
-    /// Runs the robot checks (inverse kinematics, joint margins, conditioning) of the newest
-    /// target once more and keeps nothing: `&self`, so no decision can change. A process that
-    /// is awake before the next target is due (`[wake] mode = "low-latency"`) can call it in
-    /// that time, so the step finds the checks' code and data in the caches and its branches
-    /// predicted instead of lost during the sleep (`benches/gate_cold.rs`, `lead+warm`).
-    /// Returns false (and does nothing) before the first valid target.
-    pub fn warm_up(&self) -> bool {
-        let Some(latest) = self.latest else {
-            return false;
-        };
-        let (seed, fig) = self.ik_seed();
-        std::hint::black_box(self.robot.check(&latest.flange, &seed, fig));
-        true
-    }
-
     /// Why the last refused target was refused, if any was.
     pub fn last_invalid(&self) -> Option<InvalidInput> {
         self.last_invalid
