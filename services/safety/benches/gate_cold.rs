@@ -19,12 +19,13 @@
 //!   scheduler path); with other processes running meanwhile it also loses caches to them;
 //! - `sleep+evict`: both, the worst a busy machine does between two samples short of
 //!   evicting the code.
+//!
 //! What it does not mimic: the process's own work around the step (the port's receive and
 //! send, the heartbeat), which the demo's lag report counts in other hops.
 
+mod cases;
 #[path = "../tests/common/mod.rs"]
 mod common;
-mod cases;
 
 use cases::{Wave, note_output, setup};
 use common::Rig;
@@ -156,7 +157,10 @@ fn main() {
     );
     // (name, jaw speed, jaw moving too): as the criterion bench's `tracking` and
     // `tracking_speed_limited`.
-    let cases = [("tracking", 5.0, true), ("tracking_speed_limited", 120.0, false)];
+    let cases = [
+        ("tracking", 5.0, true),
+        ("tracking_speed_limited", 120.0, false),
+    ];
     for (name, speed, jaw_too) in cases {
         for mode in [
             Mode::Warm,
