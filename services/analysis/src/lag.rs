@@ -6,7 +6,8 @@
 //!   early hops are measured even when later stages are absent.
 //! - Acquisition period jitter from consecutive `t_sample_ns` within a session.
 //! - Samples lost and at which stage, by comparing which channels each sample reached.
-//! - Deadline misses (end-to-end lag above the period), sessions, timeline monotonicity.
+//! - Deadline misses (end-to-end lag above the period), and the first of them one by one with
+//!   their hops (`--late N`), sessions, timeline monotonicity.
 //!
 //! Percentiles come from an HDR histogram at nanosecond resolution with 3 significant digits
 //! (each percentile within 0.1 % of the exact value); `min`, `max` and `mean` are exact.
@@ -15,6 +16,7 @@ mod analyse;
 mod cpu;
 mod finish;
 mod jitter;
+mod late;
 mod loss;
 mod period;
 mod read;
@@ -23,6 +25,7 @@ mod text;
 
 pub use crate::dist::LagStats;
 pub use analyse::{LagAnalyzer, LagError, LagOptions};
+pub use late::{HOP_NAMES, LateHops, LateSample};
 pub use read::{analyze_file, analyze_files};
 pub use report::{
     ASSUMED_PERIOD_NS, ChannelCounts, Hops, Jitter, LagReport, Lost, PeriodSource, ProcessCpu,

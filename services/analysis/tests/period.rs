@@ -159,3 +159,49 @@ fn each_session_is_measured_against_its_own_period() {
     // Each session's intervals are exact against its own period.
     assert_eq!(r.jitter_us.max, Some(0.0));
 }
+
+#[test]
+fn the_late_samples_are_listed_one_by_one_with_the_hop_that_held_them() {
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("khz.mcap");
+    let mut rec = recorder(&path);
+    write_khz(&mut rec, MS);
+    rec.finish().unwrap();
+    let listed = |period_ns: Option<u64>, late: usize| {
+        analyze_file(
+            &path,
+            LagOptions {
+                period_ns,
+                late,
+                ..LagOptions::default()
+            },
+        )
+        .unwrap()
+    };
+    // At the recorded 1 kHz: the first five late ones came before the heartbeat that said
+    // the period, and are listed all the same, earliest first.
+    let r = listed(None, 5);
+    assert_eq!(r.deadline_misses, 100, "listing changes no count");
+    let seqs: Vec<u64> = r.late.iter().map(|l| l.seq).collect();
+    assert_eq!(seqs, vec![10, 20, 30, 40, 50]);
+    for l in &r.late {
+        assert_eq!(l.session, KHZ_SESSION);
+        assert_eq!(l.slowest, "out", "the output's hop was made long");
+        let sum: f64 = l.hops_us.values().iter().map(|h| h.unwrap()).sum();
+        assert!((sum - l.e2e_us).abs() < 1e-6, "{sum} against {}", l.e2e_us);
+        assert!(l.e2e_us > 1000.0);
+    }
+    assert_eq!(r.late[0].t_sample_ns, T0 + 9 * MS);
+    let text = r.to_text();
+    assert!(text.contains("late       the first 5 of them"), "{text}");
+    assert!(text.contains("seq      10 at"), "{text}");
+    let json = serde_json::to_value(&r).unwrap();
+    assert_eq!(json["late"][0]["seq"], 10);
+    assert_eq!(json["late"][0]["slowest"], "out");
+    // At 2 ms only the 2.5 ms lags are late; unasked, none is listed.
+    let r = listed(Some(2 * MS), 3);
+    let seqs: Vec<u64> = r.late.iter().map(|l| l.seq).collect();
+    assert_eq!(seqs, vec![100, 200, 300]);
+    assert!(listed(None, 0).late.is_empty());
+    assert!(!listed(None, 0).to_text().contains("late       "));
+}

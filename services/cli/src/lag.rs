@@ -1,4 +1,4 @@
-//! `dynreg lag FILE|RUN_FOLDER... [--json] [--period-us N] [--window SECS]`: the lag report of a recording,
+//! `dynreg lag FILE|RUN_FOLDER... [--json] [--period-us N] [--window SECS] [--late N]`: the lag report of a recording,
 //! its segments read as one, from the recording alone (see docs/recording.md for every
 //! field of `--json`).
 
@@ -25,6 +25,11 @@ pub struct LagArgs {
     /// the acquisition's clock): what a soak prints.
     #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=86_400))]
     pub window: Option<u64>,
+    /// Also list the first N end-to-end lags above the period one by one, each split into
+    /// its hops, with the largest named: which stage held a late sample, and when (its
+    /// `CLOCK_MONOTONIC` stamp, to set against a trace).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub late: Option<u64>,
 }
 
 /// Runs `dynreg lag`.
@@ -32,6 +37,7 @@ pub fn run(args: LagArgs) -> anyhow::Result<ExitCode> {
     let options = LagOptions {
         period_ns: args.period_us.map(|us| us * 1000),
         window_ns: args.window.map(|s| s * 1_000_000_000),
+        late: args.late.map_or(0, |n| n as usize),
         ..LagOptions::default()
     };
     let report = analyze_files(&args.files, options)?;

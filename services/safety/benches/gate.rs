@@ -5,9 +5,9 @@
 //! waits for a core: on a shared, loaded machine that is the figure that says what one
 //! decision costs.
 
+mod cases;
 #[path = "../tests/common/mod.rs"]
 mod common;
-mod cases;
 
 use cases::{setup, setup_with, step};
 use criterion::measurement::Measurement;

@@ -10,6 +10,7 @@ use dynreg_recording::read::{Entry, ReadError, Tail};
 use dynreg_recording::writer::GAPS_METADATA;
 
 use super::cpu::CpuAcc;
+use super::late::LateAcc;
 use super::report::{ChannelCounts, SampleCounts};
 use crate::dist::Dist;
 use crate::window::WindowAcc;
@@ -26,6 +27,9 @@ pub struct LagOptions {
     pub edge_window_ns: u64,
     /// Also report per window of this length, ns (see [`crate::window`]).
     pub window_ns: Option<u64>,
+    /// List this many end-to-end lags above the period one by one, the earliest first, each
+    /// with its hops ([`crate::lag::LateSample`]); 0: none.
+    pub late: usize,
 }
 
 impl Default for LagOptions {
@@ -34,6 +38,7 @@ impl Default for LagOptions {
             period_ns: None,
             edge_window_ns: 100_000_000,
             window_ns: None,
+            late: 0,
         }
     }
 }
@@ -91,6 +96,8 @@ pub struct LagAnalyzer {
     pub(super) session_index: HashMap<u64, usize>,
     pub(super) non_monotonic: ChannelCounts,
     pub(super) deadline_misses: u64,
+    /// The first deadline misses, one by one (`late`).
+    pub(super) late: LateAcc,
     pub(super) first_log: Option<u64>,
     pub(super) last_log: u64,
     /// The newest digitizer model (origin, id) per session.
@@ -106,9 +113,10 @@ pub struct LagAnalyzer {
     pub(super) windows: Option<WindowAcc>,
     /// The nominal period per session, ns, from acquisition heartbeats.
     pub(super) periods: HashMap<u64, u64>,
-    /// (session, end-to-end lag ns) of samples whose session's period is not known yet:
-    /// counted against the deadline once it is (its first heartbeat), or at the end.
-    pub(super) pending_deadline: Vec<(u64, u64)>,
+    /// (session, seq, end-to-end lag ns, timeline) of samples whose session's period is not
+    /// known yet: counted against the deadline once it is (its first heartbeat), or at the
+    /// end.
+    pub(super) pending_deadline: Vec<(u64, u64, u64, Timeline)>,
 }
 
 /// What one segment holds: its log-time span, and per (channel bit, session) its first and
@@ -154,6 +162,7 @@ impl LagAnalyzer {
             session_index: HashMap::new(),
             non_monotonic: ChannelCounts::default(),
             deadline_misses: 0,
+            late: LateAcc::new(options.late),
             first_log: None,
             last_log: 0,
             acquisition_late: HashMap::new(),
@@ -336,8 +345,8 @@ impl LagAnalyzer {
                         .period_ns
                         .or(self.periods.get(&h.session).copied())
                     {
-                        Some(period) => self.deadline_misses += u64::from(lag > period),
-                        None => self.pending_deadline.push((h.session, lag)),
+                        Some(period) => self.judge_deadline(h.session, h.seq, lag, &tl, period),
+                        None => self.pending_deadline.push((h.session, h.seq, lag, tl)),
                     }
                 }
             }

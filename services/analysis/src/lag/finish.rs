@@ -138,6 +138,7 @@ impl LagAnalyzer {
             },
             lost,
             deadline_misses: self.deadline_misses,
+            late: std::mem::take(&mut self.late).finish(),
             jitter_us: jitter,
             sessions: self
                 .sessions

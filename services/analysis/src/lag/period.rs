@@ -16,12 +16,29 @@ impl LagAnalyzer {
     /// Counts the pending lags of `session` (all of them with `None`) against its period.
     pub(super) fn settle_deadlines(&mut self, session: Option<u64>) {
         let pending = std::mem::take(&mut self.pending_deadline);
-        for (s, lag) in pending {
+        for (s, seq, lag, tl) in pending {
             if session.is_none_or(|want| want == s) {
-                self.deadline_misses += u64::from(lag > self.period_of(s));
+                let period = self.period_of(s);
+                self.judge_deadline(s, seq, lag, &tl, period);
             } else {
-                self.pending_deadline.push((s, lag));
+                self.pending_deadline.push((s, seq, lag, tl));
             }
+        }
+    }
+
+    /// Counts an end-to-end lag against its session's period, and keeps it one by one when
+    /// above (`--late`).
+    pub(super) fn judge_deadline(
+        &mut self,
+        session: u64,
+        seq: u64,
+        lag: u64,
+        tl: &dynreg_messages::Timeline,
+        period: u64,
+    ) {
+        if lag > period {
+            self.deadline_misses += 1;
+            self.late.add(session, seq, tl, lag);
         }
     }
 

@@ -262,6 +262,9 @@ pub struct LagReport {
     pub lost: Lost,
     /// End-to-end lags above the period.
     pub deadline_misses: u64,
+    /// The first of them one by one, earliest first, with their hops (as many as `--late`
+    /// asks; empty when not asked).
+    pub late: Vec<super::late::LateSample>,
     /// Acquisition period jitter.
     pub jitter_us: Jitter,
     /// Acquisition sessions, in order of first appearance.

@@ -78,6 +78,32 @@ impl LagReport {
             "\ndeadline   {} of {} end-to-end lags above the {:.0} µs period ({})",
             self.deadline_misses, self.e2e_us.count, self.period_us, self.period_source
         );
+        if !self.late.is_empty() {
+            let _ = writeln!(
+                s,
+                "late       the first {} of them, µs: e2e = {}",
+                self.late.len(),
+                super::late::HOP_NAMES.join(" + ")
+            );
+            for l in &self.late {
+                let hops: Vec<String> = l
+                    .hops_us
+                    .values()
+                    .iter()
+                    .map(|h| h.map_or("-".to_owned(), |v| format!("{v:.0}")))
+                    .collect();
+                let _ = writeln!(
+                    s,
+                    "  {:#018x} seq {:>7} at {:.6} s: {:.0} = {}  ({})",
+                    l.session,
+                    l.seq,
+                    l.t_sample_ns as f64 * 1e-9,
+                    l.e2e_us,
+                    hops.join(" + "),
+                    l.slowest
+                );
+            }
+        }
         let j = &self.jitter_us;
         let _ = writeln!(
             s,
