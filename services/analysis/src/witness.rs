@@ -164,9 +164,13 @@ pub struct HostStalls {
     pub stalled_share: f64,
 }
 
-/// A wake-up this late (1 ms, half the pipeline's period) is a stall of the host: no quiet
-/// run here has the witness that late (its p99.9 is tens of µs).
-pub const HOST_STALL_NS: u64 = 1_000_000;
+/// A wake-up this late (0.5 ms) is a stall of the host: no quiet run here has the witness
+/// that late (its p99.9 is tens of µs). Why not more: a witness sleeping 1 ms at a time sees
+/// a stall of length D as a wake-up only D − 1 ms late when the stall begins just after it
+/// woke, and the shortest stall that pushes a sample past the 2 ms period is about 1.8 ms
+/// (its lag is 0.1-0.25 ms otherwise). At 1 ms, traced stalls of 1.87 ms that made lags
+/// above the period went unseen.
+pub const HOST_STALL_NS: u64 = 500_000;
 
 impl WitnessRecord {
     /// The wake-ups whose sleep overlapped `[from_ns, to_ns]`.
@@ -323,6 +327,17 @@ mod tests {
         assert!(!r.stalled_within(0, 9_500_000, HOST_STALL_NS));
         assert_eq!(r.max_late_ns_within(12_000_000, 12_000_001), 4_500_000);
         assert_eq!(r.max_late_ns_within(15_000_000, 16_000_000), 30_000);
+    }
+
+    #[test]
+    fn a_stall_just_long_enough_to_make_a_sample_late_is_seen() {
+        // Woke at 9.0 ms, then CPU 0 ran nothing from 9.0 to 10.87 ms (traced 2026-12-24):
+        // the wake-up due at 10 ms came 0.87 ms late, a sample in that span 2.1 ms.
+        let r = record(&[(9_000_000, 0), (10_000_000, 870_000), (11_000_000, 20_000)]);
+        assert!(r.stalled_within(9_100_000, 11_200_000, HOST_STALL_NS));
+        // Ordinary jitter is not a stall.
+        let r = record(&[(9_000_000, 0), (10_000_000, 60_000), (11_000_000, 20_000)]);
+        assert!(!r.stalled_within(9_100_000, 11_200_000, HOST_STALL_NS));
     }
 
     #[test]

@@ -178,18 +178,8 @@ fn other_threads() -> Vec<libc::pid_t> {
 }
 
 fn pin(stage: &str, cpus: &[u32]) {
-    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET only write inside it, and
-    // sched_setaffinity reads it for this process.
-    let rc = unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_ZERO(&mut set);
-        for &cpu in cpus {
-            libc::CPU_SET(cpu as usize, &mut set);
-        }
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-    };
-    if rc != 0 {
-        let e = std::io::Error::last_os_error();
+    let cpus: Vec<usize> = cpus.iter().map(|&c| c as usize).collect();
+    if let Err(e) = dynreg_bb::cpus::pin(&cpus) {
         tracing::warn!(
             stage,
             ?cpus,
