@@ -184,21 +184,11 @@ mod tests {
     use super::*;
 
     fn timeline(t0: u64, hops_us: [u64; 7]) -> Timeline {
-        let mut t = [t0; 8];
-        for i in 0..7 {
-            t[i + 1] = t[i] + hops_us[i] * 1000;
+        let mut hops_ns = [0; 8];
+        for (ns, us) in hops_ns.iter_mut().zip(hops_us) {
+            *ns = us * 1000;
         }
-        Timeline {
-            t_sample_ns: t[0],
-            t_acq_send_ns: t[1],
-            t_reg_recv_ns: t[2],
-            t_reg_send_ns: t[3],
-            t_gate_recv_ns: t[4],
-            t_gate_send_ns: t[5],
-            t_out_recv_ns: t[6],
-            t_out_sent_ns: t[7],
-            t_out_ack_ns: 0,
-        }
+        crate::synthetic::SyntheticSample::new(1, t0, hops_ns).full_timeline()
     }
 
     #[test]
