@@ -41,12 +41,16 @@ pub struct Tick {
 
 /// A periodic clock on absolute deadlines: period k ends at `start + k·period`, so jitter
 /// never accumulates. A caller that comes back more than a period late has the missed
-/// periods counted and skipped: the clock never bursts to catch up.
+/// periods counted and skipped: the clock never bursts to catch up. The periods before the
+/// first wait are skipped uncounted: a process still opening its ports after it made its
+/// clock was not woken late (counting them put 120-180 "skipped periods" into every loaded
+/// benchmark round's lag report, whose sample intervals had none).
 #[derive(Debug, Clone)]
 pub struct PeriodicClock {
     period_ns: u64,
     next_ns: u64,
     late_periods: u64,
+    waited: bool,
 }
 
 impl PeriodicClock {
@@ -59,6 +63,7 @@ impl PeriodicClock {
             period_ns,
             next_ns: start_ns + period_ns,
             late_periods: 0,
+            waited: false,
         }
     }
 
@@ -67,7 +72,7 @@ impl PeriodicClock {
         self.period_ns
     }
 
-    /// Periods skipped since start.
+    /// Periods skipped since the first wait.
     pub fn late_periods(&self) -> u64 {
         self.late_periods
     }
@@ -82,6 +87,11 @@ impl PeriodicClock {
             let behind = (now_ns - self.next_ns) / self.period_ns;
             skipped = behind;
             self.next_ns += behind * self.period_ns;
+        }
+        if !self.waited {
+            // Before the first wait nobody was waiting: not late, only not started.
+            self.waited = true;
+            skipped = 0;
         }
         self.late_periods += skipped;
         let tick = Tick {
@@ -126,6 +136,20 @@ mod tests {
         let next = c.advance(9_600_000);
         assert_eq!(next.deadline_ns, 10_000_000);
         assert_eq!(next.skipped, 0);
+        assert_eq!(c.late_periods(), 2);
+    }
+
+    #[test]
+    fn the_periods_before_the_first_wait_are_not_counted_late() {
+        // Made at 0, first waited on at 100.5 ms (the process was opening its ports).
+        let mut c = PeriodicClock::new(2_000_000, 0);
+        let first = c.advance(100_500_000);
+        assert_eq!(first.skipped, 0);
+        assert_eq!(first.deadline_ns, 100_000_000, "the phase is kept");
+        assert_eq!(c.late_periods(), 0);
+        // From then on a late return counts.
+        let t = c.advance(106_500_000);
+        assert_eq!(t.skipped, 2);
         assert_eq!(c.late_periods(), 2);
     }
 
