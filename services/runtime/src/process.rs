@@ -92,10 +92,8 @@ impl Start {
             _ => Prepared::NORMAL,
         };
         let ports = Ports::new(instance.clone(), self.kind.name())?;
-        let mut heartbeat = Heartbeat::new(&ports, self.kind)?;
-        let status = heartbeat.status_mut();
-        status.scheduling = Scheduled::NORMAL.scheduling.code();
-        status.rt_priority = 0;
+        // Its status says `normal` (the default) until the stage enters real time.
+        let heartbeat = Heartbeat::new(&ports, self.kind)?;
         Ok(Process {
             kind: self.kind,
             instance,
